@@ -1,0 +1,31 @@
+"""Build script of the tractor_pitch_ros ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'tractor_pitch_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='tractor_pitch_ros developers',
+    maintainer_email='dev@tractor-pitch.invalid',
+    description='Online anti-dive line and pitch estimation for suspended-front-axle tractors.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'tractor-pitch = tractor_pitch_ros.cli:main',
+            'pitch_estimator = tractor_pitch_ros.nodes.estimator_node:main',
+            'bag_replay = tractor_pitch_ros.nodes.replay_node:main',
+        ],
+    },
+)

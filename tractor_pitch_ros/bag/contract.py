@@ -1,0 +1,177 @@
+"""The input topic contract in one place: names, types, field meanings and decoding.
+
+Shared by the simulator (which writes these topics), ``analyze`` (which reads them from a bag
+with rosbags) and the estimator node (which receives them over DDS). Decoding works on any
+object with the message's attribute names, so rosbags' dataclasses and rclpy's messages go
+through the same code and give bit-identical samples.
+
+===============  ==============================  =============================================
+topic            type                            fields used
+===============  ==============================  =============================================
+wheel_torque     sensor_msgs/msg/JointState      effort: axle torque on the wheel, N m, +
+                                                 drives forward; velocity: spin, rad/s
+brake_torque     sensor_msgs/msg/JointState      effort: service brake torque at the brake,
+                                                 N m, >= 0
+wheel_slip       sensor_msgs/msg/JointState      position: slip ratio (omega R_e - v)/|v|,
+                                                 negative in braking (ISO 8855)
+ground_speed     geometry_msgs/msg/TwistStamped  twist.linear.x: ground speed, m/s (radar)
+imu              sensor_msgs/msg/Imu             linear_acceleration.x, angular_velocity.y,
+                                                 orientation (optional measured pitch)
+===============  ==============================  =============================================
+
+Entries are matched by joint name, never by position; ``nan`` means "not measured" and an
+empty array means the field is not carried.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from tractor_pitch_ros.core.errors import InputError
+from tractor_pitch_ros.core.measurements import (
+    BrakeTorqueSample, GroundSpeedSample, ImuSample, Sample, WheelSlipSample,
+    WheelTorqueSample)
+
+DEFAULT_JOINT_NAMES = ('front_left_wheel_joint', 'front_right_wheel_joint',
+                       'rear_left_wheel_joint', 'rear_right_wheel_joint')
+"""Joint names of the four wheels, in the core's WHEEL_ORDER (front left first)."""
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One input topic: default (relative, remappable) name, ROS type and meaning."""
+
+    name: str
+    msgtype: str
+    meaning: str
+
+
+INPUT_TOPICS: dict[str, TopicSpec] = {
+    'wheel_torque': TopicSpec('wheel_torque', 'sensor_msgs/msg/JointState',
+                              'hub torque per wheel (effort, N m) and wheel spin (velocity)'),
+    'brake_torque': TopicSpec('brake_torque', 'sensor_msgs/msg/JointState',
+                              'service brake torque per wheel at the brake (effort, N m)'),
+    'wheel_slip': TopicSpec('wheel_slip', 'sensor_msgs/msg/JointState',
+                            'longitudinal slip ratio per wheel (position)'),
+    'ground_speed': TopicSpec('ground_speed', 'geometry_msgs/msg/TwistStamped',
+                              'radar ground speed (twist.linear.x, m/s)'),
+    'imu': TopicSpec('imu', 'sensor_msgs/msg/Imu',
+                     'longitudinal specific force, pitch rate, optional orientation'),
+}
+"""The input topics, keyed by their role (the default name is the role)."""
+
+
+def stamp_ns(msg: Any) -> int:
+    """Integer nanoseconds of a message's ``header.stamp``."""
+    stamp = msg.header.stamp
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _check_stamp(role: str, msg: Any) -> float:
+    ns = stamp_ns(msg)
+    if ns <= 0:
+        raise InputError(f'{role}: header.stamp is zero or negative ({ns} ns); the contract '
+                         f'needs stamped messages')
+    return ns * 1e-9
+
+
+def _joint_field(role: str, msg: Any, field: str, joint_names: Sequence[str],
+                 *, required: bool) -> np.ndarray:
+    """Values of ``field`` for ``joint_names`` (nan where a joint is absent or not carried)."""
+    names = list(msg.name)
+    values = np.asarray(getattr(msg, field), dtype=float)
+    if values.size == 0:
+        if required:
+            raise InputError(f'{role}: JointState.{field} is empty; it must carry one value '
+                             f'per name')
+        return np.full(len(joint_names), np.nan)
+    if values.size != len(names):
+        raise InputError(f'{role}: JointState.{field} has {values.size} entries for '
+                         f'{len(names)} names')
+    if len(set(names)) != len(names):
+        raise InputError(f'{role}: duplicate joint names {names}')
+    if np.isinf(values).any():
+        raise InputError(f'{role}: JointState.{field} contains an infinite value')
+    index = {name: i for i, name in enumerate(names)}
+    if not any(name in index for name in joint_names):
+        raise InputError(f'{role}: none of the configured joints {list(joint_names)} is in '
+                         f'the message names {names}')
+    return np.array([values[index[n]] if n in index else np.nan for n in joint_names])
+
+
+def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
+                        role: str = 'wheel_torque') -> WheelTorqueSample:
+    """Decode a ``wheel_torque`` JointState (effort and/or velocity may be empty)."""
+    stamp = _check_stamp(role, msg)
+    effort = _joint_field(role, msg, 'effort', joint_names, required=False)
+    velocity = _joint_field(role, msg, 'velocity', joint_names, required=False)
+    if np.isnan(effort).all() and np.isnan(velocity).all():
+        raise InputError(f'{role}: neither effort nor velocity carries a value')
+    return WheelTorqueSample(stamp, effort, velocity)
+
+
+def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
+                        role: str = 'brake_torque') -> BrakeTorqueSample:
+    """Decode a ``brake_torque`` JointState; a negative brake torque is rejected."""
+    stamp = _check_stamp(role, msg)
+    torque = _joint_field(role, msg, 'effort', joint_names, required=True)
+    if (torque < 0.0).any():
+        raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}')
+    return BrakeTorqueSample(stamp, torque)
+
+
+def wheel_slip_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
+                      role: str = 'wheel_slip') -> WheelSlipSample:
+    """Decode a ``wheel_slip`` JointState (slip ratio in ``position``)."""
+    stamp = _check_stamp(role, msg)
+    return WheelSlipSample(stamp, _joint_field(role, msg, 'position', joint_names,
+                                               required=True))
+
+
+def ground_speed_sample(msg: Any, role: str = 'ground_speed') -> GroundSpeedSample:
+    """Decode a ``ground_speed`` TwistStamped."""
+    stamp = _check_stamp(role, msg)
+    speed = float(msg.twist.linear.x)
+    if math.isinf(speed):
+        raise InputError(f'{role}: twist.linear.x is infinite')
+    return GroundSpeedSample(stamp, speed)
+
+
+def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Pitch about +y (REP-103, nose down positive) of a unit quaternion, rad."""
+    sinp = 2.0 * (w * y - z * x)
+    return math.asin(max(-1.0, min(1.0, sinp)))
+
+
+def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
+    """Decode an ``imu`` message; orientation counts only when its covariance says it exists."""
+    stamp = _check_stamp(role, msg)
+    accel = float(msg.linear_acceleration.x)
+    gyro = float(msg.angular_velocity.y)
+    if math.isinf(accel) or math.isinf(gyro):
+        raise InputError(f'{role}: linear_acceleration.x or angular_velocity.y is infinite')
+    q = msg.orientation
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    has_orientation = msg.orientation_covariance[0] != -1.0 and abs(norm - 1.0) < 1e-3
+    pitch = pitch_from_quaternion(q.x, q.y, q.z, q.w) if has_orientation else math.nan
+    return ImuSample(stamp, accel, gyro, pitch)
+
+
+def decoder(role: str, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
+            ) -> Callable[[Any], Sample]:
+    """The decoding function of an input role, with the joint names bound."""
+    if role == 'wheel_torque':
+        return lambda msg: wheel_torque_sample(msg, joint_names)
+    if role == 'brake_torque':
+        return lambda msg: brake_torque_sample(msg, joint_names)
+    if role == 'wheel_slip':
+        return lambda msg: wheel_slip_sample(msg, joint_names)
+    if role == 'ground_speed':
+        return ground_speed_sample
+    if role == 'imu':
+        return imu_sample
+    raise InputError(f'unknown input role {role!r}: expected one of {", ".join(INPUT_TOPICS)}')

@@ -1,0 +1,1 @@
+"""Pure core: parameters, anti-dive line, pitch model and estimator (numpy/scipy/filterpy only)."""

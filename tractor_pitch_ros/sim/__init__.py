@@ -1,0 +1,1 @@
+"""Truth-model tractor simulator: driveline, tyres, loads, pitch; sensors; manoeuvres."""
