@@ -1,0 +1,323 @@
+"""The one place that opens rosbag2 bags (with rosbags) for replay, ``analyze`` and tests.
+
+API (stable; replay and ``tractor-pitch analyze`` build on it)::
+
+    from tractor_pitch_ros.bag.reader import open_bag
+
+    with open_bag('path/to/bag') as bag:        # folder with metadata.yaml, or .db3 / .mcap
+        bag.topics                              # {name: TopicInfo}, sorted by name
+        bag.start_ns, bag.end_ns, bag.duration_ns, bag.message_count
+        bag.unknown_types                       # {topic: msgtype} the typestore cannot decode
+        for topic, msgtype, timestamp_ns, rawdata in bag.messages(topics=None):
+            msg = bag.deserialize(rawdata, msgtype)   # rosbags dataclass (Jazzy typestore)
+
+- ``open_bag(path) -> BagReader`` is a context manager; ``BagReader(path)`` with
+  ``open()``/``close()`` works too.
+- ``TopicInfo``: ``name``, ``msgtype``, ``count`` (messages recorded), ``qos``
+  (tuple of :class:`QosOffer`, the publishers' offered profiles as recorded), ``msgdef``
+  (the message definition the bag carries, ``''`` if none) and ``known`` (decodable).
+- ``messages(topics=None, start_ns=None, stop_ns=None)`` yields
+  ``(topic, msgtype, timestamp_ns, rawdata: bytes)`` in receive-timestamp order, every
+  message of the bag (or of ``topics``, an iterable of names), ``start_ns <= t < stop_ns``.
+  ``rawdata`` is the stored CDR, unchanged.
+- ``deserialize(rawdata, msgtype)`` decodes with the ROS 2 Jazzy typestore, to which the
+  types whose definitions the bag carries have been added (message definitions, and
+  service-event types built from a carried ``.srv`` definition).
+- Every failure is a :class:`~tractor_pitch_ros.core.errors.BagError` with a one-line message
+  naming the bag: missing path, folder without ``metadata.yaml``, unsupported file, truncated
+  or corrupt storage, a bag without any message, an undecodable message.
+
+Topics whose type the typestore does not know (and whose definition the bag does not carry
+in a usable form) are reported once, on open, as one warning of the ``tractor_pitch_ros.bag``
+logger naming the topics and their types; their raw messages are still yielded.
+
+Reader pitfall this module works around: for a bag *folder*, rosbags matches the topics of
+``metadata.yaml`` to those of the storage file including their QoS, and the talker bags
+recorded by ROS 2 Foxy spell "infinite deadline" differently in the two places (``0`` vs
+``2147483647 s``), so rosbags yields no message at all. We therefore ask for the storage
+files' own connections, which always match, and keep the metadata only for topic
+information (counts and offered QoS, normalised so both spellings mean the same).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Iterable, Iterator
+
+from rosbags.interfaces import Connection, MessageDefinitionFormat
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+
+from tractor_pitch_ros.core.errors import BagError
+
+LOGGER = logging.getLogger('tractor_pitch_ros.bag')
+
+STORAGE_SUFFIXES = {'.mcap': 'mcap', '.db3': 'sqlite3'}
+"""Storage files that can be opened on their own, and their rosbag2 storage plugin."""
+
+# QoS durations at or above this many seconds are "infinite" (RMW_DURATION_INFINITE is
+# 2**63-1 ns; Foxy wrote 2**31-1 s + 2**32-1 ns); 0 is "unspecified". Both mean "none".
+_INFINITE_S = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class QosOffer:
+    """One QoS profile a recorded publisher offered, ROS-free.
+
+    Policies are lower-case rclpy names (``reliable``, ``transient_local``, ...); durations
+    are integer nanoseconds, ``None`` where the recording says "unspecified" or "infinite".
+    """
+
+    history: str
+    depth: int
+    reliability: str
+    durability: str
+    deadline_ns: int | None
+    lifespan_ns: int | None
+    liveliness: str
+    liveliness_lease_duration_ns: int | None
+    avoid_ros_namespace_conventions: bool
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic of the bag: name, type, recorded message count and offered QoS."""
+
+    name: str
+    msgtype: str
+    count: int
+    qos: tuple[QosOffer, ...]
+    msgdef: str
+    known: bool
+
+    @property
+    def transient_local(self) -> bool:
+        """Whether every recorded publisher offered transient-local durability (latched)."""
+        return bool(self.qos) and all(q.durability == 'transient_local' for q in self.qos)
+
+
+def _duration_ns(value: Any) -> int | None:
+    sec, nsec = int(value.sec), int(value.nsec)
+    if (sec == 0 and nsec == 0) or sec >= _INFINITE_S:
+        return None
+    return sec * 1_000_000_000 + nsec
+
+
+def _policy(value: Any) -> str:
+    """Lower-case rclpy name of a rosbags QoS enum member (``QosDurability.VOLATILE``)."""
+    return str(getattr(value, 'name', value)).lower()
+
+
+def _qos_offer(qos: Any) -> QosOffer:
+    return QosOffer(
+        history=_policy(qos.history),
+        depth=int(qos.depth),
+        reliability=_policy(qos.reliability),
+        durability=_policy(qos.durability),
+        deadline_ns=_duration_ns(qos.deadline),
+        lifespan_ns=_duration_ns(qos.lifespan),
+        liveliness=_policy(qos.liveliness),
+        liveliness_lease_duration_ns=_duration_ns(qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions),
+    )
+
+
+def _offers(conn: Connection) -> tuple[QosOffer, ...]:
+    return tuple(_qos_offer(q) for q in getattr(conn.ext, 'offered_qos_profiles', ()) or ())
+
+
+def _service_event_types(srvdef: str, msgtype: str) -> dict[str, Any]:
+    """Types of ``pkg/srv/Name_Event`` from a carried ``.srv`` definition (request --- reply).
+
+    rosbag2 stores a service event topic's definition as the service's text; rosbags
+    parses messages only, so the request, the response and the event (REP 2012 layout) are
+    built here.
+    """
+    base = msgtype[:-len('_Event')]
+    text = srvdef.split('\n', 1)[1] if srvdef.startswith('MSG:') else srvdef
+    request, _, response = text.partition('\n---\n')
+    types: dict[str, Any] = {}
+    types.update(get_types_from_msg(request, f'{base}_Request'))
+    types.update(get_types_from_msg(response, f'{base}_Response'))
+    types.update(get_types_from_msg(
+        f'service_msgs/ServiceEventInfo info\n{base}_Request[<=1] request\n'
+        f'{base}_Response[<=1] response\n', msgtype))
+    return _srv_names(types)
+
+
+def _srv_names(value: Any) -> Any:
+    """Undo rosbags' ``pkg/srv/msg/Name`` spelling of names given as ``pkg/srv/Name``."""
+    if isinstance(value, str):
+        return value.replace('/srv/msg/', '/srv/')
+    if isinstance(value, dict):
+        return {_srv_names(k): _srv_names(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_srv_names(v) for v in value)
+    return value
+
+
+class BagReader:
+    """An open rosbag2 bag; see the module docstring for the API."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.topics: dict[str, TopicInfo] = {}
+        self.unknown_types: dict[str, str] = {}
+        self.start_ns = 0
+        self.end_ns = 0
+        self.message_count = 0
+        self.storage = ''
+        self._reader: Reader | None = None
+        self._storage_connections: list[Connection] = []
+        self._typestore = get_typestore(Stores.ROS2_JAZZY)
+
+    @property
+    def duration_ns(self) -> int:
+        """Time from the first to the last message, ns (rosbag2's metadata duration)."""
+        return self.end_ns - self.start_ns
+
+    def _fail(self, problem: str) -> BagError:
+        return BagError(f'bag {self.path}: {problem}')
+
+    def _check_path(self) -> None:
+        if not self.path.exists():
+            raise self._fail('no such file or directory')
+        if self.path.is_dir():
+            if not (self.path / 'metadata.yaml').is_file():
+                storage = sorted(p.name for p in self.path.iterdir()
+                                 if p.suffix in STORAGE_SUFFIXES)
+                hint = (f'; pass the storage file itself ({storage[0]})' if storage else
+                        ' and no .mcap or .db3 storage file')
+                raise self._fail(f'folder has no metadata.yaml{hint}')
+        elif self.path.suffix not in STORAGE_SUFFIXES:
+            raise self._fail(f'not a rosbag2 bag: expected a folder with metadata.yaml or a '
+                             f'.mcap/.db3 storage file, got {self.path.suffix or "no suffix"!r}')
+
+    def open(self) -> BagReader:
+        """Open the bag, read its topics and register the types it carries."""
+        self._check_path()
+        try:
+            reader = Reader(self.path)
+            reader.open()
+        except Exception as err:  # rosbags, sqlite (apsw), yaml and struct errors alike
+            raise self._fail(f'cannot be read (truncated or corrupt?): {err}') from err
+        self._reader = reader
+        try:
+            self._load(reader)
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _load(self, reader: Reader) -> None:
+        storages = getattr(reader.storage, 'storages', None)
+        if storages is None:  # a single storage file
+            self.storage = STORAGE_SUFFIXES[self.path.suffix]
+            self._storage_connections = list(reader.connections)
+        else:  # a folder: the files' own connections (see the reader pitfall above)
+            self._storage_connections = [c for s in storages for c in s.connections]
+            self.storage = next((name for name, plugin in reader.storage.STORAGE_PLUGINS.items()
+                                 if storages and isinstance(storages[0], plugin)), '')
+        if reader.message_count <= 0:
+            raise self._fail('contains no messages')
+        self.message_count = reader.message_count
+        self.start_ns = reader.start_time
+        self.end_ns = reader.end_time - 1  # rosbags' end is one past the last message
+
+        by_topic: dict[str, list[Connection]] = {}
+        for conn in reader.connections:
+            by_topic.setdefault(conn.topic, []).append(conn)
+        stored = {c.topic: c for c in self._storage_connections}
+        for name in sorted(by_topic):
+            conns = by_topic[name]
+            msgtype = conns[0].msgtype
+            offers = tuple(q for c in conns for q in _offers(c))
+            if not offers and name in stored:
+                offers = _offers(stored[name])
+            msgdef = next((c.msgdef for c in conns + [stored.get(name, conns[0])]
+                           if c.msgdef.format != MessageDefinitionFormat.NONE), None)
+            known = self._register(msgtype, msgdef)
+            self.topics[name] = TopicInfo(
+                name=name, msgtype=msgtype, count=sum(c.msgcount for c in conns), qos=offers,
+                msgdef=msgdef.data if msgdef else '', known=known)
+            if not known:
+                self.unknown_types[name] = msgtype
+        if self.unknown_types:
+            LOGGER.warning('%s', self.unknown_report())
+
+    def _register(self, msgtype: str, msgdef: Any) -> bool:
+        """Make ``msgtype`` decodable from the definition the bag carries; report success."""
+        if msgtype in self._typestore.fielddefs:
+            return True
+        if msgdef is None or not msgdef.data.strip():
+            return False
+        try:
+            if msgdef.format == MessageDefinitionFormat.IDL:
+                types = get_types_from_idl(msgdef.data)
+            elif '/srv/' in msgtype and msgtype.endswith('_Event'):
+                types = _service_event_types(msgdef.data, msgtype)
+            else:
+                types = get_types_from_msg(msgdef.data, msgtype)
+            self._typestore.register(types)
+            # Prove the registration: a bogus definition (sqlite3 'hash1') must not pass.
+            self._typestore.get_msgdef(msgtype)
+        except Exception:  # an unparsable or placeholder definition: the type stays unknown
+            LOGGER.debug('cannot register %s from the bag', msgtype, exc_info=True)
+            return False
+        return msgtype in self._typestore.fielddefs
+
+    def unknown_report(self) -> str:
+        """One line naming the topics whose types cannot be decoded, or ``''``."""
+        if not self.unknown_types:
+            return ''
+        items = ', '.join(f'{t} ({m})' for t, m in sorted(self.unknown_types.items()))
+        return (f'bag {self.path}: {len(self.unknown_types)} topic(s) of types unknown to the '
+                f'Jazzy typestore and not defined in the bag: {items}')
+
+    def close(self) -> None:
+        """Close the storage files (idempotent)."""
+        reader, self._reader = self._reader, None
+        if reader is not None and reader.is_open:
+            reader.close()
+
+    def __enter__(self) -> BagReader:
+        return self if self._reader is not None else self.open()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                 stop_ns: int | None = None) -> Iterator[tuple[str, str, int, bytes]]:
+        """Yield ``(topic, msgtype, timestamp_ns, rawdata)`` in timestamp order."""
+        if self._reader is None:
+            raise self._fail('is not open')
+        conns = self._storage_connections
+        if topics is not None:
+            wanted = set(topics)
+            conns = [c for c in conns if c.topic in wanted]
+            if not conns:
+                return
+        try:
+            for conn, timestamp, data in self._reader.messages(conns, start_ns, stop_ns):
+                yield conn.topic, conn.msgtype, timestamp, bytes(data)
+        except Exception as err:
+            raise self._fail(f'cannot be read (truncated or corrupt?): {err}') from err
+
+    def deserialize(self, rawdata: bytes, msgtype: str) -> Any:
+        """Decode one message's CDR bytes into a rosbags dataclass."""
+        if msgtype not in self._typestore.fielddefs:
+            raise self._fail(f'type {msgtype} is unknown to the Jazzy typestore and not '
+                             f'defined in the bag')
+        try:
+            return self._typestore.deserialize_cdr(rawdata, msgtype)
+        except Exception as err:
+            raise self._fail(f'a {msgtype} message does not decode: {err}') from err
+
+
+def open_bag(path: str | Path) -> BagReader:
+    """Open a rosbag2 bag (folder with metadata.yaml, or a .mcap/.db3 file) for reading."""
+    return BagReader(path).open()
