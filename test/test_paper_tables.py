@@ -12,32 +12,13 @@ import math
 import numpy as np
 import pytest
 
+from tractor_pitch_ros import paper
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.core.antidive import (
-    anti_dive_line, forces_4x2, forces_from_ratio, total_force_from_decel)
+from tractor_pitch_ros.core.antidive import anti_dive_line, total_force_from_decel
 from tractor_pitch_ros.core.pitch import predicted_pitch_rad, steady_pitch_rad, tyre_pitch_rad
 
 PAPER = load_params()
-
-# Table 2: (brakes, accel g, h_sf 100 % mm, current h_sf mm, analytic pitch deg)
-TABLE_2 = [
-    ('hub', -0.3, 584.7, 450.0, 0.20),
-    ('hub', -0.5, 584.7, 450.0, 0.33),
-    ('hub', -0.3, 584.7, 584.7, 0.00),
-    ('hub', -0.5, 584.7, 584.7, 0.00),
-    ('body', -0.3, 677.6, 450.0, 0.33),
-    ('body', -0.5, 677.6, 450.0, 0.55),
-    ('body', -0.3, 677.6, 677.6, 0.00),
-    ('body', -0.5, 677.6, 677.6, 0.00),
-]
-
-# Table 3 (4x4, brakes on the hubs): (accel g, h_sf 100 % mm, current h_sf mm, pitch deg, label)
-TABLE_3 = [
-    (-0.3, 387.7, 450.0, -0.15, '>100'),
-    (-0.5, 350.0, 450.0, -0.46, '>100'),
-    (-0.3, 387.7, 350.0, 0.09, '<100'),
-    (-0.5, 350.0, 350.0, 0.00, '100'),
-]
+TABLE_3 = [r[1:] for r in paper.TABLE_3]
 
 # Table 4: (accel g, h_sf mm, suspension pitch, Eq. (39) pitch, total pitch), deg
 TABLE_4 = [
@@ -48,53 +29,21 @@ TABLE_4 = [
 ]
 
 
-def params_4x2(brakes: str, pole_height_m: float):
-    return PAPER.replace(driveline='4x2', brake_location=brakes, pole_height_m=pole_height_m)
-
-
-@pytest.mark.parametrize('brakes, accel_g, hsf_100_mm, hsf_mm, pitch_deg', TABLE_2)
-def test_table_2_is_reproduced_within_1_mm_and_0_03_deg(brakes, accel_g, hsf_100_mm, hsf_mm,
-                                                         pitch_deg):
-    params = params_4x2(brakes, hsf_mm / 1000.0)
-    forces = forces_4x2(params, total_force_from_decel(params, accel_g))
-    line = anti_dive_line(params, forces)
-    np.testing.assert_allclose(line.hsf_100_m * 1000.0, hsf_100_mm, atol=1.0)
-    np.testing.assert_allclose(math.degrees(steady_pitch_rad(params, forces)), pitch_deg,
-                               atol=0.03)
-    if hsf_mm < hsf_100_mm:
-        assert line.anti_dive_pct < 100.0
+@pytest.mark.parametrize('row', paper.TABLE_2)
+def test_table_2_is_reproduced_within_1_mm_and_0_03_deg(row):
+    hsf_100_mm, pitch_deg, anti_dive_pct = paper.table_2_computed(PAPER, row)
+    np.testing.assert_allclose(hsf_100_mm, row.hsf_100_mm, atol=1.0)
+    np.testing.assert_allclose(pitch_deg, row.pitch_deg, atol=0.03)
+    if row.anti_dive == '<100':
+        assert anti_dive_pct < 100.0
 
 
 def test_table_2_brake_ratio_reads_as_torque_at_the_brakes():
     np.testing.assert_allclose(PAPER.front_to_rear_force_ratio_4x2, 0.5265, atol=1e-4)
 
 
-def implied_front_share(accel_g: float) -> float:
-    """B_f share implied by Table 3's analytic pitch rows at one deceleration.
-
-    Each row gives phi = m|x''| s l (h_sf,100 - h_sf) / (l_sf k_f l^2) (Eq. 25 with the 100 %
-    condition Eq. 26 substituted), linear in the share s: least squares over the rows whose
-    pole is off the line.
-    """
-    m_a = total_force_from_decel(PAPER, accel_g)
-    k_l2 = PAPER.front_suspension_stiffness_n_m * PAPER.wheelbase_m ** 2
-    rows = [r for r in TABLE_3 if r[0] == accel_g and r[1] != r[2]]
-    slope = np.array([m_a * PAPER.wheelbase_m * (h100 - hsf) / 1000.0
-                      / (PAPER.pole_distance_m * k_l2) for _, h100, hsf, _, _ in rows])
-    phi = np.radians([r[3] for r in rows])
-    return float(slope @ phi / (slope @ slope))
-
-
 def table_3_forces(accel_g: float):
-    """Forces of a Table 3 deceleration: its printed h_sf,100 plus the implied share."""
-    share = implied_front_share(accel_g)
-    h100 = next(r[1] for r in TABLE_3 if r[0] == accel_g) / 1000.0
-    body = PAPER.body()
-    h0 = h100 - PAPER.pole_distance_m * body.cg_height_m / (PAPER.wheelbase_m * share)
-    beta = h0 / (PAPER.front_hub_ratio * PAPER.front_wheel_radius_m)
-    alpha = beta / (1.0 - beta)
-    total = total_force_from_decel(PAPER, accel_g)
-    return forces_from_ratio(PAPER, total, share / (1.0 - share), alpha), share, alpha
+    return paper.table_3_forces(PAPER, accel_g)
 
 
 @pytest.mark.parametrize('accel_g, hsf_100_mm, hsf_mm, pitch_deg, label', TABLE_3)
@@ -130,9 +79,8 @@ def test_table_3_implied_split_matches_the_papers_4x4_findings():
 
 
 @pytest.mark.parametrize('accel_g, hsf_mm, susp_deg, tyre_deg, total_deg', TABLE_4)
-def test_table_4_total_pitch_is_the_sum_of_suspension_and_tyre_pitch(accel_g, hsf_mm,
-                                                                      susp_deg, tyre_deg,
-                                                                      total_deg):
+def test_table_4_total_pitch_is_the_sum_of_suspension_and_tyre_pitch(
+        accel_g, hsf_mm, susp_deg, tyre_deg, total_deg):
     np.testing.assert_allclose(susp_deg + tyre_deg, total_deg, atol=1e-9)
     forces, _, _ = table_3_forces(accel_g)
     params = PAPER.replace(pole_height_m=hsf_mm / 1000.0)
@@ -148,8 +96,9 @@ def test_table_4_tyre_pitch_is_the_maximum_eq_39_allows(accel_g, table_deg):
     total = total_force_from_decel(PAPER, accel_g)
     ours = math.degrees(tyre_pitch_rad(PAPER, total))
     body = PAPER.body()
-    series = math.degrees(total * body.cg_height_m / PAPER.wheelbase_m ** 2 * (
-        1.0 / (2.0 * PAPER.front_tyre_stiffness_n_m) + 1.0 / (2.0 * PAPER.rear_tyre_stiffness_n_m)))
+    compliance = (1.0 / (2.0 * PAPER.front_tyre_stiffness_n_m)
+                  + 1.0 / (2.0 * PAPER.rear_tyre_stiffness_n_m))
+    series = math.degrees(total * body.cg_height_m / PAPER.wheelbase_m ** 2 * compliance)
     np.testing.assert_allclose(ours, series, rtol=1e-4)
     for l_f in np.linspace(0.05, PAPER.wheelbase_m - 0.05, 41):
         other = PAPER.replace(cg_to_front_axle_m=float(l_f))

@@ -52,13 +52,9 @@ def test_step_and_simulate_agree_with_uneven_steps():
     q = q_history(t)
     phi, _ = PitchDynamics(PAPER).simulate(t, q)
     stepper = PitchDynamics(PAPER)
-    stepper.reset()
-    stepper.step(float(q[0]), 1.0)  # from rest with zero moment: phi stays 0
-    stepper.reset()
-    stepped = [0.0] + [0.0] * (t.size - 1)
-    stepper._last_q = float(q[0])
-    for k in range(1, t.size):
-        stepped[k] = stepper.step(float(q[k]), float(t[k] - t[k - 1]))
+    stepper.reset(q_nm=float(q[0]))
+    stepped = [0.0] + [stepper.step(float(q[k]), float(t[k] - t[k - 1]))
+                       for k in range(1, t.size)]
     np.testing.assert_allclose(stepped, phi, rtol=1e-12, atol=1e-15)
 
 

@@ -21,10 +21,10 @@ EXIT_USAGE = 2
 
 
 class _Parser(argparse.ArgumentParser):
-    """Argument parser whose errors are one line and exit status 2."""
+    """Argument parser whose errors are one line (no usage dump) and exit status 2."""
 
     def error(self, message: str) -> None:  # noqa: D102 - argparse's contract
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see --help)\n')
 
 
 def build_parser() -> argparse.ArgumentParser:

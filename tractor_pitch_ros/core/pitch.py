@@ -119,10 +119,13 @@ class PitchDynamics:
                 self._cache[key] = cached
         return cached
 
-    def reset(self, phi_rad: float = 0.0, phi_rate_rad_s: float = 0.0) -> None:
-        """Restart from ``phi_rad``, ``phi_rate_rad_s`` with no input history."""
+    def reset(self, phi_rad: float = 0.0, phi_rate_rad_s: float = 0.0,
+              q_nm: Optional[float] = None) -> None:
+        """Restart from ``phi_rad``, ``phi_rate_rad_s``; ``q_nm`` is the moment at that instant
+        (None: the first step holds its own moment constant).
+        """
         self.state = np.array([phi_rad, phi_rate_rad_s])
-        self._last_q = None
+        self._last_q = q_nm
 
     def step(self, q_nm: float, dt_s: float) -> float:
         """Advance by ``dt_s`` to the moment ``q_nm`` (linear from the previous one); phi, rad."""
@@ -145,11 +148,10 @@ class PitchDynamics:
         if not np.all(np.isfinite(q)):
             raise OperatingPointError('q_nm must be finite')
         out = np.empty((t.size, 2))
-        self.reset(phi0_rad, rate0_rad_s)
         if t.size == 0:
             return out[:, 0], out[:, 1]
+        self.reset(phi0_rad, rate0_rad_s, float(q[0]))
         out[0] = self.state
-        self._last_q = float(q[0])
         for k in range(1, t.size):
             self.step(float(q[k]), float(t[k] - t[k - 1]))
             out[k] = self.state
