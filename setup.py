@@ -16,6 +16,7 @@ setup(
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='tractor_pitch_ros developers',
     maintainer_email='dev@tractor-pitch.invalid',
