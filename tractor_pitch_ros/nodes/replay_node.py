@@ -1,0 +1,428 @@
+"""``bag_replay``: a rosbag2 player for machines that get ROS 2 from PyPI.
+
+``ros2 run tractor_pitch_ros bag_replay BAG [options] [--ros-args ...]`` publishes the stored
+CDR bytes of every selected topic on the recorded schedule (the playback core is
+:mod:`tractor_pitch_ros.bag.player`, bags are opened by :mod:`tractor_pitch_ros.bag.reader`,
+QoS comes from :mod:`tractor_pitch_ros.bag.qos`). Every option is also a node parameter of the
+same name (``--ros-args -p rate:=2.0``); an option given on the command line wins. Only
+``rate`` may change during playback (``ros2 param set /bag_replay rate 0.5``).
+
+Services (``~`` is the node's name, ``/bag_replay`` by default):
+
+- ``~/pause``, ``~/resume``, ``~/toggle_paused``: ``std_srvs/srv/Trigger``;
+- ``~/play_next``: ``std_srvs/srv/Trigger``, publishes the next message while paused;
+- ``~/is_paused``: ``std_srvs/srv/Trigger``, ``success`` is the paused state;
+- set rate: ``rcl_interfaces/srv/SetParameters`` on ``~/set_parameters`` with ``rate``
+  (std_srvs has no service carrying a number; the parameter service is the ROS standard one).
+
+See ``docs/replay.md`` for every option and the QoS rules.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
+from rclpy.exceptions import (
+    NameValidationException, ParameterException, ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.utilities import remove_ros_args
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from tractor_pitch_ros.bag.player import NS, Player, PlayOptions, parse_remap
+from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
+from tractor_pitch_ros.bag.reader import BagReader, QosOffer, open_bag
+from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitchError
+
+NODE_NAME = 'bag_replay'
+EXIT_USAGE = 2
+ACK_TIMEOUT_S = 2.0
+"""How long the end of playback waits for reliable subscribers to acknowledge everything."""
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option: node parameter name, type, default, command-line flags and help."""
+
+    name: str
+    kind: type
+    default: Any
+    flags: tuple[str, ...]
+    help: str
+
+
+OPTIONS = (
+    Option('bag', str, '', (), 'bag folder (with metadata.yaml) or .mcap/.db3 storage file'),
+    Option('rate', float, 1.0, ('-r', '--rate'), 'playback rate, > 0 (2 plays twice as fast)'),
+    Option('loop', bool, False, ('-l', '--loop'), 'play the bag again and again'),
+    Option('start_offset', float, 0.0, ('--start-offset',),
+           'skip this much bag time from the first message, s'),
+    Option('delay', float, 0.0, ('-d', '--delay'), 'wait this long before playing, s'),
+    Option('playback_duration', float, -1.0, ('--playback-duration',),
+           'play this much bag time after the start offset, s; < 0: to the end'),
+    Option('start_paused', bool, False, ('-p', '--start-paused'),
+           'start paused (resume or play_next by service)'),
+    Option('topics', list, [], ('--topics',), 'play only these topics (and --regex ones)'),
+    Option('regex', str, '', ('-e', '--regex'), 'play only topics matching this regex'),
+    Option('exclude_topics', list, [], ('--exclude-topics',), 'do not play these topics'),
+    Option('exclude_regex', str, '', ('-x', '--exclude-regex'),
+           'do not play topics matching this regex'),
+    Option('remap', list, [], ('-m', '--remap'), 'publish topic FROM as TO: FROM:=TO ...'),
+    Option('clock', float, 0.0, ('--clock',),
+           'publish /clock at this frequency, Hz (bare --clock: 40 Hz; 0: off)'),
+    Option('qos_profile_overrides_path', str, '', ('--qos-profile-overrides-path',),
+           'YAML file of per-topic QoS overrides (ros2 bag play format)'),
+    Option('progress', bool, True, ('--no-progress',),
+           'progress line on stderr when it is a terminal'),
+    Option('linger', float, 0.0, ('--linger',),
+           'stay up this long after the end (latched topics, services), s; < 0: until Ctrl-C'),
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # noqa: D102 - argparse's contract
+        raise ParameterError(f'{message} (see --help)')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line options; each one's default ``None`` means "not given"."""
+    parser = _Parser(prog=NODE_NAME, description=(
+        'Play a rosbag2 bag (sqlite3 or mcap) like ros2 bag play; options are also node '
+        'parameters (--ros-args -p NAME:=VALUE).'))
+    for opt in OPTIONS:
+        if opt.name == 'bag':
+            parser.add_argument('bag', nargs='?', default=None, help=opt.help)
+        elif opt.kind is bool:
+            action = 'store_false' if opt.default else 'store_true'
+            parser.add_argument(*opt.flags, dest=opt.name, action=action, default=None,
+                                help=opt.help)
+        elif opt.kind is list:
+            parser.add_argument(*opt.flags, dest=opt.name, nargs='+', default=None,
+                                metavar='NAME', help=opt.help)
+        elif opt.name == 'clock':
+            parser.add_argument(*opt.flags, dest=opt.name, nargs='?', const=40.0, type=float,
+                                default=None, metavar='HZ', help=opt.help)
+        else:
+            parser.add_argument(*opt.flags, dest=opt.name, type=opt.kind, default=None,
+                                help=opt.help)
+    return parser
+
+
+def _rclpy_qos(profile: QosOffer) -> QoSProfile:
+    def duration(ns: int | None) -> Duration:
+        return Duration(nanoseconds=ns) if ns else Duration()
+    return QoSProfile(
+        history=HistoryPolicy[profile.history.upper()], depth=profile.depth,
+        reliability=ReliabilityPolicy[profile.reliability.upper()],
+        durability=DurabilityPolicy[profile.durability.upper()],
+        deadline=duration(profile.deadline_ns), lifespan=duration(profile.lifespan_ns),
+        liveliness=LivelinessPolicy[profile.liveliness.upper()],
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration_ns),
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+
+
+def message_class(msgtype: str) -> Any | None:
+    """Return the rclpy class of ``pkg/msg/Name`` or ``pkg/srv/Name_Event`` (None: missing)."""
+    package, _, name = msgtype.rpartition('/')
+    try:
+        return getattr(importlib.import_module(package.replace('/', '.')), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+class ReplayNode(Node):
+    """Publishes a bag's messages as recorded; controlled by services and the rate param."""
+
+    def __init__(self, cli: argparse.Namespace | None = None, **kwargs: Any) -> None:
+        # The recorded /rosout is replayed: the node's own log must not mix into it.
+        super().__init__(NODE_NAME, enable_rosout=False, **kwargs)
+        self._playing = False
+        self.bag: BagReader | None = None
+        try:
+            self._declare(cli or argparse.Namespace())
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+            options, path, overrides_path = self._read_options()
+            self.bag = open_bag(path)
+            self._setup(self.bag, options, overrides_path)
+        except (ParameterException, NameValidationException) as err:
+            self._close_bag()
+            raise ParameterError(str(err).splitlines()[0]) from err
+        except BaseException:
+            self._close_bag()
+            raise
+
+    def _close_bag(self) -> None:
+        if self.bag is not None:
+            self.bag.close()
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def _declare(self, cli: argparse.Namespace) -> None:
+        given = []
+        for opt in OPTIONS:
+            descriptor = ParameterDescriptor(description=opt.help)
+            if opt.kind is list:
+                self.declare_parameter(opt.name, Parameter.Type.STRING_ARRAY, descriptor)
+            elif opt.kind is float:
+                descriptor.dynamic_typing = True  # accept rate:=2 as well as rate:=2.0
+                self.declare_parameter(opt.name, opt.default, descriptor)
+            else:
+                self.declare_parameter(opt.name, opt.default, descriptor)
+            value = getattr(cli, opt.name, None)
+            if value is not None:
+                given.append(Parameter(opt.name, value=value))
+        for result in self.set_parameters(given):
+            if not result.successful:
+                raise ParameterError(result.reason)
+
+    def _param(self, name: str) -> Any:
+        opt = next(o for o in OPTIONS if o.name == name)
+        try:
+            value = self.get_parameter(name).value
+        except ParameterUninitializedException:  # a string array nobody set
+            value = None
+        if opt.kind is list:
+            value = [] if value is None else list(value)
+            if not all(isinstance(v, str) for v in value):
+                raise ParameterError(f'parameter {name} must be a list of strings')
+            return value
+        if opt.kind is float and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if not isinstance(value, opt.kind) or (opt.kind is not bool and isinstance(value, bool)):
+            raise ParameterError(f'parameter {name} must be a {opt.kind.__name__}, '
+                                 f'got {value!r}')
+        return value
+
+    def _read_options(self) -> tuple[PlayOptions, str, str]:
+        path = self._param('bag')
+        if not path:
+            raise ParameterError('no bag given (positional BAG or parameter bag:=PATH)')
+        duration = self._param('playback_duration')
+        if duration == 0.0:
+            raise ParameterError('playback_duration must be > 0 (or < 0 for the whole bag)')
+        options = PlayOptions(
+            rate=self._param('rate'), loop=self._param('loop'),
+            start_offset_s=self._param('start_offset'), delay_s=self._param('delay'),
+            playback_duration_s=duration if duration > 0.0 else None,
+            start_paused=self._param('start_paused'),
+            topics=tuple(self._param('topics')), topics_regex=self._param('regex'),
+            exclude_topics=tuple(self._param('exclude_topics')),
+            exclude_regex=self._param('exclude_regex'),
+            remap=parse_remap(self._param('remap')), clock_hz=self._param('clock'))
+        return options, path, self._param('qos_profile_overrides_path')
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        if not self._playing:
+            return SetParametersResult(successful=True)
+        for param in params:
+            if param.name != 'rate':
+                return SetParametersResult(
+                    successful=False, reason=f'{param.name} cannot change during playback '
+                                             f'(only rate can)')
+            try:
+                self.player.set_rate(param.value)
+            except ParameterError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            self.get_logger().info(f'rate set to {float(param.value):g}')
+        return SetParametersResult(successful=True)
+
+    # --- set-up --------------------------------------------------------------------------
+
+    def _setup(self, bag: BagReader, options: PlayOptions, overrides_path: str) -> None:
+        with_messages = [name for name, info in bag.topics.items() if info.count > 0]
+        selected = options.select(with_messages)
+        classes = {name: message_class(bag.topics[name].msgtype) for name in selected}
+        unknown = {name: bag.topics[name].msgtype for name, cls in classes.items()
+                   if cls is None}
+        if unknown:
+            items = ', '.join(f'{t} ({m})' for t, m in sorted(unknown.items()))
+            self.get_logger().warning(
+                f'skipping {len(unknown)} topic(s) whose message types are not installed: '
+                f'{items}')
+        playable = {name: out for name, out in selected.items() if classes[name] is not None}
+        if not playable:
+            what = 'after the topic filters' if len(selected) < len(with_messages) else 'in it'
+            raise BagError(f'bag {bag.path}: no playable topic {what} (topics with messages: '
+                           f'{", ".join(with_messages) or "none"})')
+        overrides = (load_qos_overrides(overrides_path, bag.topics) if overrides_path
+                     else {})
+        self.publishers_by_topic = {}
+        for name, out in playable.items():
+            qos = playback_qos(bag.topics[name], overrides.get(name))
+            try:
+                self.publishers_by_topic[name] = self.create_publisher(
+                    classes[name], out, _rclpy_qos(qos))
+            except NameValidationException as err:
+                raise ParameterError(f'cannot publish {name} as {out!r}: '
+                                     f'{str(err).splitlines()[0].rstrip(":")}') from err
+        self.topic_names = playable
+        self.options = options
+        publish = {name: pub.publish for name, pub in self.publishers_by_topic.items()}
+        topics = tuple(playable)
+        self.player = Player(
+            lambda start, stop: ((t, ts, raw) for t, _m, ts, raw in
+                                 bag.messages(topics, start, stop)),
+            lambda topic, data: publish[topic](data),
+            options, bag.start_ns, bag.end_ns)
+        self._make_services()
+        if options.clock_hz > 0.0:
+            self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE))
+            self.create_timer(1.0 / options.clock_hz, self._publish_clock)
+        self._tty = self._param('progress') and sys.stderr.isatty()
+        if self._tty:
+            self.create_timer(0.25, self._print_progress)
+        self.error: BaseException | None = None
+        self._finished_at: float | None = None
+
+    def _make_services(self) -> None:
+        def service(name: str, action: Callable[[], tuple[bool, str]]) -> None:
+            def callback(_request: Trigger.Request, response: Trigger.Response) -> Any:
+                response.success, response.message = action()
+                return response
+            self.create_service(Trigger, f'~/{name}', callback)
+
+        player = self.player
+
+        def pause() -> tuple[bool, str]:
+            player.pause()
+            return True, 'paused'
+
+        def resume() -> tuple[bool, str]:
+            player.resume()
+            return True, 'playing'
+
+        def toggle() -> tuple[bool, str]:
+            return True, 'paused' if player.toggle_paused() else 'playing'
+
+        def step() -> tuple[bool, str]:
+            if player.step():
+                return True, 'publishing the next message'
+            return False, 'play_next works only while paused and before the end'
+
+        def is_paused() -> tuple[bool, str]:
+            paused = player.paused
+            return paused, 'paused' if paused else 'playing'
+
+        service('pause', pause)
+        service('resume', resume)
+        service('toggle_paused', toggle)
+        service('play_next', step)
+        service('is_paused', is_paused)
+
+    # --- running -------------------------------------------------------------------------
+
+    def _publish_clock(self) -> None:
+        self._clock_pub.publish(Clock(clock=_stamp(self.player.bag_ns())))
+
+    def _print_progress(self, end: str = '') -> None:
+        p = self.player.progress()
+        state = 'paused' if p.paused else ('done' if p.finished else 'playing')
+        loops = f'  loop {p.loops + 1}' if self.options.loop else ''
+        sys.stderr.write(f'\r\x1b[K[{state}] {p.elapsed_ns / NS:9.3f} / '
+                         f'{p.duration_ns / NS:.3f} s  rate {p.rate:g}  '
+                         f'{p.published} msgs{loops}{end}')
+        sys.stderr.flush()
+
+    def _run_player(self) -> None:
+        try:
+            self.player.run()
+            deadline = time.monotonic() + ACK_TIMEOUT_S
+            for pub in self.publishers_by_topic.values():
+                if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
+                    left = max(0.0, deadline - time.monotonic())
+                    pub.wait_for_all_acked(Duration(nanoseconds=int(left * NS)))
+        except BaseException as err:  # reported by main() unless we are shutting down
+            self.error = err
+        finally:
+            self._finished_at = time.monotonic()
+
+    def start(self) -> threading.Thread:
+        """Start playback in a thread of its own (services keep working meanwhile)."""
+        self._playing = True
+        p = self.options
+        self.get_logger().info(
+            f'playing {self.bag.path} ({self.bag.storage}): {len(self.topic_names)} topic(s), '
+            f'rate {p.rate:g}{", loop" if p.loop else ""}'
+            f'{", paused" if p.start_paused else ""}')
+        thread = threading.Thread(target=self._run_player, name='bag_replay', daemon=True)
+        thread.start()
+        return thread
+
+    def done(self) -> bool:
+        """Whether playback is over and the linger time has passed."""
+        if self._finished_at is None:
+            return False
+        linger = self._param('linger')
+        return linger >= 0.0 and time.monotonic() - self._finished_at >= linger
+
+    def close(self) -> None:
+        """Stop playback and close the bag."""
+        self.player.stop()
+        if self._tty:
+            self._print_progress(end='\n')
+        self._close_bag()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the ``bag_replay`` console script."""
+    argv = list(sys.argv if args is None else args)
+    # The reader reports types its typestore lacks; replay needs only the installed ones.
+    logging.getLogger('tractor_pitch_ros.bag').setLevel(logging.ERROR)
+    try:
+        cli = build_parser().parse_args(remove_ros_args(argv)[1:])
+        rclpy.init(args=argv)
+    except ParameterError as err:
+        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    except RuntimeError as err:  # malformed --ros-args: rclpy's RCLInvalidROSArgsError
+        print(f'{NODE_NAME}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
+        return EXIT_USAGE
+    node: ReplayNode | None = None
+    thread: threading.Thread | None = None
+    status = 0
+    try:
+        node = ReplayNode(cli)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        thread = node.start()
+        while not node.done():
+            executor.spin_once(timeout_sec=0.05)
+        if node.error is not None:
+            raise node.error
+    except TractorPitchError as err:
+        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
+        status = EXIT_USAGE
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            if thread is not None:
+                thread.join(timeout=5.0)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
