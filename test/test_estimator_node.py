@@ -1,0 +1,389 @@
+"""The estimator node in-process: real DDS, an executor in a thread, its own rclpy Context.
+
+Bad input at the node (NaN, wrong joint names, mismatched array lengths, out-of-order and
+future stamps, a silent input, invalid parameter changes): the node keeps running, counts and
+reports each on /diagnostics, and recovers when good data returns.
+"""
+
+import math
+import threading
+import time
+
+import importlib.util
+import sys
+from dataclasses import dataclass, field
+
+if importlib.util.find_spec('tractor_pitch_ros.core.estimator') is None:
+    # Until the estimator lands: a stand-in with the agreed API (removed once it exists).
+    import types
+
+    fake = types.ModuleType('tractor_pitch_ros.core.estimator')
+
+    @dataclass(frozen=True)
+    class EstimatorSettings:
+        gate_sigma: float = field(default=5.0, metadata={
+            'unit': '1', 'doc': 'innovation gate', 'range': (1.0, 100.0)})
+
+        @classmethod
+        def from_mapping(cls, values):
+            return cls(**values)
+
+    @dataclass
+    class FilterHealth:
+        resets: int = 0
+        last_reset_reason: str = ''
+        unobservable: tuple = ()
+        inputs: dict = field(default_factory=dict)
+
+    @dataclass(frozen=True)
+    class Estimate:
+        stamp_s: float
+        alpha_defined: bool = True
+        regime: str = 'braking'
+
+        def __getattr__(self, name):
+            return 0.4 if not name.endswith('_std') else 0.01
+
+    class PitchEstimator:
+        def __init__(self, params, settings=None):
+            self._health = FilterHealth()
+            self._last = -math.inf
+
+        def process(self, sample):
+            role = type(sample).__name__
+            counts = self._health.inputs.setdefault(role, {'accepted': 0, 'rejected': 0,
+                                                           'late': 0})
+            if sample.stamp_s < self._last - 1.0:
+                self.reset('time jumped back')
+            if sample.stamp_s < self._last:
+                counts['late'] += 1
+                return None
+            if role == 'ImuSample' and math.isnan(sample.accel_x_m_s2):
+                counts['rejected'] += 1
+                return None
+            counts['accepted'] += 1
+            if role != 'ImuSample':
+                return None
+            self._last = sample.stamp_s
+            return Estimate(sample.stamp_s)
+
+        def reset(self, reason):
+            self._health.resets += 1
+            self._health.last_reset_reason = reason
+            self._last = -math.inf
+
+        def health(self):
+            return self._health
+
+    fake.EstimatorSettings = EstimatorSettings
+    fake.PitchEstimator = PitchEstimator
+    sys.modules[fake.__name__] = fake
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import TwistStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES  # noqa: E402
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams  # noqa: E402
+from tractor_pitch_ros.nodes import outputs  # noqa: E402
+from tractor_pitch_ros.nodes.estimator_node import EstimatorNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+RATE_HZ = 100.0
+DECEL = 0.3 * GRAVITY_M_S2
+
+
+class Harness:
+    """The node under test plus a peer node that feeds inputs and records outputs."""
+
+    def __init__(self, overrides: list[Parameter] | None = None) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = EstimatorNode(context=self.context, parameter_overrides=overrides or [])
+        self.peer = rclpy.create_node('estimator_node_test_peer', context=self.context)
+        qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        self.pubs = {
+            'wheel_torque': self.peer.create_publisher(JointState, 'wheel_torque', qos),
+            'brake_torque': self.peer.create_publisher(JointState, 'brake_torque', qos),
+            'wheel_slip': self.peer.create_publisher(JointState, 'wheel_slip', qos),
+            'ground_speed': self.peer.create_publisher(TwistStamped, 'ground_speed', qos),
+            'imu': self.peer.create_publisher(Imu, 'imu', qos),
+        }
+        self.estimates: list[JointState] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.lock = threading.Lock()
+        self.peer.create_subscription(JointState, 'pitch_estimate', self._on_estimate, qos)
+        self.peer.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.t0 = time.time() - 30.0
+        self.tick = 0
+        wait_for(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()))
+
+    def _on_estimate(self, msg: JointState) -> None:
+        with self.lock:
+            self.estimates.append(msg)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        with self.lock:
+            self.diagnostics.append(msg)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=2.0)
+        self.node.destroy_node()
+        self.peer.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+    def stamp_s(self, tick: int) -> float:
+        return self.t0 + tick / RATE_HZ
+
+    def good(self, role: str, tick: int):
+        """A consistent message of ``role`` for a steady -0.3 g braking run at ``tick``."""
+        t = tick / RATE_HZ
+        speed = max(10.0 - DECEL * t, 3.0)
+        return make_message(role, self.stamp_s(tick), speed)
+
+    def publish_ticks(self, count: int, skip: tuple[str, ...] = ()) -> None:
+        """Publish ``count`` ticks of every input (IMU last), paced at about 4x real time."""
+        for _ in range(count):
+            for role in self.pubs:
+                if role not in skip:
+                    self.pubs[role].publish(self.good(role, self.tick))
+            self.tick += 1
+            time.sleep(0.25 / RATE_HZ)
+
+    def estimate_count(self) -> int:
+        with self.lock:
+            return len(self.estimates)
+
+    def latest_status(self, name_suffix: str, after: int = 0) -> dict[str, str]:
+        """Key/values of the newest diagnostics status whose name ends in ``name_suffix``."""
+        def found():
+            with self.lock:
+                arrays = self.diagnostics[after:]
+            for array in reversed(arrays):
+                for status in array.status:
+                    if status.name.endswith(name_suffix):
+                        return status
+            return None
+        wait_for(lambda: found() is not None, timeout=5.0)
+        status = found()
+        values = {kv.key: kv.value for kv in status.values}
+        values['_level'] = int.from_bytes(status.level, 'little') \
+            if isinstance(status.level, bytes) else int(status.level)
+        values['_message'] = status.message
+        return values
+
+    def fresh_status(self, name_suffix: str) -> dict[str, str]:
+        """A diagnostics status published after this call."""
+        with self.lock:
+            after = len(self.diagnostics)
+        wait_for(lambda: len(self.diagnostics) > after, timeout=5.0)
+        return self.latest_status(name_suffix, after)
+
+
+def make_message(role: str, stamp_s: float, speed: float):
+    """One input message of the contract, braking at DECEL with the paper tractor."""
+    params = TractorParams()
+    sec = int(stamp_s)
+    nanosec = int(round((stamp_s - sec) * 1e9))
+    if role == 'ground_speed':
+        msg = TwistStamped()
+        msg.twist.linear.x = speed
+    elif role == 'imu':
+        msg = Imu()
+        msg.linear_acceleration.x = -DECEL
+        msg.orientation_covariance[0] = -1.0
+    else:
+        msg = JointState()
+        msg.name = list(DEFAULT_JOINT_NAMES)
+        total = params.mass_kg * DECEL
+        front = 0.55 * total
+        rear = total - front
+        if role == 'wheel_torque':
+            r_f, r_r = params.front_wheel_radius_m, params.rear_wheel_radius_m
+            msg.effort = [-front / 2 * r_f] * 2 + [-rear / 2 * r_r] * 2
+            msg.velocity = [speed / r_f * 0.99] * 2 + [speed / r_r * 0.99] * 2
+        elif role == 'brake_torque':
+            msg.effort = [front / 2 * params.front_wheel_radius_m * params.front_hub_ratio] * 2 \
+                + [rear / 2 * params.rear_wheel_radius_m * params.rear_hub_ratio] * 2
+        else:
+            msg.position = [-0.01, -0.01, -0.008, -0.008]
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = nanosec
+    return msg
+
+
+def wait_for(predicate, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError('condition not reached in time')
+        time.sleep(0.01)
+
+
+@pytest.fixture
+def harness():
+    h = Harness([Parameter('diagnostics_period_s', value=0.2),
+                 Parameter('input_timeout_s', value=0.3)])
+    yield h
+    h.close()
+
+
+def test_every_imu_tick_gives_one_estimate_stamped_with_the_input_time(harness):
+    harness.publish_ticks(50)
+    wait_for(lambda: harness.estimate_count() >= 50)
+    with harness.lock:
+        msgs = list(harness.estimates)
+    assert len(msgs) == 50
+    assert list(msgs[0].name) == list(outputs.OUTPUT_NAMES)
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs]
+    np.testing.assert_allclose(stamps, [harness.stamp_s(i) for i in range(50)], atol=1e-9)
+    values = outputs.values_by_name(msgs[-1])
+    assert values['regime'] == 1.0
+    assert 0.0 < values['bf_share'] < 1.0
+
+
+def _bad_joint_state(harness, role: str, change: str):
+    msg = harness.good(role, harness.tick)
+    if change == 'wrong_names':
+        msg.name = ['a', 'b', 'c', 'd']
+    elif change == 'length':
+        msg.effort = list(msg.effort)[:3]
+    return msg
+
+
+@pytest.mark.parametrize('role, change, reason', [
+    ('brake_torque', 'wrong_names', 'rejected.unknown_joint_names'),
+    ('wheel_torque', 'length', 'rejected.length_mismatch'),
+    ('brake_torque', 'length', 'rejected.length_mismatch'),
+])
+def test_a_malformed_joint_state_is_counted_by_reason_and_the_node_recovers(
+        harness, role, change, reason):
+    harness.publish_ticks(10)
+    for _ in range(3):
+        harness.pubs[role].publish(_bad_joint_state(harness, role, change))
+    harness.publish_ticks(10)
+    wait_for(lambda: harness.estimate_count() >= 20)
+    status = harness.fresh_status(f'input {role}')
+    assert status[reason] == '3'
+    assert status['rejected'] == '3'
+    assert status['received'] == '23'
+
+
+def test_a_future_stamp_is_rejected_against_the_node_clock(harness):
+    harness.publish_ticks(5)
+    msg = harness.good('ground_speed', harness.tick)
+    msg.header.stamp.sec = int(time.time()) + 60
+    harness.pubs['ground_speed'].publish(msg)
+    harness.publish_ticks(5)
+    wait_for(lambda: harness.estimate_count() >= 10)
+    status = harness.fresh_status('input ground_speed')
+    assert status['rejected.future_stamp'] == '1'
+
+
+def test_nan_in_the_imu_is_rejected_by_the_filter_and_estimates_continue(harness):
+    harness.publish_ticks(10)
+    msg = harness.good('imu', harness.tick)
+    msg.linear_acceleration.x = math.nan
+    msg.angular_velocity.y = math.nan
+    harness.pubs['imu'].publish(msg)
+    harness.tick += 1
+    harness.publish_ticks(10)
+    wait_for(lambda: harness.estimate_count() >= 20)
+    status = harness.fresh_status('filter')
+    rejected = {k: v for k, v in status.items()
+                if 'reject' in k and 'imu' in k.lower() and v != '0'}
+    assert rejected, status
+    with harness.lock:
+        last = outputs.values_by_name(harness.estimates[-1])
+    assert math.isfinite(last['bf_share'])
+
+
+def test_an_out_of_order_stamp_does_not_stop_the_estimates(harness):
+    harness.publish_ticks(20)
+    harness.pubs['brake_torque'].publish(harness.good('brake_torque', harness.tick - 15))
+    harness.publish_ticks(10)
+    wait_for(lambda: harness.estimate_count() >= 30)
+    status = harness.fresh_status('filter')
+    assert status['estimates_published'] == '30'
+    late = {k: v for k, v in status.items()
+            if 'brake' in k.lower() and ('late' in k or 'reject' in k) and v not in ('0', '')}
+    assert late, status
+
+
+def test_a_silent_input_is_reported_stale_and_recovers(harness):
+    harness.publish_ticks(10)
+    harness.publish_ticks(60, skip=('brake_torque',))
+    status = harness.fresh_status('input brake_torque')
+    assert status['_level'] == 1
+    assert 'silent' in status['_message']
+    harness.publish_ticks(20)
+    status = harness.fresh_status('input brake_torque')
+    assert status['_level'] == 0
+
+
+def test_a_silent_imu_is_an_error_because_no_estimate_is_due(harness):
+    harness.publish_ticks(5)
+    time.sleep(0.5)
+    status = harness.fresh_status('input imu')
+    assert status['_level'] == 2
+    assert 'no estimates' in status['_message']
+
+
+@pytest.mark.parametrize('name, value, why', [
+    ('mass_kg', -5.0, 'out of range'),
+    ('cg_to_front_axle_m', 2.5, 'out of range|outside the wheelbase'),
+    ('driveline', '6x6', 'not allowed'),
+    ('mass_kg', 2500, 'type'),
+    ('joint_names', ['a', 'a', 'b', 'c'], 'distinct'),
+    ('qos_depth', 5, 'read-only'),
+])
+def test_an_invalid_parameter_change_says_why_and_changes_nothing(harness, name, value, why):
+    before = harness.node.get_parameter(name).value
+    result = harness.node.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful
+    assert result.reason
+    import re
+    assert re.search(why, result.reason + ' ' + harness.node._last_param_rejection), \
+        result.reason
+    assert harness.node.get_parameter(name).value == before
+    harness.publish_ticks(5)
+    wait_for(lambda: harness.estimate_count() >= 5)
+    status = harness.fresh_status('filter')
+    assert status['parameter_changes_rejected'] == '1'
+
+
+def test_a_valid_parameter_change_rebuilds_and_resets_the_filter(harness):
+    harness.publish_ticks(10)
+    result = harness.node.set_parameters([Parameter('pole_height_m', value=0.35)])[0]
+    assert result.successful, result.reason
+    assert harness.node._config.params.pole_height_m == 0.35
+    harness.publish_ticks(10)
+    wait_for(lambda: harness.estimate_count() >= 20)
+    status = harness.fresh_status('filter')
+    assert status['parameter_changes_accepted'] == '1'
+
+
+def test_renamed_joints_are_matched_by_the_new_names():
+    names = ['fl', 'fr', 'rl', 'rr']
+    h = Harness([Parameter('joint_names', value=names),
+                 Parameter('diagnostics_period_s', value=0.2)])
+    try:
+        h.publish_ticks(5)
+        wait_for(lambda: h.estimate_count() >= 5)
+        status = h.fresh_status('input brake_torque')
+        assert status['rejected.unknown_joint_names'] == '5'
+    finally:
+        h.close()

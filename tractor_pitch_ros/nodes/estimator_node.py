@@ -1,0 +1,422 @@
+"""``pitch_estimator``: the online anti-dive line and pitch estimator as a ROS 2 node.
+
+A thin wrapper: each input message goes through the decoders of
+:mod:`tractor_pitch_ros.bag.contract` (the same code ``tractor-pitch analyze`` uses), the
+decoded sample into :class:`~tractor_pitch_ros.core.estimator.PitchEstimator`, and every
+estimate out as messages (:mod:`tractor_pitch_ros.nodes.outputs`). A malformed message is
+counted per input and reason and reported on ``/diagnostics``; the node keeps running.
+
+Determinism: the estimator is driven by the IMU tick and buffers the other inputs, so its
+result does not depend on the arrival order of messages within one tick. The IMU subscription
+is created last: rclpy's executor serves ready subscriptions in creation order, so a batch of
+messages that arrived together is assimilated before the IMU sample that closes the tick,
+as ``analyze`` does when it reads the bag in stamp order.
+
+Run: ``ros2 run tractor_pitch_ros pitch_estimator --ros-args --params-file
+config/paper_tractor.yaml`` (or the ``pitch_estimator`` console script of the venv).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import Imu, JointState
+from visualization_msgs.msg import MarkerArray
+
+from tractor_pitch_ros.bag import contract
+from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
+from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
+from tractor_pitch_ros.core.params import TractorParams
+from tractor_pitch_ros.nodes import outputs
+from tractor_pitch_ros.nodes.ros_params import changed_values, current_values, declare_fields
+
+NODE_NAME = 'pitch_estimator'
+OUTPUT_TOPIC = 'pitch_estimate'
+MARKER_TOPIC = 'pitch_markers'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
+                 'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
+"""ROS message class of each input role (the contract names the types)."""
+
+JOINT_ROLES = ('wheel_torque', 'brake_torque', 'wheel_slip')
+
+# The node's own parameters: (name, default, description, read_only, range).
+NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (
+    ('joint_names', list(contract.DEFAULT_JOINT_NAMES),
+     'wheel joint names in the order front left, front right, rear left, rear right; input '
+     'entries are matched by these names', False, None),
+    ('frame_id', 'base_link', 'vehicle frame of the output and the markers (origin at the '
+     'rear axle centre O, x forward, z up)', False, None),
+    ('input_timeout_s', 0.5, 'an input silent for longer than this (wall time) is reported '
+     'stale on /diagnostics [s]', False, (0.001, 3600.0)),
+    ('future_stamp_tolerance_s', 0.5, 'a message stamped further than this ahead of the node '
+     'clock is rejected as a future stamp [s]', False, (0.0, 3600.0)),
+    ('marker_period_s', 0.05, 'minimum input-time interval between two marker updates [s]',
+     False, (0.0, 3600.0)),
+    ('marker_pitch_scale', 20.0, 'factor by which the drawn body pitch exaggerates the '
+     'predicted pitch [1]', False, (0.0, 1000.0)),
+    ('diagnostics_period_s', 1.0, 'period of the /diagnostics report (wall time) [s]', True,
+     (0.01, 3600.0)),
+    ('qos_depth', 100, 'history depth of the input subscriptions (sensor-data QoS) and the '
+     'numeric output [messages]', True, (1, 100000)),
+)
+NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
+READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
+
+_REASONS = (
+    # (substring of the contract's InputError message, reason key)
+    ('header.stamp', 'bad_stamp'),
+    ('entries for', 'length_mismatch'),
+    ('duplicate joint names', 'duplicate_names'),
+    ('none of the configured joints', 'unknown_joint_names'),
+    ('is empty', 'empty_field'),
+    ('infinite', 'infinite_value'),
+    ('must be >= 0', 'negative_brake_torque'),
+    ('neither effort nor velocity', 'no_value'),
+)
+
+
+def rejection_reason(err: InputError) -> str:
+    """Short, bounded key for a decoding failure (the full text goes to the log)."""
+    text = str(err)
+    for needle, reason in _REASONS:
+        if needle in text:
+            return reason
+    return 'malformed'
+
+
+@dataclass
+class InputStats:
+    """Node-side bookkeeping of one input topic (the filter keeps its own in its health)."""
+
+    topic: str
+    received: int = 0
+    rejected: collections.Counter = field(default_factory=collections.Counter)
+    last_rejection: str = ''
+    last_receipt_ns: Optional[int] = None
+    last_stamp_s: float = math.nan
+    window_count: int = 0
+
+    def reject(self, reason: str, text: str) -> None:
+        self.rejected[reason] += 1
+        self.last_rejection = text
+
+
+@dataclass(frozen=True)
+class _Config:
+    """Everything a parameter set decides, validated as one."""
+
+    params: TractorParams
+    settings: EstimatorSettings
+    node: dict
+
+
+def _settings_from(values: dict) -> EstimatorSettings:
+    return EstimatorSettings.from_mapping(values)
+
+
+class EstimatorNode(Node):
+    """Subscribes to the input contract, runs the estimator, publishes its estimates."""
+
+    def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._vehicle_names = declare_fields(self, TractorParams)
+        self._filter_names = declare_fields(self, EstimatorSettings)
+        self._declare_node_parameters()
+        self._config = self._validated({})
+        self._lock = threading.Lock()
+        self._estimator = PitchEstimator(self._config.params, self._config.settings)
+        self._decoders = self._make_decoders(self._config.node['joint_names'])
+        self._pending: Optional[_Config] = None
+        self._pending_error = ''
+        self._estimates = 0
+        self._last_estimate: Any = None
+        self._last_marker_s = -math.inf
+        self._resets_seen = 0
+        self._param_changes = collections.Counter()
+        self._last_param_rejection = ''
+        self._window_start_ns = time.monotonic_ns()
+
+        depth = int(self._config.node['qos_depth'])
+        sensor_qos = QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,
+                                durability=qos_profile_sensor_data.durability,
+                                history=qos_profile_sensor_data.history)
+        self._out = self.create_publisher(JointState, OUTPUT_TOPIC, depth)
+        self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, 10)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._stats: dict[str, InputStats] = {}
+        # Creation order matters (module docstring): the contract lists the IMU last.
+        for role, spec in contract.INPUT_TOPICS.items():
+            sub = self.create_subscription(MESSAGE_TYPES[role], spec.name,
+                                           self._callback(role), sensor_qos)
+            self._stats[role] = InputStats(topic=sub.topic_name)
+        self._timer = self.create_timer(
+            float(self._config.node['diagnostics_period_s']), self._publish_diagnostics,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.add_pre_set_parameters_callback(self._check_parameters)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.get_logger().info(
+            f'estimating from {", ".join(s.topic for s in self._stats.values())}; publishing '
+            f'{self._out.topic_name}, {self._markers.topic_name}, {DIAGNOSTICS_TOPIC}')
+
+    # --- parameters -----------------------------------------------------------------------
+
+    def _declare_node_parameters(self) -> None:
+        for name, default, doc, read_only, bounds in NODE_PARAMETERS:
+            desc = ParameterDescriptor(name=name, description=doc, read_only=read_only)
+            if isinstance(default, list):
+                desc.type = ParameterType.PARAMETER_STRING_ARRAY
+            elif isinstance(default, str):
+                desc.type = ParameterType.PARAMETER_STRING
+            elif isinstance(default, int):
+                desc.type = ParameterType.PARAMETER_INTEGER
+                desc.integer_range = [IntegerRange(from_value=int(bounds[0]),
+                                                   to_value=int(bounds[1]), step=1)]
+            else:
+                desc.type = ParameterType.PARAMETER_DOUBLE
+                desc.floating_point_range = [FloatingPointRange(
+                    from_value=bounds[0], to_value=bounds[1], step=0.0)]
+            try:
+                self.declare_parameter(name, default, desc)
+            except rclpy.exceptions.ParameterException as err:
+                raise ParameterError(f'parameter {name}: {" ".join(str(err).split())}') from err
+
+    def _validated(self, changes: dict) -> _Config:
+        """Return the configuration after ``changes``, or :class:`ParameterError` saying why not."""
+        vehicle = current_values(self, self._vehicle_names)
+        vehicle.update(changed_values(changes, self._vehicle_names))
+        settings = current_values(self, self._filter_names)
+        settings.update(changed_values(changes, self._filter_names))
+        node = current_values(self, NODE_PARAMETER_NAMES)
+        node.update(changed_values(changes, NODE_PARAMETER_NAMES))
+        names = list(node['joint_names'])
+        if len(names) != 4 or len(set(names)) != 4 or not all(names):
+            raise ParameterError(f'joint_names must be 4 distinct, non-empty names (front '
+                                 f'left, front right, rear left, rear right), got {names}')
+        return _Config(TractorParams.from_mapping(vehicle), _settings_from(settings), node)
+
+    def _check_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
+        """Validate a change before rclpy's own checks so that every rejection is counted."""
+        changes = {p.name: p.value for p in parameters}
+        try:
+            for p in parameters:
+                if p.name in READ_ONLY:
+                    raise ParameterError(f'{p.name} is read-only; it is set at start-up')
+                if self.has_parameter(p.name):
+                    declared = self.get_parameter(p.name).type_
+                    if p.type_ != declared:
+                        raise ParameterError(
+                            f'{p.name} must be of type {declared.name}, got {p.type_.name}')
+            self._pending = self._validated(changes)
+            self._pending_error = ''
+        except ParameterError as err:
+            self._pending = None
+            self._pending_error = str(err)
+            self._param_changes['rejected'] += 1
+            self._last_param_rejection = self._pending_error
+            self.get_logger().warning(f'parameter change rejected, nothing changed: {err}')
+        return parameters
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        if self._pending is None:
+            return SetParametersResult(successful=False, reason=self._pending_error)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        config, self._pending = self._pending, None
+        if config is None:
+            return
+        names = ', '.join(f'{p.name}={p.value}' for p in parameters)
+        rebuild = any(p.name in self._vehicle_names or p.name in self._filter_names
+                      for p in parameters)
+        with self._lock:
+            self._config = config
+            self._decoders = self._make_decoders(config.node['joint_names'])
+            if rebuild:
+                self._estimator = PitchEstimator(config.params, config.settings)
+                self._resets_seen = 0
+        self._param_changes['accepted'] += 1
+        if rebuild:
+            self.get_logger().info(f'parameters changed ({names}): vehicle/filter rebuilt, '
+                                   f'filter reset')
+        else:
+            self.get_logger().info(f'parameters changed ({names})')
+
+    @staticmethod
+    def _make_decoders(joint_names: list[str]) -> dict[str, Callable[[Any], Any]]:
+        return {role: contract.decoder(role, tuple(joint_names)) for role in MESSAGE_TYPES}
+
+    # --- inputs ---------------------------------------------------------------------------
+
+    def _callback(self, role: str) -> Callable[[Any], None]:
+        return lambda msg: self._on_message(role, msg)
+
+    def _on_message(self, role: str, msg: Any) -> None:
+        stats = self._stats[role]
+        stats.received += 1
+        stats.window_count += 1
+        stats.last_receipt_ns = time.monotonic_ns()
+        try:
+            sample = self._decoders[role](msg)
+        except InputError as err:
+            self._reject(role, rejection_reason(err), str(err))
+            return
+        stamp_ns = contract.stamp_ns(msg)
+        now_ns = self.get_clock().now().nanoseconds
+        tolerance_ns = self._config.node['future_stamp_tolerance_s'] * 1e9
+        if now_ns > 0 and stamp_ns - now_ns > tolerance_ns:
+            self._reject(role, 'future_stamp',
+                         f'{role}: stamped {(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the '
+                         f'node clock')
+            return
+        stats.last_stamp_s = sample.stamp_s
+        with self._lock:
+            estimate = self._estimator.process(sample)
+            if estimate is not None:
+                self._report_resets()
+        if estimate is None:
+            return
+        stamp = (msg.header.stamp if estimate.stamp_s == sample.stamp_s
+                 else outputs.stamp_from_seconds(estimate.stamp_s))
+        self._publish(estimate, stamp)
+
+    def _reject(self, role: str, reason: str, text: str) -> None:
+        self._stats[role].reject(reason, text)
+        self.get_logger().warning(f'rejected {role} message ({reason}): {text}',
+                                  throttle_duration_sec=5.0)
+
+    def _report_resets(self) -> None:
+        """Say once per reset why the filter restarted (e.g. time jumped back: bag looped)."""
+        health = self._estimator.health()
+        if health.resets > self._resets_seen:
+            self._resets_seen = health.resets
+            self.get_logger().info(f'filter reset: {health.last_reset_reason}')
+
+    def _publish(self, estimate: Any, stamp: Any) -> None:
+        node = self._config.node
+        frame_id = node['frame_id']
+        self._out.publish(outputs.numeric_output(estimate, stamp, frame_id))
+        self._estimates += 1
+        self._last_estimate = estimate
+        due = estimate.stamp_s - self._last_marker_s
+        if due >= node['marker_period_s'] or due < 0.0:
+            self._last_marker_s = estimate.stamp_s
+            self._markers.publish(outputs.markers(self._config.params, estimate, stamp,
+                                                  frame_id, node['marker_pitch_scale']))
+
+    # --- diagnostics ----------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        now_ns = time.monotonic_ns()
+        window_s = max((now_ns - self._window_start_ns) * 1e-9, 1e-9)
+        self._window_start_ns = now_ns
+        timeout_s = self._config.node['input_timeout_s']
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for role, stats in self._stats.items():
+            msg.status.append(self._input_status(role, stats, now_ns, window_s, timeout_s))
+            stats.window_count = 0
+        msg.status.append(self._filter_status())
+        self._diagnostics.publish(msg)
+
+    def _input_status(self, role: str, stats: InputStats, now_ns: int, window_s: float,
+                      timeout_s: float) -> DiagnosticStatus:
+        status = DiagnosticStatus(name=f'{self.get_name()}: input {role}',
+                                  hardware_id=stats.topic)
+        missing_level = DiagnosticStatus.ERROR if role == 'imu' else DiagnosticStatus.WARN
+        if stats.last_receipt_ns is None:
+            age_s = math.inf
+            status.level, status.message = missing_level, 'no message received yet'
+        else:
+            age_s = (now_ns - stats.last_receipt_ns) * 1e-9
+            if age_s > timeout_s:
+                status.level = missing_level
+                status.message = f'silent for {age_s:.1f} s'
+            elif stats.rejected and stats.window_count == 0:
+                status.level, status.message = DiagnosticStatus.WARN, 'only rejected messages'
+            else:
+                status.level, status.message = DiagnosticStatus.OK, 'receiving'
+        if role == 'imu' and status.level != DiagnosticStatus.OK:
+            status.message += ': no estimates without the IMU tick'
+        values = {
+            'topic': stats.topic,
+            'type': contract.INPUT_TOPICS[role].msgtype,
+            'received': str(stats.received),
+            'rate_hz': f'{stats.window_count / window_s:.1f}',
+            'staleness_s': f'{age_s:.3f}',
+            'last_stamp_s': f'{stats.last_stamp_s:.9f}',
+            'rejected': str(sum(stats.rejected.values())),
+        }
+        values.update({f'rejected.{k}': str(v) for k, v in sorted(stats.rejected.items())})
+        if stats.last_rejection:
+            values['last_rejection'] = stats.last_rejection
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        return status
+
+    def _filter_status(self) -> DiagnosticStatus:
+        with self._lock:
+            health = self._estimator.health()
+            estimate = self._last_estimate
+        status = DiagnosticStatus(name=f'{self.get_name()}: filter', hardware_id='estimator')
+        values = {
+            'estimates_published': str(self._estimates),
+            'parameter_changes_accepted': str(self._param_changes['accepted']),
+            'parameter_changes_rejected': str(self._param_changes['rejected']),
+        }
+        if self._last_param_rejection:
+            values['last_parameter_rejection'] = self._last_param_rejection
+        if estimate is not None:
+            values['alpha_defined'] = str(bool(estimate.alpha_defined))
+            values['regime'] = str(estimate.regime)
+        values.update(dict(outputs.flatten('health', health)))
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        if self._estimates == 0:
+            status.level, status.message = DiagnosticStatus.WARN, 'no estimate yet'
+        elif getattr(health, 'unobservable', None):
+            status.level = DiagnosticStatus.WARN
+            status.message = ('degraded, falling back to priors for: '
+                              + ', '.join(sorted(health.unobservable)))
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'estimating'
+        return status
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Entry point of the ``pitch_estimator`` console script (Jazzy node life cycle)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = EstimatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except TractorPitchError as err:
+        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,242 @@
+"""Message builders of the estimator node: numeric output, RViz markers, diagnostics values.
+
+The numeric output is a ``sensor_msgs/JointState`` used as the stamped, name-indexed array of
+common_interfaces (as the input contract uses it for slip): ``name[i]`` names a quantity,
+``position[i]`` is its value, ``velocity`` and ``effort`` are empty (not carried). The names
+are the shared CSV column names of ``tractor-pitch analyze`` (``bf_share``, ``gamma_deg``,
+...) plus the forces and moments in SI units, each followed by its ``_std`` entry; an
+undefined quantity (alpha and gamma before braking, paper Fig. 10) is NaN. The field-by-field
+table is in ``docs/node.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from tractor_pitch_ros.core.params import TractorParams
+
+VALUE_FIELDS: tuple[tuple[str, str], ...] = (
+    # (message name, Estimate attribute); every one is followed by '<name>_std'.
+    ('bf_share', 'bf_share'),
+    ('bf_over_br', 'bf_over_br'),
+    ('alpha', 'alpha'),
+    ('beta', 'beta'),
+    ('gamma_deg', 'gamma_deg'),
+    ('h0_m', 'h0_m'),
+    ('hsf_100_m', 'hsf_100_m'),
+    ('anti_dive_pct', 'anti_dive_pct'),
+    ('pitch_pred_deg', 'pitch_pred_deg'),
+    ('braking_front_n', 'braking_front_n'),
+    ('braking_rear_n', 'braking_rear_n'),
+    ('front_driveline_torque_nm', 'front_driveline_torque_nm'),
+    ('pitch_moment_nm', 'pitch_moment_nm'),
+    ('feedforward_front_force_n', 'feedforward_front_force_n'),
+)
+"""Quantities of the numeric output with their standard deviations."""
+
+STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
+"""Status entries: ``alpha_defined`` 1/0; ``regime`` +1 braking, -1 traction, 0 coasting."""
+
+REGIME_CODES = {'braking': 1.0, 'traction': -1.0, 'coasting': 0.0}
+
+OUTPUT_NAMES: tuple[str, ...] = tuple(
+    name for field, _ in VALUE_FIELDS for name in (field, f'{field}_std')) + STATUS_FIELDS
+"""The ``name`` array of every numeric output message, in this fixed order."""
+
+
+def _number(value: Any) -> float:
+    """Convert to a float for the message; None (undefined) becomes NaN, signed inf stays."""
+    return math.nan if value is None else float(value)
+
+
+def estimate_values(estimate: Any) -> list[float]:
+    """Build the ``position`` array for :data:`OUTPUT_NAMES` from an ``Estimate``."""
+    values = []
+    for _, attribute in VALUE_FIELDS:
+        values.append(_number(getattr(estimate, attribute)))
+        values.append(_number(getattr(estimate, f'{attribute}_std')))
+    values.append(1.0 if estimate.alpha_defined else 0.0)
+    values.append(REGIME_CODES.get(str(estimate.regime), math.nan))
+    return values
+
+
+def stamp_from_seconds(stamp_s: float) -> Time:
+    """Convert float seconds to a ``builtin_interfaces/Time``, rounded to the nanosecond."""
+    total_ns = int(round(stamp_s * 1e9))
+    return Time(sec=total_ns // 1_000_000_000, nanosec=total_ns % 1_000_000_000)
+
+
+def numeric_output(estimate: Any, stamp: Time, frame_id: str) -> JointState:
+    """Build the controller output of one estimate, stamped with the input time."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.name = list(OUTPUT_NAMES)
+    msg.position = estimate_values(estimate)
+    return msg
+
+
+def values_by_name(msg: JointState) -> dict[str, float]:
+    """Inverse of :func:`numeric_output`, for consumers: quantity name -> value."""
+    return dict(zip(msg.name, msg.position))
+
+
+# --- RViz markers ---------------------------------------------------------------------------
+
+MARKER_NS = 'pitch_estimator'
+LINE_ID, POLE_ID, POLE_100_ID, BODY_ID, BODY_REST_ID, LABEL_ID = range(6)
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
+    return ColorRGBA(r=r, g=g, b=b, a=a)
+
+
+def _marker(kind: int, marker_id: int, stamp: Time, frame_id: str) -> Marker:
+    marker = Marker()
+    marker.header.stamp = stamp
+    marker.header.frame_id = frame_id
+    marker.ns = MARKER_NS
+    marker.id = marker_id
+    marker.type = kind
+    marker.action = Marker.ADD
+    marker.pose.orientation.w = 1.0
+    return marker
+
+
+def _delete(marker_id: int, stamp: Time, frame_id: str) -> Marker:
+    marker = _marker(Marker.CUBE, marker_id, stamp, frame_id)
+    marker.action = Marker.DELETE
+    return marker
+
+
+def _finite(*values: Any) -> bool:
+    return all(v is not None and math.isfinite(v) for v in values)
+
+
+def _rotate(x: float, z: float, phi: float) -> tuple[float, float]:
+    """Rotation about +y by phi (REP-103: positive takes +x towards -z, nose down)."""
+    return x * math.cos(phi) + z * math.sin(phi), -x * math.sin(phi) + z * math.cos(phi)
+
+
+def _body_outline(params: TractorParams) -> list[tuple[float, float]]:
+    """Side view of the body about O: rear axle to front axle, up to twice the CG height."""
+    r_r = params.rear_wheel_radius_m
+    l_w = params.wheelbase_m
+    top = 2.0 * params.body().cg_height_m - r_r
+    bottom = params.front_wheel_radius_m - r_r
+    return [(-0.2, bottom), (l_w + 0.2, bottom), (l_w + 0.2, top), (-0.2, top), (-0.2, bottom)]
+
+
+def markers(params: TractorParams, estimate: Any, stamp: Time, frame_id: str,
+            pitch_scale: float) -> MarkerArray:
+    """Draw the 100 % line, the actual pole and the predicted body attitude, side view.
+
+    ``frame_id`` is the vehicle frame with its origin at the rear axle centre O (the paper's
+    pitch pole, Fig. 1), x forward, z up: the ground is at z = -R_r, the front wheel centre at
+    (l, R_f - R_r). The 100 % line passes h_0 above the front contact point and rises towards
+    the rear at gamma (Eq. 27); the actual pole A sits l_sf behind the front wheel centre at
+    height h_sf. The body outline is rotated by the predicted pitch times ``pitch_scale``
+    (a fraction of a degree is invisible at scale 1), about O; its rest position is grey.
+    """
+    r_r = params.rear_wheel_radius_m
+    x_front = params.wheelbase_m
+    l_sf = params.pole_distance_m
+    out = MarkerArray()
+
+    gamma_deg, h0_m = estimate.gamma_deg, estimate.h0_m
+    if _finite(gamma_deg, h0_m):
+        line = _marker(Marker.LINE_STRIP, LINE_ID, stamp, frame_id)
+        line.scale.x = 0.02
+        line.color = _color(0.1, 0.8, 0.1)
+        gamma = math.radians(gamma_deg)
+        length = 3.0 * l_sf
+        start = (x_front, h0_m - r_r)
+        end = (x_front - length * math.cos(gamma), h0_m - r_r + length * math.sin(gamma))
+        line.points = [Point(x=start[0], z=start[1]), Point(x=end[0], z=end[1])]
+        out.markers.append(line)
+    else:
+        out.markers.append(_delete(LINE_ID, stamp, frame_id))
+
+    pole = _marker(Marker.SPHERE, POLE_ID, stamp, frame_id)
+    pole.pose.position.x = x_front - l_sf
+    pole.pose.position.z = params.pole_height_m - r_r
+    pole.scale.x = pole.scale.y = pole.scale.z = 0.06
+    pole.color = _color(0.2, 0.4, 1.0)
+    out.markers.append(pole)
+
+    if _finite(estimate.hsf_100_m):
+        pole_100 = _marker(Marker.SPHERE, POLE_100_ID, stamp, frame_id)
+        pole_100.pose.position.x = x_front - l_sf
+        pole_100.pose.position.z = estimate.hsf_100_m - r_r
+        pole_100.scale.x = pole_100.scale.y = pole_100.scale.z = 0.04
+        pole_100.color = _color(0.1, 0.8, 0.1)
+        out.markers.append(pole_100)
+    else:
+        out.markers.append(_delete(POLE_100_ID, stamp, frame_id))
+
+    outline = _body_outline(params)
+    rest = _marker(Marker.LINE_STRIP, BODY_REST_ID, stamp, frame_id)
+    rest.scale.x = 0.01
+    rest.color = _color(0.6, 0.6, 0.6, 0.8)
+    rest.points = [Point(x=x, z=z) for x, z in outline]
+    out.markers.append(rest)
+
+    pitch_deg = estimate.pitch_pred_deg
+    if _finite(pitch_deg):
+        phi = math.radians(pitch_deg) * pitch_scale
+        body = _marker(Marker.LINE_STRIP, BODY_ID, stamp, frame_id)
+        body.scale.x = 0.025
+        body.color = _color(1.0, 0.5, 0.0)
+        body.points = [Point(x=px, z=pz) for px, pz in (_rotate(x, z, phi) for x, z in outline)]
+        out.markers.append(body)
+    else:
+        out.markers.append(_delete(BODY_ID, stamp, frame_id))
+
+    label = _marker(Marker.TEXT_VIEW_FACING, LABEL_ID, stamp, frame_id)
+    label.pose.position.x = 0.5 * x_front
+    label.pose.position.z = 2.0 * params.body().cg_height_m - r_r + 0.3
+    label.scale.z = 0.08
+    label.color = _color(1.0, 1.0, 1.0)
+    label.text = label_text(estimate, pitch_scale)
+    out.markers.append(label)
+    return out
+
+
+def _fmt(value: Any, spec: str) -> str:
+    return 'undefined' if value is None or math.isnan(value) else format(value, spec)
+
+
+def label_text(estimate: Any, pitch_scale: float) -> str:
+    """One-glance text of the estimate for the RViz label."""
+    return (f'front share {_fmt(estimate.bf_share, ".3f")}  alpha {_fmt(estimate.alpha, ".2f")}'
+            f'  gamma {_fmt(estimate.gamma_deg, ".1f")} deg\n'
+            f'h_sf 100 % {_fmt(estimate.hsf_100_m, ".3f")} m  anti-dive '
+            f'{_fmt(estimate.anti_dive_pct, ".0f")} %  pitch '
+            f'{_fmt(estimate.pitch_pred_deg, ".3f")} deg (drawn x{pitch_scale:g})')
+
+
+def flatten(prefix: str, value: Any) -> Iterable[tuple[str, str]]:
+    """Key/value strings of a (nested) health record for ``diagnostic_msgs/KeyValue``."""
+    if hasattr(value, '__dataclass_fields__'):
+        value = {name: getattr(value, name) for name in value.__dataclass_fields__}
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from flatten(f'{prefix}.{key}' if prefix else str(key), item)
+    elif isinstance(value, (list, tuple, frozenset, set)):
+        items = sorted(value, key=str) if isinstance(value, (set, frozenset)) else list(value)
+        if all(isinstance(v, (str, int, float)) for v in items):
+            yield prefix, ', '.join(str(v) for v in items)
+        else:
+            for i, item in enumerate(items):
+                yield from flatten(f'{prefix}.{i}', item)
+    elif isinstance(value, float):
+        yield prefix, f'{value:.6g}'
+    else:
+        yield prefix, str(value)
