@@ -9,90 +9,21 @@ import math
 import threading
 import time
 
-import importlib.util
-import sys
-from dataclasses import dataclass, field
 
-if importlib.util.find_spec('tractor_pitch_ros.core.estimator') is None:
-    # Until the estimator lands: a stand-in with the agreed API (removed once it exists).
-    import types
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
 
-    fake = types.ModuleType('tractor_pitch_ros.core.estimator')
-
-    @dataclass(frozen=True)
-    class EstimatorSettings:
-        gate_sigma: float = field(default=5.0, metadata={
-            'unit': '1', 'doc': 'innovation gate', 'range': (1.0, 100.0)})
-
-        @classmethod
-        def from_mapping(cls, values):
-            return cls(**values)
-
-    @dataclass
-    class FilterHealth:
-        resets: int = 0
-        last_reset_reason: str = ''
-        unobservable: tuple = ()
-        inputs: dict = field(default_factory=dict)
-
-    @dataclass(frozen=True)
-    class Estimate:
-        stamp_s: float
-        alpha_defined: bool = True
-        regime: str = 'braking'
-
-        def __getattr__(self, name):
-            return 0.4 if not name.endswith('_std') else 0.01
-
-    class PitchEstimator:
-        def __init__(self, params, settings=None):
-            self._health = FilterHealth()
-            self._last = -math.inf
-
-        def process(self, sample):
-            role = type(sample).__name__
-            counts = self._health.inputs.setdefault(role, {'accepted': 0, 'rejected': 0,
-                                                           'late': 0})
-            if sample.stamp_s < self._last - 1.0:
-                self.reset('time jumped back')
-            if sample.stamp_s < self._last:
-                counts['late'] += 1
-                return None
-            if role == 'ImuSample' and math.isnan(sample.accel_x_m_s2):
-                counts['rejected'] += 1
-                return None
-            counts['accepted'] += 1
-            if role != 'ImuSample':
-                return None
-            self._last = sample.stamp_s
-            return Estimate(sample.stamp_s)
-
-        def reset(self, reason):
-            self._health.resets += 1
-            self._health.last_reset_reason = reason
-            self._last = -math.inf
-
-        def health(self):
-            return self._health
-
-    fake.EstimatorSettings = EstimatorSettings
-    fake.PitchEstimator = PitchEstimator
-    sys.modules[fake.__name__] = fake
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import TwistStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
-
-from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES  # noqa: E402
-from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams  # noqa: E402
-from tractor_pitch_ros.nodes import outputs  # noqa: E402
-from tractor_pitch_ros.nodes.estimator_node import EstimatorNode  # noqa: E402
+from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
+from tractor_pitch_ros.nodes import outputs
+from tractor_pitch_ros.nodes.estimator_node import EstimatorNode
 
 pytestmark = pytest.mark.ros
 
@@ -321,6 +252,17 @@ def test_an_out_of_order_stamp_does_not_stop_the_estimates(harness):
     late = {k: v for k, v in status.items()
             if 'brake' in k.lower() and ('late' in k or 'reject' in k) and v not in ('0', '')}
     assert late, status
+
+
+def test_time_jumping_back_resets_the_filter_once_and_estimates_continue(harness):
+    harness.publish_ticks(30)
+    harness.tick = 0
+    harness.publish_ticks(30)
+    wait_for(lambda: harness.estimate_count() >= 60)
+    status = harness.fresh_status('filter')
+    assert status['health.resets'] == '1'
+    assert 'backwards' in status['health.last_reset_reason']
+    assert status['estimates_published'] == '60'
 
 
 def test_a_silent_input_is_reported_stale_and_recovers(harness):

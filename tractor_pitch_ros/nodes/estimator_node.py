@@ -44,12 +44,10 @@ from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPit
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.nodes import outputs
+from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
 from tractor_pitch_ros.nodes.ros_params import changed_values, current_values, declare_fields
 
 NODE_NAME = 'pitch_estimator'
-OUTPUT_TOPIC = 'pitch_estimate'
-MARKER_TOPIC = 'pitch_markers'
-DIAGNOSTICS_TOPIC = '/diagnostics'
 
 MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
                  'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
@@ -128,10 +126,6 @@ class _Config:
     node: dict
 
 
-def _settings_from(values: dict) -> EstimatorSettings:
-    return EstimatorSettings.from_mapping(values)
-
-
 class EstimatorNode(Node):
     """Subscribes to the input contract, runs the estimator, publishes its estimates."""
 
@@ -150,6 +144,7 @@ class EstimatorNode(Node):
         self._last_estimate: Any = None
         self._last_marker_s = -math.inf
         self._resets_seen = 0
+        self._last_tick_s: Optional[float] = None
         self._param_changes = collections.Counter()
         self._last_param_rejection = ''
         self._window_start_ns = time.monotonic_ns()
@@ -200,7 +195,7 @@ class EstimatorNode(Node):
                 raise ParameterError(f'parameter {name}: {" ".join(str(err).split())}') from err
 
     def _validated(self, changes: dict) -> _Config:
-        """Return the configuration after ``changes``, or :class:`ParameterError` saying why not."""
+        """Return the configuration after ``changes``, or raise ParameterError saying why."""
         vehicle = current_values(self, self._vehicle_names)
         vehicle.update(changed_values(changes, self._vehicle_names))
         settings = current_values(self, self._filter_names)
@@ -211,7 +206,8 @@ class EstimatorNode(Node):
         if len(names) != 4 or len(set(names)) != 4 or not all(names):
             raise ParameterError(f'joint_names must be 4 distinct, non-empty names (front '
                                  f'left, front right, rear left, rear right), got {names}')
-        return _Config(TractorParams.from_mapping(vehicle), _settings_from(settings), node)
+        return _Config(TractorParams.from_mapping(vehicle),
+                       EstimatorSettings.from_mapping(settings), node)
 
     def _check_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
         """Validate a change before rclpy's own checks so that every rejection is counted."""
@@ -253,6 +249,8 @@ class EstimatorNode(Node):
             if rebuild:
                 self._estimator = PitchEstimator(config.params, config.settings)
                 self._resets_seen = 0
+                self._last_tick_s = None
+        self._last_tick_s: Optional[float] = None
         self._param_changes['accepted'] += 1
         if rebuild:
             self.get_logger().info(f'parameters changed ({names}): vehicle/filter rebuilt, '
@@ -290,8 +288,8 @@ class EstimatorNode(Node):
         stats.last_stamp_s = sample.stamp_s
         with self._lock:
             estimate = self._estimator.process(sample)
-            if estimate is not None:
-                self._report_resets()
+            if role == 'imu':
+                self._check_time_jump(sample.stamp_s)
         if estimate is None:
             return
         stamp = (msg.header.stamp if estimate.stamp_s == sample.stamp_s
@@ -303,8 +301,15 @@ class EstimatorNode(Node):
         self.get_logger().warning(f'rejected {role} message ({reason}): {text}',
                                   throttle_duration_sec=5.0)
 
-    def _report_resets(self) -> None:
-        """Say once per reset why the filter restarted (e.g. time jumped back: bag looped)."""
+    def _check_time_jump(self, stamp_s: float) -> None:
+        """Say once why the filter restarted when the IMU time jumped (e.g. a looping bag).
+
+        The estimator resets itself when a tick is older than the last one or follows a gap
+        longer than ``max_step_s``; only then is its (costly) health record consulted.
+        """
+        last, self._last_tick_s = self._last_tick_s, stamp_s
+        if last is None or last < stamp_s <= last + self._config.settings.max_step_s:
+            return
         health = self._estimator.health()
         if health.resets > self._resets_seen:
             self._resets_seen = health.resets

@@ -22,6 +22,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from tractor_pitch_ros.core.params import TractorParams
 
+OUTPUT_TOPIC = 'pitch_estimate'
+"""Numeric output (relative, remappable)."""
+MARKER_TOPIC = 'pitch_markers'
+"""RViz markers (relative, remappable)."""
+DIAGNOSTICS_TOPIC = '/diagnostics'
+"""Diagnostics, absolute as the diagnostics aggregator expects."""
+
 VALUE_FIELDS: tuple[tuple[str, str], ...] = (
     # (message name, Estimate attribute); every one is followed by '<name>_std'.
     ('bf_share', 'bf_share'),
