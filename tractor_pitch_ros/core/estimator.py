@@ -1,0 +1,817 @@
+"""Online estimator of the force split B_f/B_r, alpha and the 100 % anti-dive line.
+
+An extended Kalman filter (filterpy's Van Loan discretisation, sequential scalar updates)
+over the state of :mod:`tractor_pitch_ros.core.estimator_models`. It fuses whatever arrives:
+
+- ``imu``: specific force (total force, with the gravity component of the pitch) and pitch
+  rate (suspension pitch dynamics of Eq. 25 plus tyre pitch of Eq. 39);
+- ``brake_torque``: the service brake torques (with an unknown gain per axle);
+- ``wheel_torque``: hub torque transducers (effort) and/or wheel spin (velocity);
+- ``wheel_slip``: slip ratio per wheel (slip-force relation with load transfer);
+- ``ground_speed``: radar (with an unknown scale error);
+
+and, at every tick, the quasi-static torque balance of the axles through the hub reductions
+and the rigid 4x4 driveline (Section 3.2). Outputs go through the physics core
+(:func:`~tractor_pitch_ros.core.antidive.anti_dive_line`, Eqs. 20-28; pitch of Eqs. 25, 39),
+with standard deviations from the filter covariance through the Jacobian of those functions.
+
+Determinism: the filter is driven by the IMU tick. Other samples are buffered; an IMU sample
+with stamp t first assimilates every buffered sample with stamp < t (stamp order, ties in
+:data:`ROLE_ORDER`), then predicts to t, updates with the IMU and emits the estimate for t.
+Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
+transducer set without an IMU). The output depends only on the set of messages.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+from scipy.stats import chi2
+
+from tractor_pitch_ros.core import estimator_models as em
+from tractor_pitch_ros.core.antidive import AntiDiveLine, AxleForces, anti_dive_line
+from tractor_pitch_ros.core.errors import ParameterError
+from tractor_pitch_ros.core.measurements import (
+    BrakeTorqueSample, GroundSpeedSample, ImuSample, Sample, WheelSlipSample,
+    WheelTorqueSample)
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
+from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm
+
+JACOBIAN_TICKS = 10
+"""The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
+
+_FORCE_IDX = np.array([em.F, em.BF, em.MBF])
+_PITCH_IDX = np.array([em.PHI, em.F])
+
+ROLE_ORDER = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
+"""Input roles; buffered samples with equal stamps are assimilated in this order."""
+
+_ROLE_OF = {WheelTorqueSample: 'wheel_torque', BrakeTorqueSample: 'brake_torque',
+            WheelSlipSample: 'wheel_slip', GroundSpeedSample: 'ground_speed',
+            ImuSample: 'imu'}
+
+CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
+               'anti_dive_pct', 'pitch_pred_deg')
+"""Shared CSV columns (DESIGN-NOTES section 5); each but ``time_s`` also has ``_std``."""
+
+EXTRA_COLUMNS = ('braking_front_n', 'braking_rear_n', 'front_driveline_torque_nm', 'beta',
+                 'pitch_moment_nm', 'feedforward_front_force_n')
+"""Further estimate columns of :meth:`Estimate.as_row` (each with ``_std``)."""
+
+
+def _num(default: float, unit: str, doc: str, low: float, high: float) -> Any:
+    return field(default=default, metadata={'unit': unit, 'doc': doc, 'range': (low, high)})
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Filter tuning, gating, staleness and priors; every field has a unit, doc and range.
+
+    The white-noise and prior values default to the standard sensor error profile
+    (DESIGN-NOTES section 7); the process noises are the filter's model of how fast the
+    physical quantities may change (see ``docs/estimator.md``).
+    """
+
+    # Measurement noise (1 sigma per sample).
+    accel_noise_m_s2: float = _num(0.03, 'm/s^2', 'accelerometer x white noise plus '
+                                   'unmodelled vibration', 1e-5, 10.0)
+    gyro_noise_rad_s: float = _num(0.002, 'rad/s', 'gyro y white noise', 1e-6, 1.0)
+    radar_noise_m_s: float = _num(0.02, 'm/s', 'radar ground speed white noise', 1e-5, 10.0)
+    brake_noise_rel: float = _num(0.01, '1', 'brake torque noise, share of the reading',
+                                  0.0, 1.0)
+    brake_noise_nm: float = _num(5.0, 'N m', 'brake torque noise floor per wheel', 0.01, 1e4)
+    hub_torque_noise_rel: float = _num(0.005, '1', 'hub torque transducer noise, share of '
+                                       'the reading', 0.0, 1.0)
+    hub_torque_noise_nm: float = _num(5.0, 'N m', 'hub torque noise floor per wheel',
+                                      0.01, 1e4)
+    slip_noise: float = _num(0.004, '1', 'slip ratio noise per wheel (speed noise and '
+                             'tyre model error)', 1e-6, 1.0)
+    wheel_speed_noise_rad_s: float = _num(0.05, 'rad/s', 'wheel spin noise per wheel '
+                                          '(encoder quantisation)', 1e-5, 100.0)
+    torque_balance_noise_nm: float = _num(25.0, 'N m', 'model error of the axle torque '
+                                          'balance at the hub input (wheel inertia, losses)',
+                                          0.01, 1e5)
+    # Process noise (power spectral densities of the random walks).
+    force_jerk_psd: float = _num(2.0e4, 'kN^2/s^3', 'white jerk of the total braking '
+                                 'force', 1e-6, 1e12)
+    front_force_psd: float = _num(0.2, 'kN^2/s', 'random walk of B_f beside the nominal '
+                                  'split', 1e-9, 1e9)
+    brake_torque_psd: float = _num(2.0, '(kN m)^2/s', 'random walk of the true brake '
+                                   'torques', 1e-9, 1e9)
+    accel_bias_psd: float = _num(1e-6, '(m/s^2)^2/s', 'accelerometer bias drift', 0.0, 1.0)
+    gyro_bias_psd: float = _num(1e-10, '(rad/s)^2/s', 'gyro bias drift', 0.0, 1.0)
+    compliance_psd: float = _num(1e-5, '1/s', 'random walk of the slip compliances 1/C '
+                                 '(slowly varying slip stiffness)', 0.0, 1.0)
+    constant_psd: float = _num(1e-12, '1/s', 'tiny drift of the per-run constant errors '
+                               '(gains, scale, radii) that keeps them adaptable', 0.0, 1.0)
+    drive_torque_psd: float = _num(0.05, '(kN m)^2/s', 'random walk of the engine torque at '
+                                   'the rear axle input while not braking', 0.0, 1e9)
+    drive_torque_braking_psd: float = _num(1e-6, '(kN m)^2/s', 'random walk of the engine '
+                                           'torque while braking (clutch or idle)', 0.0, 1e9)
+    # Priors (1 sigma), the per-run constant errors of the standard profile.
+    accel_bias_prior_m_s2: float = _num(0.05, 'm/s^2', 'accelerometer bias prior', 1e-6, 10.0)
+    gyro_bias_prior_rad_s: float = _num(0.001, 'rad/s', 'gyro bias prior', 1e-8, 1.0)
+    radar_scale_prior: float = _num(0.005, '1', 'radar scale error prior', 1e-6, 0.5)
+    brake_gain_prior: float = _num(0.03, '1', 'brake torque gain error prior per axle',
+                                   1e-6, 0.5)
+    hub_gain_prior: float = _num(0.01, '1', 'hub torque gain error prior per axle',
+                                 1e-6, 0.5)
+    radius_prior: float = _num(0.003, '1', 'rolling radius error prior per axle', 1e-6, 0.5)
+    compliance_mean: float = _num(0.1, '1', 'prior mean of the slip compliance 1/C '
+                                  '(C: slip stiffness per unit load)', 1e-4, 10.0)
+    compliance_prior: float = _num(0.06, '1', 'prior of the slip compliance', 1e-6, 10.0)
+    drive_torque_prior_nm: float = _num(50.0, 'N m', 'prior of the engine torque at the '
+                                        'rear axle input', 0.0, 1e5)
+    force_prior_g: float = _num(0.6, 'g', 'prior of the total and front force, in units of '
+                                'the weight', 1e-3, 5.0)
+    # Gating, validity and staleness.
+    gate_probability: float = _num(0.9999, '1', 'innovation gate: a measurement whose NIS '
+                                   'exceeds this chi-square quantile is rejected',
+                                   0.5, 1.0 - 1e-12)
+    gate_max_consecutive: int = _num(25, '1', 'after this many consecutive gated samples of '
+                                     'one input the next is accepted (re-synchronise)',
+                                     1, 1e6)
+    max_accel_m_s2: float = _num(30.0, 'm/s^2', 'accelerations beyond this are out of range',
+                                 0.1, 1e3)
+    max_rate_rad_s: float = _num(3.0, 'rad/s', 'pitch rates beyond this are out of range',
+                                 0.01, 100.0)
+    max_torque_nm: float = _num(5.0e4, 'N m', 'wheel or brake torques beyond this are out '
+                                'of range', 1.0, 1e7)
+    max_speed_m_s: float = _num(60.0, 'm/s', 'speeds beyond this are out of range', 0.1, 1e3)
+    max_slip: float = _num(1.0, '1', 'slip ratios beyond this are out of range', 0.01, 100.0)
+    min_slip_speed_m_s: float = _num(1.0, 'm/s', 'below this speed slip and wheel spin are '
+                                     'not used (the slip ratio is singular at rest)',
+                                     0.0, 100.0)
+    stale_imu_s: float = _num(0.05, 's', 'IMU silent this long: stale', 1e-3, 100.0)
+    stale_brake_s: float = _num(0.1, 's', 'brake torque silent this long: stale',
+                                1e-3, 100.0)
+    stale_wheel_s: float = _num(0.1, 's', 'wheel torque/speed silent this long: stale',
+                                1e-3, 100.0)
+    stale_slip_s: float = _num(0.1, 's', 'wheel slip silent this long: stale', 1e-3, 100.0)
+    stale_speed_s: float = _num(0.25, 's', 'ground speed silent this long: stale',
+                                1e-3, 100.0)
+    late_limit_s: float = _num(0.2, 's', 'a sample older than the last tick by more is '
+                               'rejected as stale; younger ones are assimilated late',
+                               0.0, 100.0)
+    max_step_s: float = _num(1.0, 's', 'a gap between ticks longer than this resets the '
+                             'filter', 1e-3, 1e4)
+    braking_threshold_g: float = _num(0.02, 'g', 'total force below this (and within 3 '
+                                      'sigma of 0) counts as coasting', 0.0, 1.0)
+    brake_on_nm: float = _num(10.0, 'N m', 'front hub brake torque from which alpha is '
+                              'defined (Eq. 21 divides by it)', 0.0, 1e5)
+
+    def __post_init__(self) -> None:
+        """Validate every field against its range."""
+        for spec in dataclasses.fields(self):
+            value = getattr(self, spec.name)
+            low, high = spec.metadata['range']
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f'{spec.name} must be a number, got {value!r}')
+            if not math.isfinite(value) or not low <= value <= high:
+                raise ParameterError(f'{spec.name} = {value} {spec.metadata["unit"]} is out '
+                                     f'of range: allowed [{low:g}, {high:g}]')
+
+    def replace(self, **changes: Any) -> EstimatorSettings:
+        """Return a validated copy with ``changes``; unknown names raise."""
+        unknown = sorted(set(changes) - set(SETTING_NAMES))
+        if unknown:
+            raise ParameterError(f'unknown estimator setting(s): {", ".join(unknown)}')
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any], *, strict: bool = False
+                     ) -> EstimatorSettings:
+        """Build settings from a mapping (e.g. ``ros__parameters``); other keys are ignored."""
+        known = {}
+        for spec in dataclasses.fields(cls):
+            if spec.name in values:
+                value = values[spec.name]
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ParameterError(f'{spec.name} must be a number, got {value!r}')
+                known[spec.name] = (int(value) if spec.type in ('int', int)
+                                    else float(value))
+        unknown = sorted(set(values) - set(known))
+        if strict and unknown:
+            raise ParameterError(f'unknown estimator setting(s): {", ".join(unknown)}')
+        return cls(**known)
+
+
+SETTING_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(EstimatorSettings))
+
+
+@dataclass(frozen=True)
+class InputHealth:
+    """Counters of one input role."""
+
+    accepted: int
+    rejected: dict[str, int]
+    late: int
+    last_stamp_s: float
+    stale: bool
+
+
+@dataclass(frozen=True)
+class FilterHealth:
+    """State of the filter for diagnostics (the node publishes it)."""
+
+    inputs: dict[str, InputHealth]
+    ticks: int
+    resets: int
+    last_reset_reason: str
+    last_stamp_s: float
+    sensor_set: str
+    unobservable: tuple[str, ...]
+    covariance_condition: float
+    state: dict[str, tuple[float, float]]
+
+    @property
+    def ok(self) -> bool:
+        """True while the IMU (or the hub transducers) tick and nothing is unobservable."""
+        return self.ticks > 0 and not self.unobservable
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One output of the estimator at ``stamp_s`` (paper signs, SI units).
+
+    Quantities that are undefined in the current regime are ``nan`` (with ``nan`` std):
+    before braking begins (coasting) the force split, alpha, gamma, h_0 and h_sf,100 are
+    undefined (paper Fig. 10), and alpha needs hub brake torque (Eq. 21).
+    """
+
+    stamp_s: float
+    regime: str
+    alpha_defined: bool
+    braking_front_n: float
+    braking_front_n_std: float
+    braking_rear_n: float
+    braking_rear_n_std: float
+    front_driveline_torque_nm: float
+    front_driveline_torque_nm_std: float
+    bf_share: float
+    bf_share_std: float
+    bf_over_br: float
+    bf_over_br_std: float
+    alpha: float
+    alpha_std: float
+    beta: float
+    beta_std: float
+    gamma_deg: float
+    gamma_deg_std: float
+    h0_m: float
+    h0_m_std: float
+    hsf_100_m: float
+    hsf_100_m_std: float
+    anti_dive_pct: float
+    anti_dive_pct_std: float
+    pitch_pred_deg: float
+    pitch_pred_deg_std: float
+    pitch_moment_nm: float
+    pitch_moment_nm_std: float
+    feedforward_front_force_n: float
+    feedforward_front_force_n_std: float
+
+    def as_row(self) -> dict[str, float]:
+        """Return the CSV row: shared columns first, then the extra ones, each with ``_std``."""
+        row = {'time_s': self.stamp_s}
+        for name in CSV_COLUMNS[1:] + EXTRA_COLUMNS:
+            row[name] = getattr(self, name)
+            row[name + '_std'] = getattr(self, name + '_std')
+        row['alpha_defined'] = 1.0 if self.alpha_defined else 0.0
+        return row
+
+
+# Line outputs: (name, function of an AntiDiveLine) evaluated through the physics core.
+_LINE_OUTPUTS = ('bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m', 'hsf_100_m',
+                 'anti_dive_pct')
+
+
+def _line_values(line: AntiDiveLine) -> list[float]:
+    values = (line.front_share, line.bf_over_br, line.alpha, line.beta, line.gamma_deg,
+              line.h0_m, line.hsf_100_m, line.anti_dive_pct)
+    return [math.nan if v is None else float(v) for v in values]
+
+
+class _Input:
+    """Mutable counters of one role."""
+
+    def __init__(self) -> None:
+        self.accepted = 0
+        self.rejected: dict[str, int] = {}
+        self.late = 0
+        self.last_stamp_s = -math.inf
+        self.gated_run = 0
+
+    def reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+class PitchEstimator:
+    """Extended Kalman filter of the force split, alpha and the 100 % anti-dive line.
+
+    ``process(sample)`` consumes one decoded sample and returns an :class:`Estimate` for
+    every tick (IMU sample, 500 Hz in the standard profile), otherwise ``None``. It never
+    raises on bad data: NaN/Inf and out-of-range values, innovations outside the gate, and
+    samples too old are rejected and counted (:meth:`health`). A tick older than the last
+    one resets the filter (time went backwards, e.g. a bag replayed again).
+    """
+
+    def __init__(self, params: TractorParams, settings: Optional[EstimatorSettings] = None
+                 ) -> None:
+        """Set up the models of ``params`` with ``settings`` (defaults: standard profile)."""
+        self.params = params
+        self.settings = settings or EstimatorSettings()
+        s = self.settings
+        self.model = em.VehicleModel.from_params(params)
+        psd = np.zeros(em.N_STATES)
+        psd[em.FD] = s.force_jerk_psd
+        psd[em.BF] = s.front_force_psd
+        psd[em.BA] = s.accel_bias_psd
+        psd[em.BG] = s.gyro_bias_psd / em.MRAD ** 2
+        psd[[em.SR, em.GF, em.GR, em.GWF, em.GWR, em.EF, em.ER]] = s.constant_psd
+        psd[[em.MBF, em.MBR]] = s.brake_torque_psd
+        psd[[em.CF, em.CR]] = s.compliance_psd
+        self._psd_braking = psd.copy()
+        psd[em.MD] = s.drive_torque_psd
+        self._psd_braking[em.MD] = s.drive_torque_braking_psd
+        a, g = self.model.continuous(psd)
+        self._disc = em.Discretiser(a, g)
+        self._disc_braking = em.Discretiser(a, np.diag(np.sqrt(self._psd_braking)))
+        self._tb_rows = em.torque_balance_rows(self.model)
+        self._tb_idx = [np.flatnonzero(r) for r in self._tb_rows]
+        self._mf_row = self.model.driveline_torque_row()
+        self._gyro_jac = em.gyro_jacobian(self.model)
+        self._rigid_axle = params.suspension_type == 'rigid_axle'
+        self._line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
+        # (B_f, B_r, M_f') = force_map @ (F, Bf, Mbf), in N, N, N m.
+        self._force_map = em.KN * np.array([
+            [0.0, 1.0, 0.0], [1.0, -1.0, 0.0],
+            [0.0, self._mf_row[em.BF], self._mf_row[em.MBF]]])
+        self._pitch_row = np.array([em.MRAD, self.model.tyre_pitch_rad_per_n * em.KN])
+        self._q_row = self.model.pitch_moment_row()[_FORCE_IDX] * em.KN
+        self._gate = float(chi2.ppf(s.gate_probability, 1))
+        self._prior_var = self._prior_variances()
+        self._inputs = {role: _Input() for role in ROLE_ORDER}
+        self._resets = 0
+        self._last_reset_reason = 'start'
+        self._clear()
+
+    # ----------------------------------------------------------------- state handling
+    def _prior_variances(self) -> np.ndarray:
+        s = self.settings
+        weight_kn = self.model.mass_kg * GRAVITY_M_S2 / em.KN
+        sd = np.zeros(em.N_STATES)
+        sd[em.V] = 30.0
+        sd[em.F] = s.force_prior_g * weight_kn
+        sd[em.FD] = 10.0 * weight_kn
+        sd[em.BF] = s.force_prior_g * weight_kn
+        sd[em.PHI] = 20.0
+        sd[em.DPHI] = 20.0
+        sd[em.BA] = s.accel_bias_prior_m_s2
+        sd[em.BG] = s.gyro_bias_prior_rad_s / em.MRAD
+        sd[em.SR] = s.radar_scale_prior
+        sd[em.MBF] = sd[em.MBR] = 2.0 * weight_kn * self.model.tau_r_rear_m
+        sd[em.GF] = sd[em.GR] = s.brake_gain_prior
+        sd[em.GWF] = sd[em.GWR] = s.hub_gain_prior
+        sd[em.CF] = sd[em.CR] = s.compliance_prior
+        sd[em.EF] = sd[em.ER] = s.radius_prior
+        sd[em.MD] = s.drive_torque_prior_nm / em.KN
+        return sd ** 2
+
+    def _clear(self) -> None:
+        self.x = np.zeros(em.N_STATES)
+        self.x[[em.CF, em.CR]] = self.settings.compliance_mean
+        self.P = np.diag(self._prior_var)
+        self._t: Optional[float] = None
+        self._buffer: list[tuple[float, int, Sample]] = []
+        self._imu_seen = False
+        self._ticks = 0
+        self._brake_seen = False
+        self._brake_front_nm = 0.0
+        self._nis_sum = 0.0
+        self._nis_count = 0
+        self._jac: Optional[np.ndarray] = None
+        self._jac_age = 0
+        self._regime = ''
+
+    def reset(self, reason: str) -> None:
+        """Forget the state (back to the priors) and the buffered samples; count the reset."""
+        self._resets += 1
+        self._last_reset_reason = reason
+        self._clear()
+
+    # ----------------------------------------------------------------- public API
+    def process(self, sample: Sample) -> Optional[Estimate]:
+        """Consume one sample; an :class:`Estimate` at each tick, else ``None``."""
+        role = _ROLE_OF.get(type(sample))
+        if role is None:
+            return None
+        inp = self._inputs[role]
+        stamp = sample.stamp_s
+        if not isinstance(stamp, float) or not math.isfinite(stamp):
+            inp.reject('bad stamp')
+            return None
+        is_tick = role == 'imu' or (role == 'wheel_torque' and not self._imu_seen)
+        if role == 'imu':
+            self._imu_seen = True
+        if not is_tick:
+            if self._t is not None and stamp < self._t - self.settings.late_limit_s:
+                inp.reject('stale')
+                return None
+            if self._t is not None and stamp < self._t:
+                inp.late += 1
+            self._buffer.append((stamp, ROLE_ORDER.index(role), sample))
+            return None
+        if self._t is not None:
+            if stamp < self._t:
+                self.reset(f'time went backwards on {role}: {stamp:.6f} s after '
+                           f'{self._t:.6f} s')
+                self._imu_seen = role == 'imu'
+            elif stamp == self._t:
+                inp.reject('duplicate stamp')
+                return None
+            elif stamp - self._t > self.settings.max_step_s:
+                self.reset(f'gap of {stamp - self._t:.3f} s on {role}')
+                self._imu_seen = role == 'imu'
+        return self._tick(role, sample)
+
+    def health(self) -> FilterHealth:
+        """Counters, staleness, the sensor set in use and the unobservable quantities."""
+        t = self._t if self._t is not None else -math.inf
+        inputs = {}
+        for role, inp in self._inputs.items():
+            inputs[role] = InputHealth(inp.accepted, dict(inp.rejected), inp.late,
+                                       inp.last_stamp_s, self._stale(role, t))
+        try:
+            cond = float(np.linalg.cond(self.P))
+        except np.linalg.LinAlgError:
+            cond = math.inf
+        std = np.sqrt(np.maximum(np.diag(self.P), 0.0))
+        state = {name: (float(self.x[i]), float(std[i]))
+                 for i, name in enumerate(em.STATE_NAMES)}
+        return FilterHealth(inputs, self._ticks, self._resets, self._last_reset_reason, t,
+                            self._sensor_set(t), self._unobservable(t), cond, state)
+
+    # ----------------------------------------------------------------- bookkeeping
+    def _stale_limit(self, role: str) -> float:
+        s = self.settings
+        return {'imu': s.stale_imu_s, 'brake_torque': s.stale_brake_s,
+                'wheel_torque': s.stale_wheel_s, 'wheel_slip': s.stale_slip_s,
+                'ground_speed': s.stale_speed_s}[role]
+
+    def _stale(self, role: str, t: float) -> bool:
+        last = self._inputs[role].last_stamp_s
+        return not math.isfinite(last) or t - last > self._stale_limit(role)
+
+    def _active(self, t: float) -> set[str]:
+        return {role for role in ROLE_ORDER if not self._stale(role, t)}
+
+    def _sensor_set(self, t: float) -> str:
+        active = self._active(t)
+        if 'wheel_torque' in active and self._hub_torque_recent:
+            return 'hub transducers' + (' + brake torque' if 'brake_torque' in active else '')
+        parts = [r for r in ('brake_torque', 'wheel_slip', 'ground_speed', 'imu')
+                 if r in active]
+        return ' + '.join(parts) if parts else 'none'
+
+    def _unobservable(self, t: float) -> tuple[str, ...]:
+        """Quantities that currently rest on priors (their std grows with time)."""
+        active = self._active(t)
+        hub = 'wheel_torque' in active and self._hub_torque_recent
+        out = []
+        if 'imu' not in active and not hub:
+            out += ['total force', 'front share', 'pitch']
+        elif not hub and 'imu' not in active:
+            out.append('front share')
+        if self.model.hub_brakes and 'brake_torque' not in active:
+            out.append('alpha (no brake torque)')
+        if not ({'ground_speed', 'wheel_slip'} & active) and not (
+                'wheel_torque' in active and self._wheel_speed_recent):
+            out.append('ground speed')
+        if 'imu' not in active:
+            out.append('accelerometer bias')
+        return tuple(out)
+
+    # ----------------------------------------------------------------- filter core
+    def _predict(self, t: float) -> None:
+        if self._t is None:
+            self._t = t
+            return
+        dt = t - self._t
+        if dt <= 0.0:
+            return
+        disc = self._disc_braking if self._brake_front_nm + self.x[em.MBR] * em.KN > \
+            self.settings.brake_on_nm else self._disc
+        phi, q = disc(dt)
+        self.x = phi @ self.x
+        p = phi @ self.P @ phi.T + q
+        self.P = 0.5 * (p + p.T)
+        # Unobservable states must not grow without bound: cap at the prior.
+        diag = self.P.diagonal()
+        over = diag > 1.01 * self._prior_var
+        if over.any():
+            scale = np.ones(em.N_STATES)
+            scale[over] = np.sqrt(self._prior_var[over] / diag[over])
+            self.P *= np.outer(scale, scale)
+        self._t = t
+
+    def _update(self, role: str, idx: np.ndarray, jac: np.ndarray, resid: float,
+                var: float) -> bool:
+        """Scalar EKF update with innovation gating; False when gated out."""
+        ph = self.P[:, idx] @ jac
+        s = float(jac @ ph[idx]) + var
+        if not s > 0.0 or not math.isfinite(resid):
+            self._inputs[role].reject('numerical')
+            return False
+        nis = resid * resid / s
+        inp = self._inputs[role]
+        if nis > self._gate:
+            inp.gated_run += 1
+            if inp.gated_run <= self.settings.gate_max_consecutive:
+                inp.reject('innovation gate')
+                return False
+        inp.gated_run = 0
+        self._nis_sum += nis
+        self._nis_count += 1
+        k = ph / s
+        self.x += k * resid
+        self.P -= np.outer(k, ph)
+        return True
+
+    def _tick(self, role: str, sample: Sample) -> Optional[Estimate]:
+        t = sample.stamp_s
+        self._nis_sum = 0.0
+        self._nis_count = 0
+        if self._buffer:
+            due = sorted((b for b in self._buffer if b[0] < t), key=lambda b: (b[0], b[1]))
+            self._buffer = [b for b in self._buffer if b[0] >= t]
+            for stamp, _, buffered in due:
+                if self._t is not None and stamp > self._t:
+                    self._predict(stamp)
+                self._assimilate(_ROLE_OF[type(buffered)], buffered)
+        self._predict(t)
+        self._assimilate(role, sample)
+        self._pseudo_measurements()
+        diag = self.P.diagonal()
+        if not np.all(np.isfinite(self.x)) or not np.all(diag > 0.0):
+            self.reset('covariance lost positive definiteness')
+            return None
+        self._ticks += 1
+        return self._estimate(t)
+
+    def _pseudo_measurements(self) -> None:
+        """Apply the axle torque balance (zero-valued pseudo-measurements), once per tick."""
+        if not self._brake_seen:
+            return
+        var = (self.settings.torque_balance_noise_nm / em.KN) ** 2
+        for row, idx in zip(self._tb_rows, self._tb_idx):
+            jac = row[idx]
+            self._update_silent(idx, jac, -float(jac @ self.x[idx]), var)
+
+    def _update_silent(self, idx: np.ndarray, jac: np.ndarray, resid: float,
+                       var: float) -> None:
+        ph = self.P[:, idx] @ jac
+        s = float(jac @ ph[idx]) + var
+        k = ph / s
+        self.x += k * resid
+        self.P -= np.outer(k, ph)
+
+    # ----------------------------------------------------------------- measurements
+    def _assimilate(self, role: str, sample: Sample) -> None:
+        inp = self._inputs[role]
+        handler = getattr(self, '_meas_' + role)
+        reason = handler(sample)
+        if reason is None:
+            inp.accepted += 1
+            inp.last_stamp_s = max(inp.last_stamp_s, sample.stamp_s)
+        else:
+            inp.reject(reason)
+
+    _hub_torque_recent = False
+    _wheel_speed_recent = False
+
+    def _meas_imu(self, sample: ImuSample) -> Optional[str]:
+        s = self.settings
+        acc, gyro = sample.accel_x_m_s2, sample.gyro_y_rad_s
+        if not (math.isfinite(acc) and math.isfinite(gyro)):
+            return 'not finite'
+        if abs(acc) > s.max_accel_m_s2 or abs(gyro) > s.max_rate_rad_s:
+            return 'out of range'
+        value, idx, jac = em.accel_model(self.model, self.x)
+        ok_a = self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2)
+        g = self._gyro_jac
+        pred = float(g @ self.x[em.GYRO_IDX])
+        ok_g = self._update('imu', em.GYRO_IDX, g, gyro / em.MRAD - pred,
+                            (s.gyro_noise_rad_s / em.MRAD) ** 2)
+        return None if ok_a or ok_g else 'innovation gate'
+
+    def _meas_brake_torque(self, sample: BrakeTorqueSample) -> Optional[str]:
+        s = self.settings
+        tq = np.asarray(sample.torque_nm, dtype=float)
+        if tq.shape != (4,) or np.isinf(tq).any():
+            return 'not finite'
+        if (np.abs(tq[np.isfinite(tq)]) > s.max_torque_nm).any() or (tq < 0).any():
+            return 'out of range'
+        accepted = False
+        for axle, (gain, state) in enumerate(((em.GF, em.MBF), (em.GR, em.MBR))):
+            pair = tq[2 * axle:2 * axle + 2]
+            if np.isnan(pair).all():
+                continue
+            # One wheel missing: the brake circuit gives both wheels of an axle equal torque.
+            total = 2.0 * float(np.nanmean(pair)) / em.KN
+            sd = math.sqrt(2.0) * (s.brake_noise_rel * total * em.KN / 2 + s.brake_noise_nm)
+            idx = np.array([state, gain])
+            jac = np.array([1.0 + self.x[gain], self.x[state]])
+            resid = total - (1.0 + self.x[gain]) * self.x[state]
+            accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2)
+            if axle == 0:
+                self._brake_front_nm = total * em.KN
+        if not self.model.front_brakes:
+            self._brake_front_nm = 0.0
+        self._brake_seen = True
+        return None if accepted else 'innovation gate'
+
+    def _meas_wheel_torque(self, sample: WheelTorqueSample) -> Optional[str]:
+        s = self.settings
+        eff = np.asarray(sample.effort_nm, dtype=float)
+        vel = np.asarray(sample.velocity_rad_s, dtype=float)
+        if eff.shape != (4,) or vel.shape != (4,) or np.isinf(eff).any() or \
+                np.isinf(vel).any():
+            return 'not finite'
+        if (np.abs(eff[np.isfinite(eff)]) > s.max_torque_nm).any() or \
+                (np.abs(vel[np.isfinite(vel)]) > s.max_speed_m_s / 0.1).any():
+            return 'out of range'
+        used = False
+        m = self.model
+        self._hub_torque_recent = not np.isnan(eff).all()
+        for axle in (0, 1):
+            pair = eff[2 * axle:2 * axle + 2]
+            if np.isnan(pair).all():
+                continue
+            total = 2.0 * float(np.nanmean(pair)) / em.KN
+            sd = math.sqrt(2.0) * (s.hub_torque_noise_rel * abs(total) * em.KN / 2
+                                   + s.hub_torque_noise_nm)
+            if axle == 0:
+                r, gain = m.front_radius_m, em.GWF
+                force = self.x[em.BF]
+                idx = np.array([em.BF, gain])
+                jac = np.array([-(1.0 + self.x[gain]) * r, -r * force])
+            else:
+                r, gain = m.rear_radius_m, em.GWR
+                force = self.x[em.F] - self.x[em.BF]
+                idx = np.array([em.F, em.BF, gain])
+                jac = np.array([-(1.0 + self.x[gain]) * r, (1.0 + self.x[gain]) * r,
+                                -r * force])
+            pred = -(1.0 + self.x[gain]) * r * force
+            used |= self._update('wheel_torque', idx, jac, total - pred, (sd / em.KN) ** 2)
+        self._wheel_speed_recent = not np.isnan(vel).all()
+        if self._wheel_speed_recent and self.x[em.V] > s.min_slip_speed_m_s:
+            for axle, front in ((0, True), (1, False)):
+                pair = vel[2 * axle:2 * axle + 2]
+                if np.isnan(pair).all():
+                    continue
+                value, idx, jac = em.wheel_speed_model(m, self.x, front)
+                n = int(np.isfinite(pair).sum())
+                used |= self._update('wheel_torque', idx, jac,
+                                     float(np.nanmean(pair)) - value,
+                                     s.wheel_speed_noise_rad_s ** 2 / n)
+        return None if used else 'innovation gate'
+
+    def _meas_wheel_slip(self, sample: WheelSlipSample) -> Optional[str]:
+        s = self.settings
+        slip = np.asarray(sample.slip, dtype=float)
+        if slip.shape != (4,) or np.isinf(slip).any() or np.isnan(slip).all():
+            return 'not finite'
+        if (np.abs(slip[np.isfinite(slip)]) > s.max_slip).any():
+            return 'out of range'
+        if self.x[em.V] < s.min_slip_speed_m_s:
+            return 'below minimum speed'
+        used = False
+        for axle, front in ((0, True), (1, False)):
+            pair = slip[2 * axle:2 * axle + 2]
+            if np.isnan(pair).all():
+                continue
+            value, idx, jac = em.slip_model(self.model, self.x, front)
+            n = int(np.isfinite(pair).sum())
+            used |= self._update('wheel_slip', idx, jac, float(np.nanmean(pair)) - value,
+                                 s.slip_noise ** 2 / n)
+        return None if used else 'innovation gate'
+
+    def _meas_ground_speed(self, sample: GroundSpeedSample) -> Optional[str]:
+        s = self.settings
+        v = sample.speed_m_s
+        if not math.isfinite(v):
+            return 'not finite'
+        if abs(v) > s.max_speed_m_s:
+            return 'out of range'
+        jac = np.array([1.0 + self.x[em.SR], self.x[em.V]])
+        pred = (1.0 + self.x[em.SR]) * self.x[em.V]
+        if self._ticks == 0 or self.P[em.V, em.V] > 4.0:
+            # First fix: take the speed directly rather than gating against the prior.
+            self._inputs['ground_speed'].gated_run = self.settings.gate_max_consecutive
+        ok = self._update('ground_speed', em.RADAR_IDX, jac, v - pred, s.radar_noise_m_s ** 2)
+        return None if ok else 'innovation gate'
+
+    # ----------------------------------------------------------------- outputs
+    def _line(self, forces: np.ndarray) -> AntiDiveLine:
+        """Build the core's line object at (B_f, B_r, M_f') without re-reading the params."""
+        m_f = 0.0 if self._rigid_axle else float(forces[2])
+        return dataclasses.replace(self._line0, braking_front_n=float(forces[0]),
+                                   braking_rear_n=float(forces[1]),
+                                   pitching_driveline_torque_nm=m_f)
+
+    def _line_jacobian(self, mean: np.ndarray, cov: np.ndarray,
+                       values: list[float]) -> np.ndarray:
+        """d(line outputs)/d(B_f, B_r, M_f') by forward differences of the core's functions.
+
+        The outputs are smooth rational functions of the forces, so the Jacobian is reused
+        for ``JACOBIAN_TICKS`` ticks (the forces change little in 20 ms); values are always
+        evaluated afresh.
+        """
+        if self._jac is not None and self._jac_age < JACOBIAN_TICKS:
+            self._jac_age += 1
+            return self._jac
+        steps = np.sqrt(np.maximum(np.diag(cov), 1e-6)) * 1e-3
+        base = np.array(values)
+        jac = np.zeros((len(values), 3))
+        for j in range(3):
+            hi = mean.copy()
+            hi[j] += steps[j]
+            with np.errstate(invalid='ignore'):
+                jac[:, j] = (np.array(_line_values(self._line(hi))) - base) / steps[j]
+        self._jac = jac
+        self._jac_age = 1
+        return jac
+
+    def _estimate(self, t: float) -> Estimate:
+        s = self.settings
+        m = self.model
+        x, p = self.x, self.P
+        # (B_f, B_r, M_f') in N, N, N m are linear in (F, Bf, Mbf).
+        sub = p[_FORCE_IDX][:, _FORCE_IDX]
+        mean = self._force_map @ x[_FORCE_IDX]
+        cov = self._force_map @ sub @ self._force_map.T
+        b_f, b_r, m_f = float(mean[0]), float(mean[1]), float(mean[2])
+        total = b_f + b_r
+        total_sd = math.sqrt(max(sub[0, 0], 0.0)) * em.KN
+        threshold = s.braking_threshold_g * m.mass_kg * GRAVITY_M_S2
+        if abs(total) <= max(threshold, 3.0 * total_sd):
+            regime = 'coasting'
+        else:
+            regime = 'braking' if total > 0 else 'traction'
+        if regime != self._regime:
+            self._jac = None
+            self._regime = regime
+        line = self._line(mean)
+        values = _line_values(line)
+        jac = self._line_jacobian(mean, cov, values)
+        with np.errstate(invalid='ignore'):
+            var = ((jac @ cov) * jac).sum(axis=1)
+        stds = np.sqrt(np.maximum(var, 0.0))
+        out = dict(zip(_LINE_OUTPUTS, values))
+        out_std = dict(zip(_LINE_OUTPUTS, (float(v) for v in stds)))
+        brake_front = float(mean[0]) * m.tau_r_front_m - m_f if m.hub_brakes else 0.0
+        brake_sd = math.sqrt(max(p[em.MBF, em.MBF], 0.0)) * em.KN
+        alpha_defined = (regime == 'braking' and m.hub_brakes and self._brake_seen
+                         and brake_front > max(s.brake_on_nm, 3.0 * brake_sd))
+        undefined = list(_LINE_OUTPUTS[:1] + _LINE_OUTPUTS[1:2] + _LINE_OUTPUTS[4:]) \
+            if regime == 'coasting' else []
+        # alpha = M_f'/M_brk (Eq. 21) needs hub brake torque; without hub brakes it is inf
+        # (the core says so), while hub brakes that are not applied leave it undefined.
+        if regime == 'coasting' or (m.hub_brakes and not alpha_defined):
+            undefined += ['alpha', 'beta']
+        for name in undefined:
+            out[name] = math.nan
+            out_std[name] = math.nan
+        # Pitch: suspension state plus the tyre pitch of the total force (Eq. 39).
+        prow = self._pitch_row
+        pitch = float(prow @ x[_PITCH_IDX])
+        pitch_sd = math.sqrt(max(float(prow @ p[_PITCH_IDX][:, _PITCH_IDX] @ prow), 0.0))
+        forces = AxleForces(b_f, b_r, m_f)
+        q_nm = pitch_moment_nm(self.params, forces)
+        qrow = self._q_row
+        q_sd = math.sqrt(max(float(qrow @ sub @ qrow), 0.0))
+        ff = cancelling_front_force_n(self.params, forces)
+        ff_sd = q_sd / self.params.wheelbase_m
+        sd3 = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        return Estimate(
+            stamp_s=t, regime=regime, alpha_defined=bool(alpha_defined),
+            braking_front_n=b_f, braking_front_n_std=float(sd3[0]),
+            braking_rear_n=b_r, braking_rear_n_std=float(sd3[1]),
+            front_driveline_torque_nm=m_f, front_driveline_torque_nm_std=float(sd3[2]),
+            bf_share=out['bf_share'], bf_share_std=out_std['bf_share'],
+            bf_over_br=out['bf_over_br'], bf_over_br_std=out_std['bf_over_br'],
+            alpha=out['alpha'], alpha_std=out_std['alpha'],
+            beta=out['beta'], beta_std=out_std['beta'],
+            gamma_deg=out['gamma_deg'], gamma_deg_std=out_std['gamma_deg'],
+            h0_m=out['h0_m'], h0_m_std=out_std['h0_m'],
+            hsf_100_m=out['hsf_100_m'], hsf_100_m_std=out_std['hsf_100_m'],
+            anti_dive_pct=out['anti_dive_pct'], anti_dive_pct_std=out_std['anti_dive_pct'],
+            pitch_pred_deg=math.degrees(pitch), pitch_pred_deg_std=math.degrees(pitch_sd),
+            pitch_moment_nm=q_nm, pitch_moment_nm_std=q_sd,
+            feedforward_front_force_n=ff, feedforward_front_force_n_std=ff_sd,
+        )
