@@ -45,7 +45,8 @@ from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
-from tractor_pitch_ros.nodes.ros_params import changed_values, current_values, declare_fields
+from tractor_pitch_ros.nodes.ros_params import (
+    changed_values, current_values, declare_fields, parameter_error_text)
 
 NODE_NAME = 'pitch_estimator'
 
@@ -192,7 +193,7 @@ class EstimatorNode(Node):
             try:
                 self.declare_parameter(name, default, desc)
             except rclpy.exceptions.ParameterException as err:
-                raise ParameterError(f'parameter {name}: {" ".join(str(err).split())}') from err
+                raise ParameterError(parameter_error_text(name, err)) from err
 
     def _validated(self, changes: dict) -> _Config:
         """Return the configuration after ``changes``, or raise ParameterError saying why."""

@@ -83,13 +83,19 @@ def declare_fields(node: Node, cls: type) -> tuple[str, ...]:
         try:
             node.declare_parameter(spec.name, _default(spec), descriptor(spec))
         except ParameterException as err:
-            raise ParameterError(f'parameter {spec.name}: {_one_line(err)}') from err
+            raise ParameterError(parameter_error_text(spec.name, err)) from err
         names.append(spec.name)
     return tuple(names)
 
 
-def _one_line(err: Exception) -> str:
-    return ' '.join(str(err).split())
+def parameter_error_text(name: str, err: Exception) -> str:
+    """One line naming the parameter and what rclpy found wrong with its value."""
+    text = ' '.join(str(err).split())
+    if text.endswith(f': {name}'):
+        text = text[:-len(name) - 2]
+    if "of type 'INTEGER', expecting type 'DOUBLE'" in text:
+        text += ' (write the number with a decimal point, e.g. 2.0)'
+    return f'parameter {name}: {text}'
 
 
 def current_values(node: Node, names: tuple[str, ...]) -> dict[str, Any]:
