@@ -1,0 +1,277 @@
+"""Write simulated topics as a rosbag2 bag (rosbags, Jazzy typestore) and the truth CSV.
+
+The bag is what ``ros2 bag record`` of the tractor's sensor topics would leave: metadata
+version 9, the mcap storage plugin by default (sqlite3 on request), one connection per input
+topic of :mod:`tractor_pitch_ros.bag.contract` with its Jazzy message type and definition hash,
+receive timestamps equal to the header stamps, and the offered QoS as the Jazzy recorder
+writes it for a sensor-data publisher discovered over DDS: best effort, volatile, history
+``unknown`` with depth 0 (DDS discovery does not carry them) and infinite
+deadline/lifespan/lease (``sec: 9223372036, nsec: 854775807``).
+
+Messages are serialised by patching a template: every message of one layout (e.g. an IMU
+sample, or a JointState with four velocities and no effort) has the same CDR bytes except its
+stamp and values, so one template is serialised with rosbags and the stamps and float64
+values of all messages are written into copies of it with numpy at the offsets rosbags put
+them (found by serialising sentinels). This is exact CDR (the round-trip test decodes every
+message with rosbags) and an order of magnitude faster than building each message.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import struct
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                QosReliability, QosTime)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS
+from tractor_pitch_ros.core.errors import BagError
+
+# The streams are duck-typed (``tractor_pitch_ros.sim.sensors`` defines them): the bag layer
+# does not import the simulator.
+ImuStream = JointStream = SensorData = SpeedStream = Any
+
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+"""Storage plugins by their ``ros2 bag`` name."""
+
+METADATA_VERSION = 9
+"""rosbag2 metadata version written (Jazzy's)."""
+
+FRAME_ID = 'base_link'
+"""Frame of the IMU and the radar speed (REP-105 body frame)."""
+
+_INFINITE = QosTime(9223372036, 854775807)
+SENSOR_QOS = Qos(QosHistory.UNKNOWN, 0, QosReliability.BEST_EFFORT, QosDurability.VOLATILE,
+                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
+"""Offered QoS of a sensor-data publisher as ``ros2 bag record`` (Jazzy) records it."""
+
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_SEC_SENTINEL = 0x5A3C1E0F
+_NSEC_SENTINEL = 0x2B4D6F01
+
+
+def _sentinel(k: int) -> float:
+    """Return a float64 that cannot occur by chance in a template (one per value slot)."""
+    return struct.unpack('<d', struct.pack('<Q', 0x7FE1234500000000 + 7919 * (k + 1)))[0]
+
+
+class _Template:
+    """CDR bytes of one message layout with the offsets of its stamp and float64 slots."""
+
+    def __init__(self, msgtype: str, build: Callable[[Any, Sequence[float]], Any],
+                 slots: int) -> None:
+        stamp = _TYPESTORE.types['builtin_interfaces/msg/Time'](
+            sec=_SEC_SENTINEL, nanosec=_NSEC_SENTINEL)
+        values = [_sentinel(k) for k in range(slots)]
+        raw = bytes(_TYPESTORE.serialize_cdr(build(stamp, values), msgtype))
+        self.template = np.frombuffer(raw, dtype=np.uint8)
+        self.sec_at = self._find(raw, struct.pack('<I', _SEC_SENTINEL))
+        self.nsec_at = self._find(raw, struct.pack('<I', _NSEC_SENTINEL))
+        self.slot_at = [self._find(raw, struct.pack('<d', v)) for v in values]
+
+    @staticmethod
+    def _find(raw: bytes, pattern: bytes) -> int:
+        at = raw.find(pattern)
+        if at < 0 or raw.find(pattern, at + 1) >= 0:
+            raise BagError('message template: a field offset is ambiguous (internal error)')
+        return at
+
+    def render(self, stamp_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
+        """One CDR message per row: stamps (N,) in ns and float64 values (N, slots)."""
+        n = stamp_ns.size
+        buf = np.tile(self.template, (n, 1))
+        sec, nsec = np.divmod(stamp_ns.astype(np.int64), 1_000_000_000)
+        buf[:, self.sec_at:self.sec_at + 4] = sec.astype('<i4').view(np.uint8).reshape(n, 4)
+        buf[:, self.nsec_at:self.nsec_at + 4] = nsec.astype('<u4').view(np.uint8).reshape(n, 4)
+        vals = np.ascontiguousarray(values, dtype='<f8')
+        for k, at in enumerate(self.slot_at):
+            buf[:, at:at + 8] = vals[:, k:k + 1].view(np.uint8).reshape(n, 8)
+        return [row.tobytes() for row in buf]
+
+
+def _types(name: str) -> Any:
+    return _TYPESTORE.types[name]
+
+
+def _header(stamp: Any, frame_id: str) -> Any:
+    return _types('std_msgs/msg/Header')(stamp=stamp, frame_id=frame_id)
+
+
+def _joint_template(names: Sequence[str], fields: tuple[str, ...]) -> _Template:
+    """Template of a JointState carrying ``fields`` (position/velocity/effort) per name."""
+    n = len(names)
+
+    def build(stamp: Any, values: Sequence[float]) -> Any:
+        arrays = {key: np.zeros(0) for key in ('position', 'velocity', 'effort')}
+        for j, key in enumerate(fields):
+            arrays[key] = np.array(values[j * n:(j + 1) * n])
+        joint_state = _types('sensor_msgs/msg/JointState')
+        return joint_state(header=_header(stamp, ''), name=list(names), **arrays)
+    return _Template('sensor_msgs/msg/JointState', build, n * len(fields))
+
+
+def _imu_build(stamp: Any, v: Sequence[float]) -> Any:
+    """Build an Imu from 19 slots.
+
+    Orientation xyzw (4), its covariance diagonal (3), angular velocity (3), its covariance
+    diagonal (3), linear acceleration (3), its covariance diagonal (3).
+    """
+    def cov(a: float, b: float, c: float) -> np.ndarray:
+        return np.array([a, 0.0, 0.0, 0.0, b, 0.0, 0.0, 0.0, c])
+    vec, quat = _types('geometry_msgs/msg/Vector3'), _types('geometry_msgs/msg/Quaternion')
+    return _types('sensor_msgs/msg/Imu')(
+        header=_header(stamp, FRAME_ID), orientation=quat(x=v[0], y=v[1], z=v[2], w=v[3]),
+        orientation_covariance=cov(*v[4:7]), angular_velocity=vec(x=v[7], y=v[8], z=v[9]),
+        angular_velocity_covariance=cov(*v[10:13]),
+        linear_acceleration=vec(x=v[13], y=v[14], z=v[15]),
+        linear_acceleration_covariance=cov(*v[16:19]))
+
+
+def _twist_build(stamp: Any, v: Sequence[float]) -> Any:
+    vec = _types('geometry_msgs/msg/Vector3')
+    twist = _types('geometry_msgs/msg/Twist')(linear=vec(x=v[0], y=0.0, z=0.0),
+                                              angular=vec(x=0.0, y=0.0, z=0.0))
+    return _types('geometry_msgs/msg/TwistStamped')(header=_header(stamp, FRAME_ID),
+                                                    twist=twist)
+
+
+def _imu_messages(imu: ImuStream) -> list[bytes]:
+    n = imu.stamp_ns.size
+    values = np.zeros((n, 19))
+    if imu.pitch_rad is None:
+        values[:, 4] = -1.0   # REP-145: element 0 = -1 means "no orientation estimate"
+    else:
+        values[:, 1] = np.sin(0.5 * imu.pitch_rad)
+        values[:, 3] = np.cos(0.5 * imu.pitch_rad)
+        values[:, 4:7] = imu.pitch_var
+    values[:, 7:10] = imu.gyro
+    values[:, 10:13] = imu.gyro_var
+    values[:, 13:16] = imu.accel
+    values[:, 16:19] = imu.accel_var
+    return _Template('sensor_msgs/msg/Imu', _imu_build, 19).render(imu.stamp_ns, values)
+
+
+def _joint_messages(stream: JointStream, names: Sequence[str]) -> list[bytes]:
+    """Messages of a JointState stream; per-message field presence for merged topics."""
+    n = stream.stamp_ns.size
+    carried = [(key, getattr(stream, key)) for key in ('position', 'velocity', 'effort')
+               if getattr(stream, key) is not None]
+    present = {key: getattr(stream, f'{key}_present', None) for key, _ in carried}
+    masks = np.stack([np.ones(n, bool) if present[key] is None else present[key]
+                      for key, _ in carried], axis=1)
+    out: list[bytes] = [b''] * n
+    for pattern in {tuple(row) for row in masks.tolist()}:
+        rows = np.flatnonzero((masks == np.array(pattern)).all(axis=1))
+        fields = tuple(key for (key, _), on in zip(carried, pattern) if on)
+        values = np.hstack([arr[rows] for (key, arr), on in zip(carried, pattern) if on])
+        rendered = _joint_template(names, fields).render(stream.stamp_ns[rows], values)
+        for i, raw in zip(rows.tolist(), rendered):
+            out[i] = raw
+    return out
+
+
+def _speed_messages(stream: SpeedStream) -> list[bytes]:
+    return _Template('geometry_msgs/msg/TwistStamped', _twist_build, 1).render(
+        stream.stamp_ns, stream.speed_m_s[:, None])
+
+
+def prepare_bag_dir(path: Path) -> None:
+    """Make room for a bag at ``path``: refuse anything but a previous bag there."""
+    if not path.exists():
+        return
+    bag_files = {'.mcap', '.db3', '.yaml'}
+    if not path.is_dir() or not (path / 'metadata.yaml').is_file() or any(
+            p.is_dir() or p.suffix not in bag_files for p in path.iterdir()):
+        raise BagError(f'{path} exists and is not a previous bag; choose another --out '
+                       f'directory')
+    shutil.rmtree(path)
+
+
+def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
+              joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
+              topic_names: Mapping[str, str] | None = None) -> int:
+    """Write every topic of ``data`` to a new bag folder ``path``; returns the message count.
+
+    ``topic_names`` maps input roles to topic names (default: the roles themselves).
+    """
+    if storage not in STORAGES:
+        raise BagError(f'storage {storage!r} is not supported: choose {", ".join(STORAGES)}')
+    path = Path(path)
+    prepare_bag_dir(path)
+    names = dict(topic_names or {})
+    streams: list[tuple[str, np.ndarray, list[bytes]]] = [
+        ('wheel_torque', data.wheel_torque.stamp_ns,
+         _joint_messages(data.wheel_torque, joint_names)),
+        ('brake_torque', data.brake_torque.stamp_ns,
+         _joint_messages(data.brake_torque, joint_names)),
+        ('wheel_slip', data.wheel_slip.stamp_ns, _joint_messages(data.wheel_slip, joint_names)),
+        ('ground_speed', data.ground_speed.stamp_ns, _speed_messages(data.ground_speed)),
+        ('imu', data.imu.stamp_ns, _imu_messages(data.imu)),
+    ]
+    try:
+        writer = Writer(path, version=METADATA_VERSION, storage_plugin=STORAGES[storage])
+        writer.open()
+    except Exception as err:  # rosbags raises its own WriterError and OSErrors
+        raise BagError(f'cannot create bag {path}: {err}') from err
+    count = 0
+    try:
+        connections = [writer.add_connection(names.get(role, role), INPUT_TOPICS[role].msgtype,
+                                             typestore=_TYPESTORE,
+                                             offered_qos_profiles=[SENSOR_QOS])
+                       for role, _, _ in streams]
+        order = _merge_order([stamps for _, stamps, _ in streams])
+        messages = [raw for _, _, raw in streams]
+        stamps = [s.tolist() for _, s, _ in streams]
+        write = writer.write
+        for topic, index in order:
+            write(connections[topic], stamps[topic][index], messages[topic][index])
+            count += 1
+    finally:
+        writer.close()
+    return count
+
+
+def _merge_order(stamps: Sequence[np.ndarray]) -> Iterable[tuple[int, int]]:
+    """(stream, index) of every message in receive-time order, ties by stream order."""
+    topic = np.concatenate([np.full(s.size, k) for k, s in enumerate(stamps)])
+    index = np.concatenate([np.arange(s.size) for s in stamps])
+    order = np.lexsort((topic, np.concatenate(stamps)))
+    return zip(topic[order].tolist(), index[order].tolist())
+
+
+def write_truth_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
+    """``truth.csv``: a header of column names, one row per step; NaN as an empty cell."""
+    path = Path(path)
+    keys = list(columns)
+    table = np.column_stack([np.asarray(columns[k], dtype=float) for k in keys])
+    lines = [','.join(keys)]
+    fmt = ','.join(['%.10g'] * len(keys))
+    for row in table:
+        lines.append(fmt % tuple(row))
+    text = '\n'.join(lines).replace('nan', '') + '\n'
+    try:
+        path.write_text(text, encoding='utf-8')
+    except OSError as err:
+        raise BagError(f'cannot write {path}: {err.strerror}') from err
+
+
+def read_truth_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a truth (or analyze) CSV back: columns of floats, empty cells as NaN."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding='utf-8').splitlines()
+    except OSError as err:
+        raise BagError(f'cannot read {path}: {err.strerror}') from err
+    if not lines:
+        raise BagError(f'{path} is empty')
+    keys = lines[0].split(',')
+    rows = [[float(c) if c else math.nan for c in line.split(',')] for line in lines[1:]
+            if line]
+    table = np.array(rows, dtype=float).reshape(len(rows), len(keys))
+    return {k: table[:, i] for i, k in enumerate(keys)}

@@ -1,0 +1,113 @@
+"""``tractor-pitch simulate``: a truth-model manoeuvre as a rosbag2 bag plus ``truth.csv``.
+
+Writes ``DIR/bag`` (the sensor topics of the input contract, as ``ros2 bag record`` would)
+and ``DIR/truth.csv`` (the ground truth at every 2 ms step, the shared column names first).
+Defaults: the paper tractor's -0.5 g 4x4 braking run with brakes on the hubs, production
+sensors with the standard error profile, seed 0, mcap storage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from tractor_pitch_ros.bag.writer import STORAGES, write_bag, write_truth_csv
+from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.errors import BagError
+from tractor_pitch_ros.core.params import BRAKE_LOCATIONS, DRIVELINES
+from tractor_pitch_ros.sim.manoeuvres import load_manoeuvre
+from tractor_pitch_ros.sim.run import run_scenario
+from tractor_pitch_ros.sim.sensors import PROFILES, SENSOR_SETS
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from err
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'must be finite: {text!r}')
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from err
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0: {text!r}')
+    return value
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``simulate`` subcommand."""
+    parser = subparsers.add_parser(
+        'simulate', help='simulate a manoeuvre: rosbag2 bag of the sensors plus truth.csv',
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--config', type=Path, default=None,
+                        help='ROS parameter YAML of the tractor (default: the paper tractor)')
+    parser.add_argument('--manoeuvre', default='brake', metavar='brake|traction|FILE.yaml',
+                        help='the paper\'s braking run, a traction run, or a YAML torque '
+                        'profile (default: brake)')
+    parser.add_argument('--decel-g', type=_finite, default=None, metavar='A',
+                        help='longitudinal acceleration in g: negative for brake (default '
+                        '-0.5), positive for traction (default 0.2)')
+    parser.add_argument('--driveline', choices=DRIVELINES, default=None,
+                        help='override the config\'s driveline')
+    parser.add_argument('--brakes', choices=BRAKE_LOCATIONS, default=None,
+                        help='override the config\'s front brake location')
+    parser.add_argument('--sensors', choices=SENSOR_SETS, default='production',
+                        help='production (no hub torque) or instrumented (hub torque '
+                        'transducers and IMU orientation); default production')
+    parser.add_argument('--profile', choices=tuple(PROFILES), default='standard',
+                        help='sensor error profile and surface (default standard)')
+    parser.add_argument('--rigid-tyres', action='store_true',
+                        help='rigid tyres (the paper\'s Section 2 hypothesis)')
+    parser.add_argument('--out', type=Path, required=True, metavar='DIR',
+                        help='output directory: DIR/bag and DIR/truth.csv')
+    parser.add_argument('--storage', choices=tuple(STORAGES), default='mcap',
+                        help='rosbag2 storage plugin (default mcap)')
+    parser.add_argument('--seed', type=_seed, default=0, metavar='N',
+                        help='seed of the sensor errors and surface (default 0)')
+    parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
+                        help='also plot the truth like the paper\'s Figs. 8-10')
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate, write the bag and the truth, print a one-line summary."""
+    started = time.perf_counter()
+    params = load_params(args.config)
+    changes = {}
+    if args.driveline is not None:
+        changes['driveline'] = args.driveline
+    if args.brakes is not None:
+        changes['brake_location'] = args.brakes
+    params = params.replace(**changes) if changes else params
+    if args.manoeuvre in ('brake', 'traction'):
+        manoeuvre: Any = args.manoeuvre
+    else:
+        manoeuvre = load_manoeuvre(args.manoeuvre)
+    result = run_scenario(params, manoeuvre, args.decel_g, profile=args.profile,
+                          sensor_set=args.sensors, seed=args.seed,
+                          rigid_tyres=args.rigid_tyres)
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise BagError(f'cannot create output directory {out}: {err.strerror}') from err
+    count = write_bag(out / 'bag', result.sensors, args.storage)
+    write_truth_csv(out / 'truth.csv', result.truth)
+    if args.plot is not None:
+        from tractor_pitch_ros.plots import plot_run
+        plot_run(result.truth, None, args.plot, title=f'{result.manoeuvre.name}, '
+                 f'{params.driveline}, brakes {params.brake_location}')
+    duration = float(result.truth['time_s'][-1])
+    print(f'{result.manoeuvre.name}: {duration:.2f} s simulated, {count} messages -> '
+          f'{out / "bag"} ({args.storage}), truth -> {out / "truth.csv"} '
+          f'({time.perf_counter() - started:.2f} s)')
+    return 0

@@ -1,0 +1,292 @@
+"""Integrate the truth model over a manoeuvre and derive the ground truth at every step.
+
+Fixed-step classical Runge-Kutta (RK4) on the compact 13-entry state of
+:mod:`tractor_pitch_ros.sim.tractor`; torques are sampled at the stage instants. The default
+step of 2 ms is the IMU's 500 Hz base rate, so the truth has a row per IMU sample; halving it
+changes no output by more than 1 % (``test/test_sim_model.py``). The run starts from the
+steady rolling state at the initial speed (solved, so a 4x4 with lead starts with its
+circulating torque already built up, Fig. 8), and stops after the manoeuvre's duration or
+below its stop speed.
+
+The 100 % line quantities of the truth are computed from the true forces with the core's
+own functions (:func:`~tractor_pitch_ros.core.antidive.anti_dive_line`,
+:func:`~tractor_pitch_ros.core.pitch.steady_pitch_rad`,
+:func:`~tractor_pitch_ros.core.pitch.tyre_pitch_rad`), in :func:`line_truth` only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import fsolve
+
+from tractor_pitch_ros.core.antidive import AxleForces, anti_dive_line
+from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
+from tractor_pitch_ros.core.pitch import steady_pitch_rad, tyre_pitch_rad
+from tractor_pitch_ros.sim.manoeuvres import Manoeuvre, paper_braking, traction
+from tractor_pitch_ros.sim.sensors import (
+    PROFILES, SENSOR_SETS, RunErrors, SensorData, draw_errors, simulate_sensors)
+from tractor_pitch_ros.sim.tractor import AUX_NAMES, STATE_NAMES, SimParams, TractorModel
+from tractor_pitch_ros.sim.tyres import PRESETS as TYRE_PRESETS
+
+DEFAULT_STEP_S = 0.002
+"""Integration step, s (the IMU's 500 Hz)."""
+
+_IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+_AUX = {name: i for i, name in enumerate(AUX_NAMES)}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """States, auxiliary signals and applied torques at the instants ``t_s``."""
+
+    t_s: np.ndarray
+    states: np.ndarray
+    aux: np.ndarray
+    torques: np.ndarray
+    """(front hub, front body, rear brake, drive) at the brakes, N m."""
+
+    def state(self, name: str) -> np.ndarray:
+        """One state history by its name in :data:`~tractor_pitch_ros.sim.tractor.STATE_NAMES`."""
+        return self.states[:, _IDX[name]]
+
+    def signal(self, name: str) -> np.ndarray:
+        """One auxiliary signal by its name in :data:`~tractor_pitch_ros.sim.tractor.AUX_NAMES`."""
+        return self.aux[:, _AUX[name]]
+
+
+def _actuators(model: TractorModel, torques: np.ndarray) -> np.ndarray:
+    """(front, rear, drive) -> (hub, body, rear, drive) for the configured brake location."""
+    hub_body = np.array([model.split_front_brake(1.0)])
+    front = torques[:, :1] * hub_body
+    return np.hstack([front, torques[:, 1:]])
+
+
+def initial_state(model: TractorModel, speed_m_s: float, u0: tuple[float, ...]) -> list[float]:
+    """Steady rolling at ``speed_m_s`` under the torques ``u0``: spin, forces, pitch, tyres.
+
+    The derivatives of everything but position, speed and the wheel angles are driven to zero
+    (with lead, the speed then decays only through the tyres' slip losses).
+    """
+    y = [0.0] * len(STATE_NAMES)
+    y[_IDX['v']] = speed_m_s
+    unknown = ['w_r', 'B_f', 'B_r', 'phi']
+    if not model.four_wd:
+        unknown.insert(0, 'w_f')
+    if not model.rigid:
+        unknown += ['d_r', 'd_f']
+    rates = {'w_f': 'w_f', 'w_r': 'w_r', 'B_f': 'B_f', 'B_r': 'B_r', 'phi': 'phi_rate',
+             'd_r': 'd_r_rate', 'd_f': 'd_f'}
+    scale = np.array([1.0 if n in ('w_f', 'w_r', 'phi') else 1e3 if n[0] == 'B' else 1e-3
+                      for n in unknown])
+
+    def fill(z: np.ndarray) -> list[float]:
+        full = list(y)
+        for name, value in zip(unknown, z * scale):
+            full[_IDX[name]] = float(value)
+        if model.four_wd:
+            full[_IDX['w_f']] = model.coupling * full[_IDX['w_r']]
+        return full
+
+    def residual(z: np.ndarray) -> list[float]:
+        deriv, _ = model.derivatives(fill(z), *u0)
+        return [deriv[_IDX[rates[n]]] / s for n, s in zip(unknown, scale)]
+
+    guess = np.zeros(len(unknown))
+    guess[unknown.index('w_r')] = speed_m_s / model.re_r
+    if 'w_f' in unknown:
+        guess[unknown.index('w_f')] = speed_m_s / model.re_f
+    solution, _, status, message = fsolve(residual, guess, full_output=True, xtol=1e-12)
+    if status != 1:
+        raise ParameterError(f'no steady rolling state at {speed_m_s} m/s: {message}')
+    return fill(solution)
+
+
+def simulate(model: TractorModel, manoeuvre: Manoeuvre,
+             step_s: float = DEFAULT_STEP_S) -> Trajectory:
+    """Integrate ``manoeuvre`` on ``model`` with RK4; one row per step (and the initial one)."""
+    if not 0.0 < step_s <= 0.01:
+        raise ParameterError(f'integration step {step_s} s is out of range (0, 0.01] s')
+    manoeuvre.check_for(model.params)
+    steps = int(math.floor(manoeuvre.duration_s / step_s + 1e-9))
+    half = np.arange(2 * steps + 1) * (0.5 * step_s)
+    u_half = _actuators(model, manoeuvre.torques(half))
+    u_list = u_half.tolist()
+    y = initial_state(model, manoeuvre.initial_speed_m_s, tuple(u_list[0]))
+    n_state = len(y)
+    states = np.empty((steps + 1, n_state))
+    aux = np.empty((steps + 1, len(AUX_NAMES)))
+    f = model.derivatives
+    stop = manoeuvre.stop_speed_m_s
+    h, h2, h6 = step_s, 0.5 * step_s, step_s / 6.0
+    rng = range(n_state)
+    last = steps
+    for k in range(steps + 1):
+        k1, a1 = f(y, *u_list[2 * k])
+        states[k] = y
+        aux[k] = a1
+        if k == steps or y[1] <= stop:
+            last = k
+            break
+        ua, ub = u_list[2 * k + 1], u_list[2 * k + 2]
+        k2, _ = f([y[i] + h2 * k1[i] for i in rng], *ua)
+        k3, _ = f([y[i] + h2 * k2[i] for i in rng], *ua)
+        k4, _ = f([y[i] + h * k3[i] for i in rng], *ub)
+        y = [y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in rng]
+    n = last + 1
+    return Trajectory(t_s=np.arange(n) * step_s, states=states[:n], aux=aux[:n],
+                      torques=u_half[:2 * n:2])
+
+
+def _cell(value: float | None) -> float:
+    """Core result -> CSV number: None (0/0, undefined) becomes NaN (an empty cell)."""
+    return math.nan if value is None else float(value)
+
+
+def _alpha(m_f_prime: float, m_brk: float) -> float:
+    """Eq. (21) with signed inf for M_brk = 0 and NaN for 0/0."""
+    if m_brk != 0.0:
+        return m_f_prime / m_brk
+    return math.nan if m_f_prime == 0.0 else math.copysign(math.inf, m_f_prime)
+
+
+def line_truth(params: TractorParams, b_f: np.ndarray, b_r: np.ndarray,
+               mf_prime: np.ndarray, m_brk: np.ndarray,
+               braking: np.ndarray) -> dict[str, np.ndarray]:
+    """Compute the 100 % line and predicted pitch of the true forces with the core.
+
+    alpha is its definition, Eq. (21), M_f'/M_brk of the true torques (inf where braking
+    without front hub brakes); the core's alpha from the forces assumes massless wheels
+    (M_f = R_f B_f), which the truth does not. ``braking`` marks the rows where any brake
+    torque is applied; alpha is undefined (NaN) elsewhere, as in Fig. 10 before 2 s.
+    """
+    keys = ('bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
+            'anti_dive_pct', 'pitch_pred_deg', 'pitch_ss_deg', 'pitch_tyre_deg')
+    out = {key: np.empty(b_f.size) for key in keys}
+    rows = zip(b_f.tolist(), b_r.tolist(), mf_prime.tolist(), m_brk.tolist(), braking.tolist())
+    for i, (bf, br, mfp, mbrk, brk) in enumerate(rows):
+        forces = AxleForces(bf, br, mfp)
+        line = anti_dive_line(params, forces)
+        ss = math.degrees(steady_pitch_rad(params, forces))
+        tyre = math.degrees(tyre_pitch_rad(params, forces.total_n))
+        out['bf_share'][i] = _cell(line.front_share)
+        out['bf_over_br'][i] = _cell(line.bf_over_br)
+        out['alpha'][i] = _alpha(mfp, mbrk) if brk else math.nan
+        out['gamma_deg'][i] = _cell(line.gamma_deg)
+        out['h0_m'][i] = _cell(line.h0_m)
+        out['hsf_100_m'][i] = _cell(line.hsf_100_m)
+        out['anti_dive_pct'][i] = _cell(line.anti_dive_pct)
+        out['pitch_ss_deg'][i] = ss
+        out['pitch_tyre_deg'][i] = tyre
+        out['pitch_pred_deg'][i] = ss + tyre
+    return out
+
+
+TRUTH_COLUMNS = (
+    'time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
+    'anti_dive_pct', 'pitch_pred_deg', 'pitch_deg', 'pitch_ss_deg', 'pitch_tyre_deg',
+    'pitch_rate_deg_s', 'B_f_n', 'B_r_n', 'mf_prime_nm', 'mbrk_nm', 'front_brake_nm',
+    'rear_brake_nm', 'drive_nm', 'front_wheel_torque_nm', 'rear_wheel_torque_nm',
+    'slip_front', 'slip_rear', 'load_front_n', 'load_rear_n', 'speed_m_s', 'accel_x_m_s2',
+    'accel_up_m_s2', 'decel_g', 'distance_m', 'wheel_speed_front_rad_s', 'wheel_speed_rear_rad_s')
+"""Columns of ``truth.csv``: the shared ones first (DESIGN-NOTES, CSV files), then the rest.
+Forces and torques are axle totals in the paper's braking-positive sense; brake torques at the
+brakes; slips ISO 8855 (negative braking); ``decel_g`` = -accel/g."""
+
+
+def truth_table(params: TractorParams, traj: Trajectory) -> dict[str, np.ndarray]:
+    """Every column of :data:`TRUTH_COLUMNS` for the trajectory ``traj``."""
+    b_f, b_r = traj.state('B_f'), traj.state('B_r')
+    mf_prime = traj.signal('mf_prime_nm')
+    front_brake = traj.torques[:, 0] + traj.torques[:, 1]
+    braking = (front_brake + traj.torques[:, 2]) > 0.0
+    table = {'time_s': traj.t_s}
+    table.update(line_truth(params, b_f, b_r, mf_prime, traj.signal('mbrk_nm'), braking))
+    accel = traj.signal('accel_x_m_s2')
+    table.update({
+        'pitch_deg': np.degrees(traj.state('phi')),
+        'pitch_rate_deg_s': np.degrees(traj.state('phi_rate')),
+        'B_f_n': b_f, 'B_r_n': b_r, 'mf_prime_nm': mf_prime,
+        'mbrk_nm': traj.signal('mbrk_nm'), 'front_brake_nm': front_brake,
+        'rear_brake_nm': traj.torques[:, 2], 'drive_nm': traj.torques[:, 3],
+        'front_wheel_torque_nm': traj.signal('front_wheel_torque_nm'),
+        'rear_wheel_torque_nm': traj.signal('rear_wheel_torque_nm'),
+        'slip_front': traj.signal('slip_front'), 'slip_rear': traj.signal('slip_rear'),
+        'load_front_n': traj.signal('load_front_n'), 'load_rear_n': traj.signal('load_rear_n'),
+        'speed_m_s': traj.state('v'), 'accel_x_m_s2': accel,
+        'accel_up_m_s2': traj.signal('accel_up_m_s2'), 'decel_g': -accel / GRAVITY_M_S2,
+        'distance_m': traj.state('x'), 'wheel_speed_front_rad_s': traj.state('w_f'),
+        'wheel_speed_rear_rad_s': traj.state('w_r'),
+    })
+    return {key: table[key] for key in TRUTH_COLUMNS}
+
+
+SURFACES = {'standard': 'asphalt', 'noise-free': 'asphalt', 'field-soil': 'field-soil'}
+"""Tyre/surface preset of each run profile."""
+
+FIELD_SOIL_STIFFNESS_VARIATION = 0.15
+"""Relative rms variation of the slip stiffness along the path in the field-soil profile."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One simulated run: its trajectory, truth columns, sensor topics and drawn errors."""
+
+    params: TractorParams
+    manoeuvre: Manoeuvre
+    trajectory: Trajectory
+    truth: dict[str, np.ndarray]
+    sensors: SensorData
+    errors: RunErrors
+
+
+def build_model(params: TractorParams, profile: str = 'standard',
+                errors: RunErrors | None = None, rigid_tyres: bool = False,
+                phases: tuple[float, float, float] = (0.0, 2.1, 4.2)) -> TractorModel:
+    """Build the truth model of a run profile: its surface and the true rolling radii."""
+    if profile not in PROFILES:
+        raise ParameterError(f'unknown profile {profile!r}: choose {", ".join(PROFILES)}')
+    radius = (1.0, 1.0) if errors is None else errors.radius_scale
+    sim = SimParams(front_rolling_radius_scale=radius[0], rear_rolling_radius_scale=radius[1],
+                    slip_stiffness_variation=(FIELD_SOIL_STIFFNESS_VARIATION
+                                              if profile == 'field-soil' else 0.0),
+                    rigid_tyres=rigid_tyres, variation_phases_rad=phases)
+    return TractorModel(params, sim, TYRE_PRESETS[SURFACES[profile]])
+
+
+def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre = 'brake',
+                 accel_g: float | None = None, *, profile: str = 'standard',
+                 sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
+                 step_s: float = DEFAULT_STEP_S) -> RunResult:
+    """Simulate one run end to end: draw the errors, integrate, derive truth and sensors.
+
+    ``manoeuvre`` is ``'brake'`` (the paper's run, ``accel_g`` default -0.5), ``'traction'``
+    (``accel_g`` default 0.2) or a :class:`Manoeuvre`.
+    """
+    if sensor_set not in SENSOR_SETS:
+        raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
+                             f'{", ".join(SENSOR_SETS)}')
+    rng = np.random.default_rng(seed)
+    sensor_profile = PROFILES.get(profile)
+    if sensor_profile is None:
+        raise ParameterError(f'unknown profile {profile!r}: choose {", ".join(PROFILES)}')
+    errors = draw_errors(sensor_profile, rng)
+    phases = tuple(float(p) for p in rng.uniform(0.0, 2.0 * math.pi, 3))
+    model = build_model(params, profile, errors, rigid_tyres, phases)  # type: ignore[arg-type]
+    if manoeuvre == 'brake':
+        chosen = paper_braking(params, model.effective_mass_kg,
+                               -0.5 if accel_g is None else accel_g)
+    elif manoeuvre == 'traction':
+        chosen = traction(params, model.effective_mass_kg, 0.2 if accel_g is None else accel_g)
+    elif isinstance(manoeuvre, Manoeuvre):
+        chosen = manoeuvre
+    else:
+        raise ManoeuvreError(f'unknown manoeuvre {manoeuvre!r}: brake, traction or a file')
+    traj = simulate(model, chosen, step_s)
+    truth = truth_table(params, traj)
+    angles = np.stack([traj.state('th_f'), traj.state('th_r')], axis=1)
+    sensors = simulate_sensors(params, truth, angles, sensor_profile, errors, sensor_set, rng)
+    return RunResult(params, chosen, traj, truth, sensors, errors)

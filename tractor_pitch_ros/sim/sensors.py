@@ -1,0 +1,298 @@
+"""Sensor models of every input topic, with the suite's error profiles, seeded.
+
+The standard profile is the suite's reference (DESIGN-NOTES, "The standard sensor error
+profile"): constant errors are drawn once per run from the seed and are unknown to the
+estimator; white noise is drawn per sample at the topic's rate.
+
+=======================  ======  ===============================  ==========================
+signal                   rate    white noise (1 sigma)            constant per run (1 sigma)
+=======================  ======  ===============================  ==========================
+IMU accel x              500 Hz  0.02 m/s^2                       bias 0.05 m/s^2
+IMU gyro y               500 Hz  0.002 rad/s                      bias 0.001 rad/s
+brake torque (pressure)  200 Hz  1 % of reading + 5 N m           gain 3 % per axle
+hub torque transducer    500 Hz  0.5 % of reading + 5 N m         gain 1 % per wheel
+wheel speed (encoder)    200 Hz  0.01 rad/s, 100 pulses/rev       none
+radar ground speed        50 Hz  0.02 m/s                         scale 0.5 %
+rolling radius           -       -                                0.3 % per axle (true vs
+                                                                  configured)
+=======================  ======  ===============================  ==========================
+
+Models. The IMU sits at the centre of gravity and measures specific force along the pitched
+body x axis, f_x = x'' cos(phi) - (z'' + g) sin(phi) (phi nose down: gravity leaks in
+negatively while braking), and the pitch rate. The encoders time their pulse edges (1 us
+timer): each 200 Hz sample is the mean speed over the last pulse interval, which is how
+"quantised to the encoder" shows at speed. ``wheel_slip`` is what a tractor controller
+computes from the encoders and the radar with the configured radii,
+(omega R - v)/|v| at the radar's rate: it carries no information beyond those two and shares
+their errors. Brake torque from brake pressure is the torque at each brake, >= 0; a wheel
+without a service brake (rear-only brakes) reads exactly 0. The production set carries no
+hub torque (``wheel_torque`` has wheel speeds only); the instrumented set adds hub torque
+transducers and an orientation (pitch) output with 0.03 deg noise for residual checks.
+
+The noise-free profile has no noise, no constant error and ideal encoders. The field-soil
+profile (with the field-soil tyres and a slip stiffness varying along the path, chosen by
+the run) has a poorer radar (0.05 m/s, scale 2 %) and larger radius errors (1 %).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Optional
+
+import numpy as np
+
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
+from tractor_pitch_ros.sim.fields import num, validate
+
+SENSOR_SETS = ('production', 'instrumented')
+"""Production tractor sensors, or those plus hub torque transducers and an orientation."""
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """Rates, white noise and per-run constant errors of every sensor."""
+
+    imu_rate_hz: float = num(500.0, 'Hz', 'IMU sample rate', 1.0, 5000.0)
+    accel_noise_m_s2: float = num(0.02, 'm/s^2', 'IMU accel x white noise', 0.0, 10.0)
+    accel_bias_m_s2: float = num(0.05, 'm/s^2', 'IMU accel x bias (1 sigma per run)', 0.0, 10.0)
+    gyro_noise_rad_s: float = num(0.002, 'rad/s', 'IMU gyro y white noise', 0.0, 1.0)
+    gyro_bias_rad_s: float = num(0.001, 'rad/s', 'IMU gyro y bias (1 sigma per run)', 0.0, 1.0)
+    orientation_noise_rad: float = num(0.0005, 'rad', 'instrumented IMU pitch white noise',
+                                       0.0, 1.0)
+    brake_rate_hz: float = num(200.0, 'Hz', 'brake torque sample rate', 1.0, 5000.0)
+    brake_noise_rel: float = num(0.01, '1', 'brake torque white noise, share of reading',
+                                 0.0, 1.0)
+    brake_noise_nm: float = num(5.0, 'N m', 'brake torque white noise, constant part',
+                                0.0, 1.0e4)
+    brake_gain_error: float = num(0.03, '1', 'brake torque gain error per axle (1 sigma)',
+                                  0.0, 0.5)
+    hub_rate_hz: float = num(500.0, 'Hz', 'hub torque transducer sample rate', 1.0, 5000.0)
+    hub_noise_rel: float = num(0.005, '1', 'hub torque white noise, share of reading',
+                               0.0, 1.0)
+    hub_noise_nm: float = num(5.0, 'N m', 'hub torque white noise, constant part', 0.0, 1.0e4)
+    hub_gain_error: float = num(0.01, '1', 'hub torque gain error per wheel (1 sigma)',
+                                0.0, 0.5)
+    wheel_rate_hz: float = num(200.0, 'Hz', 'wheel speed sample rate', 1.0, 5000.0)
+    wheel_noise_rad_s: float = num(0.01, 'rad/s', 'wheel speed white noise', 0.0, 10.0)
+    encoder_pulses: float = num(100.0, '1', 'encoder pulses per wheel revolution (0: ideal)',
+                                0.0, 1.0e5)
+    radar_rate_hz: float = num(50.0, 'Hz', 'radar ground speed rate (and wheel_slip rate)',
+                               1.0, 5000.0)
+    radar_noise_m_s: float = num(0.02, 'm/s', 'radar white noise', 0.0, 10.0)
+    radar_scale_error: float = num(0.005, '1', 'radar scale error (1 sigma per run)', 0.0, 0.5)
+    radius_error: float = num(0.003, '1', 'true over configured effective rolling radius, '
+                              'relative error per axle (1 sigma per run)', 0.0, 0.2)
+
+    def __post_init__(self) -> None:
+        """Validate every field (ParameterError naming it)."""
+        validate(self)
+
+
+STANDARD = SensorProfile()
+NOISE_FREE = SensorProfile(
+    accel_noise_m_s2=0.0, accel_bias_m_s2=0.0, gyro_noise_rad_s=0.0, gyro_bias_rad_s=0.0,
+    orientation_noise_rad=0.0, brake_noise_rel=0.0, brake_noise_nm=0.0, brake_gain_error=0.0,
+    hub_noise_rel=0.0, hub_noise_nm=0.0, hub_gain_error=0.0, wheel_noise_rad_s=0.0,
+    encoder_pulses=0.0, radar_noise_m_s=0.0, radar_scale_error=0.0, radius_error=0.0)
+FIELD_SOIL = replace(STANDARD, radar_noise_m_s=0.05, radar_scale_error=0.02, radius_error=0.01)
+PROFILES = {'standard': STANDARD, 'noise-free': NOISE_FREE, 'field-soil': FIELD_SOIL}
+"""Sensor profiles by their CLI name."""
+
+
+@dataclass(frozen=True)
+class RunErrors:
+    """The constant errors of one run, drawn from the seed (kept for the record)."""
+
+    accel_bias_m_s2: float
+    gyro_bias_rad_s: float
+    brake_gain: tuple[float, float]
+    hub_gain: tuple[float, float, float, float]
+    radar_scale: float
+    radius_scale: tuple[float, float]
+    encoder_phase: tuple[float, float, float, float]
+
+
+def draw_errors(profile: SensorProfile, rng: np.random.Generator) -> RunErrors:
+    """Draw the per-run constants (always the same number of draws, for reproducibility)."""
+    z = rng.standard_normal(12)
+    return RunErrors(
+        accel_bias_m_s2=profile.accel_bias_m_s2 * z[0],
+        gyro_bias_rad_s=profile.gyro_bias_rad_s * z[1],
+        brake_gain=(1.0 + profile.brake_gain_error * z[2],
+                    1.0 + profile.brake_gain_error * z[3]),
+        hub_gain=tuple(1.0 + profile.hub_gain_error * z[4:8]),
+        radar_scale=1.0 + profile.radar_scale_error * z[8],
+        radius_scale=(1.0 + profile.radius_error * z[9], 1.0 + profile.radius_error * z[10]),
+        encoder_phase=tuple(rng.uniform(0.0, 1.0, 4)),
+    )
+
+
+@dataclass(frozen=True)
+class JointStream:
+    """A JointState topic: stamps and per-wheel columns (WHEEL_ORDER); None = not carried.
+
+    ``*_present`` masks mark the messages that carry the field (a merged topic such as
+    ``wheel_torque`` has speed-only, torque-only and combined messages).
+    """
+
+    stamp_ns: np.ndarray
+    position: Optional[np.ndarray] = None
+    velocity: Optional[np.ndarray] = None
+    effort: Optional[np.ndarray] = None
+    velocity_present: Optional[np.ndarray] = None
+    effort_present: Optional[np.ndarray] = None
+
+
+@dataclass(frozen=True)
+class ImuStream:
+    """The ``imu`` topic: specific force and angular rate (N, 3), pitch (N,) or None."""
+
+    stamp_ns: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    pitch_rad: Optional[np.ndarray]
+    accel_var: float
+    gyro_var: float
+    pitch_var: float
+
+
+@dataclass(frozen=True)
+class SpeedStream:
+    """The ``ground_speed`` topic: radar speed along body x."""
+
+    stamp_ns: np.ndarray
+    speed_m_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class SensorData:
+    """Every simulated topic of one run."""
+
+    wheel_torque: JointStream
+    brake_torque: JointStream
+    wheel_slip: JointStream
+    ground_speed: SpeedStream
+    imu: ImuStream
+
+    def message_count(self) -> int:
+        """Total number of messages over all topics."""
+        streams = (self.wheel_torque, self.brake_torque, self.wheel_slip, self.ground_speed,
+                   self.imu)
+        return sum(s.stamp_ns.size for s in streams)
+
+
+def sample_times(end_s: float, rate_hz: float) -> np.ndarray:
+    """Sample instants k / rate for k >= 1 up to ``end_s`` (no stamp at zero), s."""
+    count = int(np.floor(end_s * rate_hz + 1e-9))
+    return np.arange(1, count + 1) / rate_hz
+
+
+def _to_ns(t_s: np.ndarray) -> np.ndarray:
+    return np.round(t_s * 1e9).astype(np.int64)
+
+
+def _noisy_torque(rng: np.random.Generator, true: np.ndarray, rel: float, abs_nm: float
+                  ) -> np.ndarray:
+    sigma = rel * np.abs(true) + abs_nm
+    return true + sigma * rng.standard_normal(true.shape)
+
+
+def _encoder_speed(t: np.ndarray, angle: np.ndarray, t_samples: np.ndarray, pulses: float,
+                   phase: float) -> np.ndarray:
+    """Mean speed over the last full pulse interval before each sample (edge timing)."""
+    true = np.interp(t_samples, t, np.gradient(angle, t))
+    if pulses == 0.0:
+        return true
+    pitch = 2.0 * np.pi / pulses
+    mono = np.maximum.accumulate(angle) + np.arange(angle.size) * 1e-12
+    counts = np.floor((np.interp(t_samples, t, mono) - mono[0]) / pitch - phase)
+    edge = np.interp(mono[0] + (counts + phase) * pitch, mono, t)
+    before = np.interp(mono[0] + (counts - 1.0 + phase) * pitch, mono, t)
+    edge, before = np.round(edge * 1e6) * 1e-6, np.round(before * 1e6) * 1e-6
+    with np.errstate(divide='ignore', invalid='ignore'):
+        speed = np.where((counts >= 1.0) & (edge > before), pitch / (edge - before), true)
+    # No edge for a long time means the wheel (nearly) stands still.
+    return np.where(t_samples - edge > 0.25, 0.0, speed)
+
+
+def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles: np.ndarray,
+                     profile: SensorProfile, errors: RunErrors, sensor_set: str,
+                     rng: np.random.Generator) -> SensorData:
+    """Every topic from the truth columns (``run.TRUTH_COLUMNS``) and the wheel angles.
+
+    ``angles`` is (N, 2): front and rear wheel angle at the truth instants, rad.
+    """
+    t = truth['time_s']
+    end = float(t[-1])
+    instrumented = sensor_set == 'instrumented'
+
+    def at(ts: np.ndarray, key: str) -> np.ndarray:
+        return np.interp(ts, t, truth[key])
+
+    # IMU at the centre of gravity.
+    t_imu = sample_times(end, profile.imu_rate_hz)
+    phi = np.radians(at(t_imu, 'pitch_deg'))
+    ax = at(t_imu, 'accel_x_m_s2')
+    az = at(t_imu, 'accel_up_m_s2')
+    f_x = ax * np.cos(phi) - (az + GRAVITY_M_S2) * np.sin(phi)
+    f_z = ax * np.sin(phi) + (az + GRAVITY_M_S2) * np.cos(phi)
+    n = t_imu.size
+    accel = np.stack([f_x + errors.accel_bias_m_s2, np.zeros(n), f_z], axis=1)
+    accel += profile.accel_noise_m_s2 * rng.standard_normal((n, 3))
+    gyro = np.zeros((n, 3))
+    gyro[:, 1] = np.radians(at(t_imu, 'pitch_rate_deg_s')) + errors.gyro_bias_rad_s
+    gyro += profile.gyro_noise_rad_s * rng.standard_normal((n, 3))
+    pitch = phi + profile.orientation_noise_rad * rng.standard_normal(n)
+    imu = ImuStream(_to_ns(t_imu), accel, gyro, pitch if instrumented else None,
+                    profile.accel_noise_m_s2 ** 2, profile.gyro_noise_rad_s ** 2,
+                    profile.orientation_noise_rad ** 2)
+
+    # Wheel encoders (200 Hz) and, instrumented, hub torque (500 Hz) on one topic.
+    t_wheel = sample_times(end, profile.wheel_rate_hz)
+    speeds = np.empty((t_wheel.size, 4))
+    for i in range(4):
+        axle = 0 if i < 2 else 1
+        speeds[:, i] = _encoder_speed(t, angles[:, axle], t_wheel, profile.encoder_pulses,
+                                      errors.encoder_phase[i])
+    speeds += profile.wheel_noise_rad_s * rng.standard_normal(speeds.shape)
+    if instrumented:
+        t_hub = sample_times(end, profile.hub_rate_hz)
+        hub_true = np.stack([-0.5 * at(t_hub, 'front_wheel_torque_nm')] * 2
+                            + [-0.5 * at(t_hub, 'rear_wheel_torque_nm')] * 2, axis=1)
+        hub = _noisy_torque(rng, hub_true * np.asarray(errors.hub_gain), profile.hub_noise_rel,
+                            profile.hub_noise_nm)
+        wheel_ns = np.union1d(_to_ns(t_wheel), _to_ns(t_hub))
+        vel_present = np.isin(wheel_ns, _to_ns(t_wheel))
+        eff_present = np.isin(wheel_ns, _to_ns(t_hub))
+        velocity = np.full((wheel_ns.size, 4), np.nan)
+        velocity[vel_present] = speeds
+        effort = np.full((wheel_ns.size, 4), np.nan)
+        effort[eff_present] = hub
+        wheel = JointStream(wheel_ns, velocity=velocity, effort=effort,
+                            velocity_present=vel_present, effort_present=eff_present)
+    else:
+        wheel = JointStream(_to_ns(t_wheel), velocity=speeds)
+
+    # Brake torque from brake pressure, at each brake.
+    t_brake = sample_times(end, profile.brake_rate_hz)
+    front = 0.5 * at(t_brake, 'front_brake_nm') * errors.brake_gain[0]
+    rear = 0.5 * at(t_brake, 'rear_brake_nm') * errors.brake_gain[1]
+    brake_true = np.stack([front, front, rear, rear], axis=1)
+    brake = np.maximum(0.0, _noisy_torque(rng, brake_true, profile.brake_noise_rel,
+                                          profile.brake_noise_nm))
+    if params.brake_location == 'rear':
+        brake[:, :2] = 0.0
+    brake_stream = JointStream(_to_ns(t_brake), effort=brake)
+
+    # Radar, and the slip a controller derives from it and the encoders.
+    t_radar = sample_times(end, profile.radar_rate_hz)
+    v = at(t_radar, 'speed_m_s')
+    radar = v * errors.radar_scale + profile.radar_noise_m_s * rng.standard_normal(v.size)
+    latest = np.clip(np.searchsorted(t_wheel, t_radar + 1e-9) - 1, 0, t_wheel.size - 1)
+    radius = np.array([params.front_wheel_radius_m] * 2 + [params.rear_wheel_radius_m] * 2)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        slip = (speeds[latest] * radius - radar[:, None]) / np.abs(radar)[:, None]
+    slip[~np.isfinite(slip)] = np.nan
+    slip_stream = JointStream(_to_ns(t_radar), position=slip)
+    return SensorData(wheel, brake_stream, slip_stream, SpeedStream(_to_ns(t_radar), radar),
+                      imu)

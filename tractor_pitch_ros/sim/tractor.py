@@ -1,0 +1,261 @@
+"""In-plane truth model of a farm tractor with a suspended front axle.
+
+The paper's Section 2 model (body pitching about the rear axle O, front suspension spring-
+damper k_f, r_f of Eq. 6 acting between front wheel centre and body, virtual arm to the
+longitudinal pole A at (l_sf, h_sf)) extended with what the paper's multibody model had
+(Appendix 2): longitudinal dynamics, wheel spin with rotational inertias, a driveline without
+centre differential, tyres with Magic-Formula force, relaxation and load (vertical load
+transfer), and tyre radial compliance. Signs: B_f, B_r > 0 oppose the motion (paper); pitch
+phi > 0 nose down; torques M at the brakes are braking-positive axle totals.
+
+State ``y`` (SI)::
+
+    0 x       distance travelled               7  B_r    rear axle braking force
+    1 v       forward speed                    8  phi    body pitch (absolute)
+    2 w_f     front wheel spin                 9  phi'   pitch rate
+    3 w_r     rear wheel spin                  10 d_r    rear tyre compression (O down)
+    4 th_f    front wheel angle                11 d_r'
+    5 th_r    rear wheel angle                 12 d_f    front tyre compression
+    6 B_f     front axle braking force
+
+Driveline. 4x2: the front wheels roll free of the driveline, I_f w_f' = R_f B_f - (M_hub +
+M_body)/tau_f, and the rear ones carry the rear brakes and the drive torque. 4x4 (no centre
+differential, Section 3.2): the axles are rigidly geared, w_f = c w_r with
+c = lead R_r / R_f (the kinematic lead of Table 1 is the ratio of the wheels' peripheral
+speeds, equivalent to the front/rear gear ratio with the hub ratios), so one spin equation
+with the inertia I_r + c^2 I_f holds for both axles and the driveline torque reaching the
+front hub input follows from the front wheel's own balance (Eq. 20 with wheel inertia)::
+
+    M_f' = tau_f (R_f B_f - M_hub / tau_f - I_f w_f')
+
+A lossless rigid coupling is well posed here because the tyre forces are states (relaxation),
+so no driveline compliance is needed. Front brakes sit on the hubs ahead of the planetary
+reduction (M_hub), on the body (M_body, part of the driveline torque M_f'), or are absent
+(rear: the front braking reaches the front wheels only through the driveline in 4x4).
+
+Body (Newton-Euler about the centre of gravity G, linear geometry, variations from the static
+equilibrium as in the paper). The massless front wheel and arm transmit to the body the
+spring-damper force F_f at the wheel centre, the arm force (F_xf = -B_f, F_zf) at the pole
+A and, for independent suspensions, the driveline reaction M_f' (a suspended rigid axle keeps
+it: end of Section 5). The arm's moment balance about the wheel centre gives (Eqs. 5, 15
+with wheel inertia)::
+
+    F_zf = (h_sf B_f - M_body - I_f w_f') / l_sf,      M_body = M_f' (independent) or 0
+
+and the body's pitch about G::
+
+    J phi'' = (h - R_r) B_r + l_r dZ_r + M_r - l_f F_f - (h_sf - h) B_f - (l_f - l_sf) F_zf
+              + M_body,                 M_r = R_r B_r - I_r w_r'   (rear wheel reaction)
+
+With rigid tyres O stays on the ground and the vertical balance gives dZ_r = -m l_r phi'' -
+F_f - F_zf, so (J + m l_r^2) phi'' + l F_f = Q - I_f w_f' - I_r w_r' + (l/l_sf) I_f w_f'
+with Q the paper's pitch moment of Eqs. (9), (17), (25): massless wheels make it Eq. (25)
+exactly. With compliant tyres (stiffness k_t and damping c_t per tyre, two per axle) the rear
+tyres carry dZ_r = 2 (k_tr d_r + c_tr d_r'), the front wheel centre is a massless node between
+tyre and suspension (suspension compression s = d_r + l phi - d_f), and the body heaves:
+m (d_r'' + l_r phi'') = -(dZ_r + F_f + F_zf). Vertical loads are F_z = F_z,static + dZ.
+
+Longitudinal: m v' = -(B_f + B_r) (no rolling resistance or drag, as the paper's validation
+model, Section 4). Tyres: slip k = (w R_e - v)/|v| with the true effective rolling radius
+R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+from tractor_pitch_ros.core.errors import ParameterError
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
+from tractor_pitch_ros.sim.fields import num, validate
+from tractor_pitch_ros.sim.tyres import ASPHALT, TyreParams, longitudinal_force_n
+
+STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
+               'd_r', 'd_r_rate', 'd_f')
+"""Names of the state vector entries, in order."""
+
+AUX_NAMES = ('mf_prime_nm', 'mbrk_nm', 'load_front_n', 'load_rear_n', 'slip_front',
+             'slip_rear', 'accel_x_m_s2', 'accel_up_m_s2', 'front_wheel_torque_nm',
+             'rear_wheel_torque_nm', 'w_f_rate', 'w_r_rate')
+"""Signals the model evaluates alongside the derivatives (axle totals, braking-positive
+torques on the wheels: ``front_wheel_torque_nm`` is M_f of Eq. 20)."""
+
+# Below this spin rate (rad/s) a friction brake's torque falls linearly to zero, so a locked
+# wheel does not reverse: dry friction opposes the sliding direction.
+_BRAKE_SLIDE_RAD_S = 0.5
+_MIN_SPEED_M_S = 0.1
+_RE_DEFLECTION = 1.0 / 3.0
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Simulator-only parameters (the vehicle itself is :class:`TractorParams`)."""
+
+    front_wheel_inertia_kg_m2: float = num(
+        6.0, 'kg m^2', 'spin inertia of one front wheel with tyre, hub gear and hub brake '
+        'referred to the wheel', 0.0, 1.0e4, low_open=True)
+    rear_wheel_inertia_kg_m2: float = num(
+        25.0, 'kg m^2', 'spin inertia of one rear wheel with tyre and the rear driveline '
+        'referred to the wheel', 0.0, 1.0e4, low_open=True)
+    front_tyre_damping_n_s_m: float = num(1500.0, 'N s/m', 'radial damping of one front tyre',
+                                          0.0, 1.0e7)
+    rear_tyre_damping_n_s_m: float = num(1500.0, 'N s/m', 'radial damping of one rear tyre',
+                                         0.0, 1.0e7)
+    front_rolling_radius_scale: float = num(1.0, '1', 'true effective rolling radius of the '
+                                            'front tyres over the configured R_f', 0.5, 1.5)
+    rear_rolling_radius_scale: float = num(1.0, '1', 'true effective rolling radius of the '
+                                           'rear tyres over the configured R_r', 0.5, 1.5)
+    slip_stiffness_variation: float = num(0.0, '1', 'relative amplitude (rms) of the slip '
+                                          'stiffness variation along the path (field soil)',
+                                          0.0, 0.5)
+    slip_stiffness_wavelength_m: float = num(8.0, 'm', 'longest wavelength of the slip '
+                                             'stiffness variation along the path', 0.0, 1.0e4,
+                                             low_open=True)
+    rigid_tyres: bool = field(default=False, metadata={
+        'unit': '', 'doc': 'rigid tyres (the paper\'s Section 2 hypothesis) instead of '
+        'radially compliant ones'})
+    variation_phases_rad: tuple[float, ...] = field(default=(0.0, 2.1, 4.2), metadata={
+        'unit': 'rad', 'doc': 'phases of the three harmonics of the slip stiffness variation '
+        '(drawn per run from the seed)'})
+
+    def __post_init__(self) -> None:
+        """Validate the numeric fields; compliant tyres need some damping at the front node."""
+        validate(self)
+        if len(self.variation_phases_rad) != 3:
+            raise ParameterError('SimParams.variation_phases_rad must hold 3 phases')
+
+
+class TractorModel:
+    """Right-hand side of the truth model for one tractor, driveline and tyre set."""
+
+    def __init__(self, params: TractorParams, sim: SimParams | None = None,
+                 tyre: TyreParams = ASPHALT) -> None:
+        """Precompute the constants of ``params`` (body with any implement) and ``sim``."""
+        sim = SimParams() if sim is None else sim
+        if (not sim.rigid_tyres and sim.front_tyre_damping_n_s_m == 0.0
+                and params.front_suspension_damping_n_s_m == 0.0):
+            raise ParameterError('compliant tyres need front_tyre_damping_n_s_m > 0 or '
+                                 'front_suspension_damping_n_s_m > 0 (the massless front wheel '
+                                 'node between tyre and suspension)')
+        body = params.body()
+        self.params, self.sim, self.tyre = params, sim, tyre
+        self.m, self.j, self.h = body.mass_kg, body.pitch_inertia_kg_m2, body.cg_height_m
+        self.l_f, self.l_r = body.cg_to_front_axle_m, body.cg_to_rear_axle_m
+        self.wheelbase = params.wheelbase_m
+        self.r_f, self.r_r = params.front_wheel_radius_m, params.rear_wheel_radius_m
+        self.re_f = self.r_f * sim.front_rolling_radius_scale
+        self.re_r = self.r_r * sim.rear_rolling_radius_scale
+        self.tau_f, self.tau_r = params.front_hub_ratio, params.rear_hub_ratio
+        self.l_sf, self.h_sf = params.pole_distance_m, params.pole_height_m
+        self.k_f = params.front_suspension_stiffness_n_m
+        self.c_f = params.front_suspension_damping_n_s_m
+        self.k_tf2 = 2.0 * params.front_tyre_stiffness_n_m
+        self.k_tr2 = 2.0 * params.rear_tyre_stiffness_n_m
+        self.c_tf2 = 2.0 * sim.front_tyre_damping_n_s_m
+        self.c_tr2 = 2.0 * sim.rear_tyre_damping_n_s_m
+        self.i_f = 2.0 * sim.front_wheel_inertia_kg_m2
+        self.i_r = 2.0 * sim.rear_wheel_inertia_kg_m2
+        self.four_wd = params.driveline == '4x4'
+        self.coupling = params.front_wheel_lead * self.r_r / self.r_f
+        self.i_eq = self.i_r + self.coupling ** 2 * self.i_f
+        self.independent = params.suspension_type == 'independent'
+        self.rigid = sim.rigid_tyres
+        self.fz_f0 = self.m * GRAVITY_M_S2 * self.l_r / self.wheelbase
+        self.fz_r0 = self.m * GRAVITY_M_S2 * self.l_f / self.wheelbase
+        self.j_o = self.j + self.m * self.l_r ** 2
+        self.variation = sim.slip_stiffness_variation
+        lam = sim.slip_stiffness_wavelength_m
+        self.wavenumbers = (2 * math.pi / lam, 2 * math.pi * 1.7 / lam, 2 * math.pi * 2.9 / lam)
+        self.phases = sim.variation_phases_rad
+        self.brake_location = params.brake_location
+
+    @property
+    def effective_mass_kg(self) -> float:
+        """Mass plus the wheels' spin inertia referred to the ground, kg (brake sizing)."""
+        return self.m + self.i_f / self.r_f ** 2 + self.i_r / self.r_r ** 2
+
+    def split_front_brake(self, front_nm: float) -> tuple[float, float]:
+        """(M_hub, M_body) of a front brake torque for the configured brake location."""
+        if self.brake_location == 'hub':
+            return front_nm, 0.0
+        if self.brake_location == 'body':
+            return 0.0, front_nm
+        return 0.0, 0.0
+
+    def stiffness_scale(self, x_m: float) -> float:
+        """Slip stiffness factor at distance ``x_m`` (1 on a uniform surface)."""
+        if self.variation == 0.0:
+            return 1.0
+        k1, k2, k3 = self.wavenumbers
+        p1, p2, p3 = self.phases
+        wave = math.sin(k1 * x_m + p1) + math.sin(k2 * x_m + p2) + math.sin(k3 * x_m + p3)
+        return max(0.2, 1.0 + self.variation * wave * math.sqrt(2.0 / 3.0))
+
+    def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
+                    m_drive: float) -> tuple[list[float], tuple[float, ...]]:
+        """State derivative and the auxiliary signals of :data:`AUX_NAMES`.
+
+        ``m_hub``, ``m_body``: front brake torque at the hub inputs or on the body; ``m_rear``:
+        rear brake torque; ``m_drive``: drive torque at the rear hub inputs (all axle totals,
+        N m, at the brakes, ahead of the hub reductions).
+        """
+        x, v, w_f, w_r, _, _, b_f, b_r, phi, dphi, d_r, dd_r, d_f = y
+        tau_f, tau_r = self.tau_f, self.tau_r
+        # Dry friction brakes lose their torque only at sliding standstill.
+        sat_f = min(1.0, max(-1.0, w_f / _BRAKE_SLIDE_RAD_S))
+        sat_r = min(1.0, max(-1.0, w_r / _BRAKE_SLIDE_RAD_S))
+        hub, onbody, rear = m_hub * sat_f, m_body * sat_f, m_rear * sat_r
+        if self.four_wd:
+            c = self.coupling
+            wd_r = (self.r_r * b_r + c * self.r_f * b_f - (rear - m_drive) / tau_r
+                    - c * (hub + onbody) / tau_f) / self.i_eq
+            wd_f = c * wd_r
+            mf_prime = tau_f * (self.r_f * b_f - hub / tau_f - self.i_f * wd_f)
+        else:
+            wd_f = (self.r_f * b_f - (hub + onbody) / tau_f) / self.i_f
+            wd_r = (self.r_r * b_r - (rear - m_drive) / tau_r) / self.i_r
+            mf_prime = onbody
+        m_f = self.r_f * b_f - self.i_f * wd_f
+        m_r = self.r_r * b_r - self.i_r * wd_r
+        m_pitch = mf_prime if self.independent else 0.0
+        wb, l_sf, h, h_sf = self.wheelbase, self.l_sf, self.h, self.h_sf
+        f_zf = (h_sf * b_f - m_pitch - self.i_f * wd_f) / l_sf
+        if self.rigid:
+            f_f = self.k_f * wb * phi + self.c_f * wb * dphi
+            phidd = (h * (b_f + b_r) - self.r_r * b_r - h_sf * b_f + m_r + m_pitch
+                     - wb * f_f - (wb - l_sf) * f_zf) / self.j_o
+            dz_f = f_f + f_zf
+            dz_r = -self.m * self.l_r * phidd - dz_f
+            dd_f = 0.0
+            drdd = 0.0
+            accel_up = -self.l_r * phidd
+        else:
+            s = d_r + wb * phi - d_f
+            dd_f = ((self.c_f * (dd_r + wb * dphi) + self.k_f * s + f_zf - self.k_tf2 * d_f)
+                    / (self.c_f + self.c_tf2))
+            f_f = self.k_f * s + self.c_f * (dd_r + wb * dphi - dd_f)
+            dz_r = self.k_tr2 * d_r + self.c_tr2 * dd_r
+            dz_f = f_f + f_zf
+            phidd = ((h - self.r_r) * b_r + self.l_r * dz_r + m_r - self.l_f * f_f
+                     - (h_sf - h) * b_f - (self.l_f - l_sf) * f_zf + m_pitch) / self.j
+            accel_up = (dz_r + dz_f) / self.m
+            drdd = -accel_up - self.l_r * phidd
+        fz_f = self.fz_f0 + dz_f
+        fz_r = self.fz_r0 + dz_r
+        speed = max(abs(v), _MIN_SPEED_M_S)
+        # A tyre's effective rolling radius shrinks by about a third of its extra deflection
+        # (Pacejka 2002, Section 8.2): load transfer makes the front wheels effectively slower.
+        slip_f = (w_f * (self.re_f - _RE_DEFLECTION * d_f) - v) / speed
+        slip_r = (w_r * (self.re_r - _RE_DEFLECTION * d_r) - v) / speed
+        scale = self.stiffness_scale(x)
+        tyre = self.tyre
+        bf_ss = -2.0 * longitudinal_force_n(tyre, slip_f, 0.5 * fz_f, 0.5 * self.fz_f0, scale)
+        br_ss = -2.0 * longitudinal_force_n(tyre, slip_r, 0.5 * fz_r, 0.5 * self.fz_r0, scale)
+        rate = speed / tyre.relaxation_length_m
+        accel_x = -(b_f + b_r) / self.m
+        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (bf_ss - b_f), rate * (br_ss - b_r),
+                 dphi, phidd, dd_r, drdd, dd_f]
+        aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
+               wd_f, wd_r)
+        return deriv, aux
