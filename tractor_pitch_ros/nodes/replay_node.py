@@ -40,7 +40,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -51,8 +50,6 @@ from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitch
 
 NODE_NAME = 'bag_replay'
 EXIT_USAGE = 2
-ACK_TIMEOUT_S = 2.0
-"""How long the end of playback waits for reliable subscribers to acknowledge everything."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +88,9 @@ OPTIONS = (
            'progress line on stderr when it is a terminal'),
     Option('linger', float, 0.0, ('--linger',),
            'stay up this long after the end (latched topics, services), s; < 0: until Ctrl-C'),
+    Option('wait_for_all_acked', int, -1, ('--wait-for-all-acked',),
+           'at the end wait this long for reliable subscribers to acknowledge every '
+           'message, ms; 0: without limit; < 0: do not wait'),
 )
 
 
@@ -346,15 +346,25 @@ class ReplayNode(Node):
     def _run_player(self) -> None:
         try:
             self.player.run()
-            deadline = time.monotonic() + ACK_TIMEOUT_S
-            for pub in self.publishers_by_topic.values():
-                if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
-                    left = max(0.0, deadline - time.monotonic())
-                    pub.wait_for_all_acked(Duration(nanoseconds=int(left * NS)))
+            self._wait_for_all_acked(self._param('wait_for_all_acked'))
         except BaseException as err:  # reported by main() unless we are shutting down
             self.error = err
         finally:
             self._finished_at = time.monotonic()
+
+    def _wait_for_all_acked(self, timeout_ms: int) -> None:
+        """Wait for acknowledgements like ``ros2 bag play --wait-for-all-acked``."""
+        if timeout_ms < 0:
+            return
+        deadline = time.monotonic() + timeout_ms / 1e3
+        for pub in self.publishers_by_topic.values():
+            if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                continue
+            if timeout_ms == 0:
+                pub.wait_for_all_acked()
+            else:
+                left = max(0.0, deadline - time.monotonic())
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * NS)))
 
     def start(self) -> threading.Thread:
         """Start playback in a thread of its own (services keep working meanwhile)."""
@@ -388,9 +398,12 @@ def main(args: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     # The reader reports types its typestore lacks; replay needs only the installed ones.
     logging.getLogger('tractor_pitch_ros.bag').setLevel(logging.ERROR)
+    # Options come before --ros-args; rcl must not see them, it would take a FROM:=TO of
+    # --remap for a (deprecated) remapping rule of its own.
+    split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
     try:
-        cli = build_parser().parse_args(remove_ros_args(argv)[1:])
-        rclpy.init(args=argv)
+        cli = build_parser().parse_args(argv[1:split])
+        rclpy.init(args=argv[:1] + argv[split:])
     except ParameterError as err:
         print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
         return EXIT_USAGE
