@@ -18,16 +18,18 @@ message with rosbags) and an order of magnitude faster than building each messag
 
 from __future__ import annotations
 
+import functools
 import math
 import shutil
 import struct
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_typestore
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS
@@ -92,7 +94,9 @@ class _Template:
         vals = np.ascontiguousarray(values, dtype='<f8')
         for k, at in enumerate(self.slot_at):
             buf[:, at:at + 8] = vals[:, k:k + 1].view(np.uint8).reshape(n, 8)
-        return [row.tobytes() for row in buf]
+        size = self.template.size
+        raw = buf.tobytes()
+        return [raw[i:i + size] for i in range(0, n * size, size)]
 
 
 def _types(name: str) -> Any:
@@ -103,7 +107,8 @@ def _header(stamp: Any, frame_id: str) -> Any:
     return _types('std_msgs/msg/Header')(stamp=stamp, frame_id=frame_id)
 
 
-def _joint_template(names: Sequence[str], fields: tuple[str, ...]) -> _Template:
+@functools.lru_cache(maxsize=32)
+def _joint_template(names: tuple[str, ...], fields: tuple[str, ...]) -> _Template:
     """Template of a JointState carrying ``fields`` (position/velocity/effort) per name."""
     n = len(names)
 
@@ -154,7 +159,17 @@ def _imu_messages(imu: ImuStream) -> list[bytes]:
     values[:, 10:13] = imu.gyro_var
     values[:, 13:16] = imu.accel
     values[:, 16:19] = imu.accel_var
-    return _Template('sensor_msgs/msg/Imu', _imu_build, 19).render(imu.stamp_ns, values)
+    return _imu_template().render(imu.stamp_ns, values)
+
+
+@functools.lru_cache(maxsize=1)
+def _imu_template() -> _Template:
+    return _Template('sensor_msgs/msg/Imu', _imu_build, 19)
+
+
+@functools.lru_cache(maxsize=1)
+def _twist_template() -> _Template:
+    return _Template('geometry_msgs/msg/TwistStamped', _twist_build, 1)
 
 
 def _joint_messages(stream: JointStream, names: Sequence[str]) -> list[bytes]:
@@ -170,15 +185,14 @@ def _joint_messages(stream: JointStream, names: Sequence[str]) -> list[bytes]:
         rows = np.flatnonzero((masks == np.array(pattern)).all(axis=1))
         fields = tuple(key for (key, _), on in zip(carried, pattern) if on)
         values = np.hstack([arr[rows] for (key, arr), on in zip(carried, pattern) if on])
-        rendered = _joint_template(names, fields).render(stream.stamp_ns[rows], values)
+        rendered = _joint_template(tuple(names), fields).render(stream.stamp_ns[rows], values)
         for i, raw in zip(rows.tolist(), rendered):
             out[i] = raw
     return out
 
 
 def _speed_messages(stream: SpeedStream) -> list[bytes]:
-    return _Template('geometry_msgs/msg/TwistStamped', _twist_build, 1).render(
-        stream.stamp_ns, stream.speed_m_s[:, None])
+    return _twist_template().render(stream.stamp_ns, stream.speed_m_s[:, None])
 
 
 def prepare_bag_dir(path: Path) -> None:
@@ -225,24 +239,93 @@ def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
                                              typestore=_TYPESTORE,
                                              offered_qos_profiles=[SENSOR_QOS])
                        for role, _, _ in streams]
-        order = _merge_order([stamps for _, stamps, _ in streams])
-        messages = [raw for _, _, raw in streams]
-        stamps = [s.tolist() for _, s, _ in streams]
-        write = writer.write
-        for topic, index in order:
-            write(connections[topic], stamps[topic][index], messages[topic][index])
-            count += 1
+        cids, stamps, raws = _merged([conn.id for conn in connections],
+                                     [stamps for _, stamps, _ in streams],
+                                     [raw for _, _, raw in streams])
+        if isinstance(writer.storage, McapWriter):
+            _write_mcap_batch(writer, cids, stamps, raws)
+        else:
+            by_id = {conn.id: conn for conn in connections}
+            write = writer.write
+            for cid, stamp, raw in zip(cids, stamps, raws):
+                write(by_id[cid], stamp, raw)
+        count = len(raws)
     finally:
         writer.close()
     return count
 
 
-def _merge_order(stamps: Sequence[np.ndarray]) -> Iterable[tuple[int, int]]:
-    """(stream, index) of every message in receive-time order, ties by stream order."""
-    topic = np.concatenate([np.full(s.size, k) for k, s in enumerate(stamps)])
-    index = np.concatenate([np.arange(s.size) for s in stamps])
-    order = np.lexsort((topic, np.concatenate(stamps)))
-    return zip(topic[order].tolist(), index[order].tolist())
+_MCAP_MESSAGE_DTYPE = np.dtype([
+    ('op', 'u1'), ('length', '<u8'), ('cid', '<u2'), ('sequence', '<u4'),
+    ('log_time', '<u8'), ('publish_time', '<u8')])
+"""Header of an mcap Message record (opcode, record length, then the record's fields)."""
+_MCAP_CHUNK_BYTES = 2**20
+
+
+def _write_mcap_batch(writer: Writer, cids: list[int], stamps: list[int],
+                      raws: list[bytes]) -> None:
+    """Append time-ordered messages to rosbags' mcap storage as its ``write`` does, in bulk.
+
+    rosbags' McapWriter.write builds each Message record (opcode 0x05: channel id, sequence
+    0, log and publish time, data) in its own BytesIO, indexes it in the pending chunk and
+    closes the chunk beyond 1 MiB; this does exactly that for a whole batch, without the
+    per-call overhead (rosbags is pinned; the round-trip tests read every message back with
+    rosbags' reader).
+    """
+    storage: Any = writer.storage
+    n = len(raws)
+    sizes = np.fromiter((len(raw) for raw in raws), dtype=np.int64, count=n)
+    head = np.zeros(n, dtype=_MCAP_MESSAGE_DTYPE)
+    head['op'], head['length'], head['cid'] = 0x05, 22 + sizes, cids
+    head['log_time'] = head['publish_time'] = stamps
+    head_raw = head.tobytes()
+    heads = [head_raw[i:i + 31] for i in range(0, 31 * n, 31)]
+    chunk = storage.chunk
+    parts: list[bytes] = []
+    pos = chunk.bio.tell()
+    begin = 0
+
+    def flush(end: int) -> None:
+        chunk.bio.write(b''.join(parts))
+        parts.clear()
+        if end > begin:
+            chunk.message_start_time = min(chunk.message_start_time, stamps[begin])
+            chunk.message_end_time = max(chunk.message_end_time, stamps[end - 1])
+
+    for i, (cid, stamp, raw, header) in enumerate(zip(cids, stamps, raws, heads)):
+        chunk.msgs[cid].append((stamp, pos))
+        parts.append(header)
+        parts.append(raw)
+        pos += 31 + len(raw)
+        if pos > _MCAP_CHUNK_BYTES:
+            flush(i + 1)
+            storage.close_chunk()
+            chunk = storage.chunk
+            pos = chunk.bio.tell()
+            begin = i + 1
+    flush(len(raws))
+    if stamps:
+        storage.message_start_time = min(storage.message_start_time, stamps[0])
+        storage.message_end_time = max(storage.message_end_time, stamps[-1])
+        writer.min_timestamp = min(writer.min_timestamp, stamps[0])
+        writer.max_timestamp = max(writer.max_timestamp, stamps[-1])
+    ids, counts = np.unique(np.asarray(cids, dtype=np.int64), return_counts=True)
+    for cid, n in zip(ids.tolist(), counts.tolist()):
+        storage.channel_stats[cid] += n
+        writer.counts[cid] += n
+
+
+def _merged(ids: Sequence[int], stamps: Sequence[np.ndarray], raws: Sequence[list[bytes]]
+            ) -> tuple[list[int], list[int], list[bytes]]:
+    """Connection ids, stamps and messages of all streams in receive-time order.
+
+    Ties keep the stream order, so a bag is byte-for-byte reproducible.
+    """
+    cid = np.concatenate([np.full(s.size, i, dtype=np.int64) for i, s in zip(ids, stamps)])
+    stamp = np.concatenate(stamps).astype(np.int64)
+    order = np.lexsort((cid, stamp))
+    flat = [raw for stream in raws for raw in stream]
+    return cid[order].tolist(), stamp[order].tolist(), [flat[i] for i in order.tolist()]
 
 
 def write_truth_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:

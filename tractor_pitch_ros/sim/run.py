@@ -2,8 +2,9 @@
 
 Fixed-step classical Runge-Kutta (RK4) on the compact 13-entry state of
 :mod:`tractor_pitch_ros.sim.tractor`; torques are sampled at the stage instants. The default
-step of 2 ms is the IMU's 500 Hz base rate, so the truth has a row per IMU sample; halving it
-changes no output by more than 1 % (``test/test_sim_model.py``). The run starts from the
+step of 4 ms (a quarter of the fastest mode's period over pi: the wheel-tyre mode near 15 Hz)
+gives 250 Hz truth rows; halving it changes no output by more than 1 %
+(``test/test_sim_model.py``), and the sensors interpolate the states between rows. The run starts from the
 steady rolling state at the initial speed (solved, so a 4x4 with lead starts with its
 circulating torque already built up, Fig. 8), and stops after the manoeuvre's duration or
 below its stop speed.
@@ -32,8 +33,8 @@ from tractor_pitch_ros.sim.sensors import (
 from tractor_pitch_ros.sim.tractor import AUX_NAMES, STATE_NAMES, SimParams, TractorModel
 from tractor_pitch_ros.sim.tyres import PRESETS as TYRE_PRESETS
 
-DEFAULT_STEP_S = 0.002
-"""Integration step, s (the IMU's 500 Hz)."""
+DEFAULT_STEP_S = 0.004
+"""Integration step, s: 250 Hz truth rows; the 500 Hz sensors interpolate between them."""
 
 _IDX = {name: i for i, name in enumerate(STATE_NAMES)}
 _AUX = {name: i for i, name in enumerate(AUX_NAMES)}

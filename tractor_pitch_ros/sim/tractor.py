@@ -69,7 +69,7 @@ from typing import Sequence
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.sim.fields import num, validate
-from tractor_pitch_ros.sim.tyres import ASPHALT, TyreParams, longitudinal_force_n
+from tractor_pitch_ros.sim.tyres import ASPHALT, TyreParams
 
 STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
                'd_r', 'd_r_rate', 'd_f')
@@ -169,6 +169,7 @@ class TractorModel:
         self.wavenumbers = (2 * math.pi / lam, 2 * math.pi * 1.7 / lam, 2 * math.pi * 2.9 / lam)
         self.phases = sim.variation_phases_rad
         self.brake_location = params.brake_location
+        self._const = self._constants()
 
     @property
     def effective_mass_kg(self) -> float:
@@ -192,6 +193,17 @@ class TractorModel:
         wave = math.sin(k1 * x_m + p1) + math.sin(k2 * x_m + p2) + math.sin(k3 * x_m + p3)
         return max(0.2, 1.0 + self.variation * wave * math.sqrt(2.0 / 3.0))
 
+    def _constants(self) -> tuple[float, ...]:
+        """Every constant the right-hand side needs, in one tuple (one lookup per call)."""
+        tyre = self.tyre
+        return (self.tau_f, self.tau_r, self.r_f, self.r_r, self.coupling, self.i_eq, self.i_f,
+                self.i_r, self.wheelbase, self.l_sf, self.h, self.h_sf, self.k_f, self.c_f,
+                self.k_tf2, self.k_tr2, self.c_tf2, self.c_tr2, self.j, self.j_o, self.m,
+                self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r,
+                tyre.friction, tyre.friction_load_sensitivity, tyre.slip_stiffness_per_load,
+                tyre.slip_stiffness_load_sensitivity, tyre.shape_factor, tyre.curvature_factor,
+                1.0 / tyre.relaxation_length_m)
+
     def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
                     m_drive: float) -> tuple[list[float], tuple[float, ...]]:
         """State derivative and the auxiliary signals of :data:`AUX_NAMES`.
@@ -201,61 +213,68 @@ class TractorModel:
         N m, at the brakes, ahead of the hub reductions).
         """
         x, v, w_f, w_r, _, _, b_f, b_r, phi, dphi, d_r, dd_r, d_f = y
-        tau_f, tau_r = self.tau_f, self.tau_r
+        (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
+         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r, mu0, p_mu, k_x, p_k,
+         shape, curv, inv_sigma) = self._const
         # Dry friction brakes lose their torque only at sliding standstill.
         sat_f = min(1.0, max(-1.0, w_f / _BRAKE_SLIDE_RAD_S))
         sat_r = min(1.0, max(-1.0, w_r / _BRAKE_SLIDE_RAD_S))
         hub, onbody, rear = m_hub * sat_f, m_body * sat_f, m_rear * sat_r
         if self.four_wd:
-            c = self.coupling
-            wd_r = (self.r_r * b_r + c * self.r_f * b_f - (rear - m_drive) / tau_r
-                    - c * (hub + onbody) / tau_f) / self.i_eq
+            wd_r = (r_r * b_r + c * r_f * b_f - (rear - m_drive) / tau_r
+                    - c * (hub + onbody) / tau_f) / i_eq
             wd_f = c * wd_r
-            mf_prime = tau_f * (self.r_f * b_f - hub / tau_f - self.i_f * wd_f)
+            mf_prime = tau_f * (r_f * b_f - hub / tau_f - i_f * wd_f)
         else:
-            wd_f = (self.r_f * b_f - (hub + onbody) / tau_f) / self.i_f
-            wd_r = (self.r_r * b_r - (rear - m_drive) / tau_r) / self.i_r
+            wd_f = (r_f * b_f - (hub + onbody) / tau_f) / i_f
+            wd_r = (r_r * b_r - (rear - m_drive) / tau_r) / i_r
             mf_prime = onbody
-        m_f = self.r_f * b_f - self.i_f * wd_f
-        m_r = self.r_r * b_r - self.i_r * wd_r
+        m_f = r_f * b_f - i_f * wd_f
+        m_r = r_r * b_r - i_r * wd_r
         m_pitch = mf_prime if self.independent else 0.0
-        wb, l_sf, h, h_sf = self.wheelbase, self.l_sf, self.h, self.h_sf
-        f_zf = (h_sf * b_f - m_pitch - self.i_f * wd_f) / l_sf
+        f_zf = (h_sf * b_f - m_pitch - i_f * wd_f) / l_sf
         if self.rigid:
-            f_f = self.k_f * wb * phi + self.c_f * wb * dphi
-            phidd = (h * (b_f + b_r) - self.r_r * b_r - h_sf * b_f + m_r + m_pitch
-                     - wb * f_f - (wb - l_sf) * f_zf) / self.j_o
+            f_f = k_f * wb * phi + c_f * wb * dphi
+            phidd = (h * (b_f + b_r) - r_r * b_r - h_sf * b_f + m_r + m_pitch
+                     - wb * f_f - (wb - l_sf) * f_zf) / j_o
             dz_f = f_f + f_zf
-            dz_r = -self.m * self.l_r * phidd - dz_f
+            dz_r = -m * l_r * phidd - dz_f
             dd_f = 0.0
             drdd = 0.0
-            accel_up = -self.l_r * phidd
+            accel_up = -l_r * phidd
         else:
             s = d_r + wb * phi - d_f
-            dd_f = ((self.c_f * (dd_r + wb * dphi) + self.k_f * s + f_zf - self.k_tf2 * d_f)
-                    / (self.c_f + self.c_tf2))
-            f_f = self.k_f * s + self.c_f * (dd_r + wb * dphi - dd_f)
-            dz_r = self.k_tr2 * d_r + self.c_tr2 * dd_r
+            dd_f = (c_f * (dd_r + wb * dphi) + k_f * s + f_zf - k_tf2 * d_f) / (c_f + c_tf2)
+            f_f = k_f * s + c_f * (dd_r + wb * dphi - dd_f)
+            dz_r = k_tr2 * d_r + c_tr2 * dd_r
             dz_f = f_f + f_zf
-            phidd = ((h - self.r_r) * b_r + self.l_r * dz_r + m_r - self.l_f * f_f
-                     - (h_sf - h) * b_f - (self.l_f - l_sf) * f_zf + m_pitch) / self.j
-            accel_up = (dz_r + dz_f) / self.m
-            drdd = -accel_up - self.l_r * phidd
-        fz_f = self.fz_f0 + dz_f
-        fz_r = self.fz_r0 + dz_r
+            phidd = ((h - r_r) * b_r + l_r * dz_r + m_r - l_f * f_f
+                     - (h_sf - h) * b_f - (l_f - l_sf) * f_zf + m_pitch) / j
+            accel_up = (dz_r + dz_f) / m
+            drdd = -accel_up - l_r * phidd
+        fz_f = fz_f0 + dz_f
+        fz_r = fz_r0 + dz_r
         speed = max(abs(v), _MIN_SPEED_M_S)
         # A tyre's effective rolling radius shrinks by about a third of its extra deflection
         # (Pacejka 2002, Section 8.2): load transfer makes the front wheels effectively slower.
-        slip_f = (w_f * (self.re_f - _RE_DEFLECTION * d_f) - v) / speed
-        slip_r = (w_r * (self.re_r - _RE_DEFLECTION * d_r) - v) / speed
-        scale = self.stiffness_scale(x)
-        tyre = self.tyre
-        bf_ss = -2.0 * longitudinal_force_n(tyre, slip_f, 0.5 * fz_f, 0.5 * self.fz_f0, scale)
-        br_ss = -2.0 * longitudinal_force_n(tyre, slip_r, 0.5 * fz_r, 0.5 * self.fz_r0, scale)
-        rate = speed / tyre.relaxation_length_m
-        accel_x = -(b_f + b_r) / self.m
-        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (bf_ss - b_f), rate * (br_ss - b_r),
-                 dphi, phidd, dd_r, drdd, dd_f]
+        slip_f = (w_f * (re_f - _RE_DEFLECTION * d_f) - v) / speed
+        slip_r = (w_r * (re_r - _RE_DEFLECTION * d_r) - v) / speed
+        scale = self.stiffness_scale(x) if self.variation else 1.0
+        # Magic Formula per axle (two tyres, each at half the axle load), inlined for speed:
+        # the same as 2 * tyres.longitudinal_force_n(...).
+        forces = []
+        for slip, load, nominal in ((slip_f, fz_f, fz_f0), (slip_r, fz_r, fz_r0)):
+            if load <= 0.0:
+                forces.append(0.0)
+                continue
+            dfz = (load - nominal) / nominal
+            d = mu0 * (1.0 + p_mu * dfz) * load
+            bk = k_x * (1.0 + p_k * dfz) * load * scale / (shape * d) * slip
+            forces.append(-d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk)))))
+        rate = speed * inv_sigma
+        accel_x = -(b_f + b_r) / m
+        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (forces[0] - b_f),
+                 rate * (forces[1] - b_r), dphi, phidd, dd_r, drdd, dd_f]
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
                wd_f, wd_r)
         return deriv, aux
