@@ -29,7 +29,7 @@ REPEATS = 5
 
 
 def one_run(out: Path, accel_g: float) -> tuple[float, float, int]:
-    """Simulated seconds, wall seconds and message count of one full run."""
+    """Run the pipeline once: simulated seconds, wall seconds, message count."""
     params = load_params()
     profile = dataclasses.replace(PROFILES['standard'], imu_rate_hz=RATE_HZ,
                                   brake_rate_hz=RATE_HZ, hub_rate_hz=RATE_HZ,

@@ -317,7 +317,7 @@ def _write_mcap_batch(writer: Writer, cids: list[int], stamps: list[int],
 
 def _merged(ids: Sequence[int], stamps: Sequence[np.ndarray], raws: Sequence[list[bytes]]
             ) -> tuple[list[int], list[int], list[bytes]]:
-    """Connection ids, stamps and messages of all streams in receive-time order.
+    """Merge all streams into receive-time order: connection ids, stamps, messages.
 
     Ties keep the stream order, so a bag is byte-for-byte reproducible.
     """

@@ -1,8 +1,8 @@
 """``tractor-pitch simulate``: a truth-model manoeuvre as a rosbag2 bag plus ``truth.csv``.
 
 Writes ``DIR/bag`` (the sensor topics of the input contract, as ``ros2 bag record`` would)
-and ``DIR/truth.csv`` (the ground truth at every 2 ms step, the shared column names first).
-Defaults: the paper tractor's -0.5 g 4x4 braking run with brakes on the hubs, production
+and ``DIR/truth.csv`` (the ground truth at every 4 ms integration step, the shared column
+names first). Defaults: the paper tractor's -0.5 g 4x4 braking run with brakes on the hubs, production
 sensors with the standard error profile, seed 0, mcap storage.
 """
 

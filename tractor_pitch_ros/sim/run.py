@@ -2,12 +2,12 @@
 
 Fixed-step classical Runge-Kutta (RK4) on the compact 13-entry state of
 :mod:`tractor_pitch_ros.sim.tractor`; torques are sampled at the stage instants. The default
-step of 4 ms (a quarter of the fastest mode's period over pi: the wheel-tyre mode near 15 Hz)
-gives 250 Hz truth rows; halving it changes no output by more than 1 %
-(``test/test_sim_model.py``), and the sensors interpolate the states between rows. The run starts from the
-steady rolling state at the initial speed (solved, so a 4x4 with lead starts with its
-circulating torque already built up, Fig. 8), and stops after the manoeuvre's duration or
-below its stop speed.
+step of 4 ms keeps omega dt below 0.4 for the fastest mode (the wheel-tyre longitudinal mode
+near 10-15 Hz) and gives 250 Hz truth rows; halving it changes no output by more than 1 %
+(``test/test_sim_model.py``), and the sensors interpolate the states between rows. The run
+starts from the steady rolling state at the initial speed (solved, so a 4x4 with lead starts
+with its circulating torque already built up, Fig. 8), and stops after the manoeuvre's
+duration or below its stop speed.
 
 The 100 % line quantities of the truth are computed from the true forces with the core's
 own functions (:func:`~tractor_pitch_ros.core.antidive.anti_dive_line`,
