@@ -2,8 +2,8 @@
 
 Writes ``DIR/bag`` (the sensor topics of the input contract, as ``ros2 bag record`` would)
 and ``DIR/truth.csv`` (the ground truth at every 4 ms integration step, the shared column
-names first). Defaults: the paper tractor's -0.5 g 4x4 braking run with brakes on the hubs, production
-sensors with the standard error profile, seed 0, mcap storage.
+names first). Defaults: the paper tractor's -0.5 g 4x4 braking run with brakes on the hubs,
+production sensors with the standard error profile, seed 0, mcap storage.
 """
 
 from __future__ import annotations

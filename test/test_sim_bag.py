@@ -1,0 +1,143 @@
+"""simulate -> rosbag2 bag on disk -> rosbags -> every message decodes; truth.csv; CLI errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS, decoder
+from tractor_pitch_ros.bag.writer import read_truth_csv
+from tractor_pitch_ros.cli import main
+from tractor_pitch_ros.sim.run import TRUTH_COLUMNS
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+SHARED = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
+          'anti_dive_pct', 'pitch_pred_deg', 'pitch_deg')
+
+
+def simulate(out: Path, *extra: str) -> None:
+    assert main(['simulate', '--out', str(out), *extra]) == 0
+
+
+@pytest.mark.parametrize('storage, sensors', [('mcap', 'production'),
+                                              ('sqlite3', 'instrumented')])
+def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage, sensors):
+    simulate(tmp_path, '--storage', storage, '--sensors', sensors, '--seed', '7')
+    bag = tmp_path / 'bag'
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9
+    assert meta['storage_identifier'] == storage
+    counts: dict[str, int] = {}
+    efforts = orientations = 0
+    with Reader(bag) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == {
+            role: spec.msgtype for role, spec in INPUT_TOPICS.items()}
+        for conn in reader.connections:
+            (qos,) = conn.ext.offered_qos_profiles
+            assert (qos.reliability.name, qos.durability.name) == ('BEST_EFFORT', 'VOLATILE')
+        for conn, timestamp, raw in reader.messages():
+            msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
+            sample = decoder(conn.topic)(msg)
+            assert round(sample.stamp_s * 1e9) == timestamp
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic in ('wheel_torque', 'brake_torque', 'wheel_slip'):
+                assert list(msg.name) == list(DEFAULT_JOINT_NAMES)
+            if conn.topic == 'wheel_torque':
+                efforts += len(msg.effort) > 0
+            if conn.topic == 'imu':
+                orientations += msg.orientation_covariance[0] != -1.0
+                assert msg.header.frame_id == 'base_link'
+        assert counts == {c.topic: c.msgcount for c in reader.connections}
+    duration = meta['duration']['nanoseconds'] * 1e-9
+    assert counts['imu'] == pytest.approx(500 * duration, abs=2)
+    assert counts['ground_speed'] == pytest.approx(50 * duration, abs=2)
+    if sensors == 'production':
+        assert efforts == 0 and orientations == 0
+    else:
+        assert efforts == pytest.approx(500 * duration, abs=2)
+        assert orientations == counts['imu']
+
+
+def test_truth_csv_has_the_shared_columns_and_empty_cells_for_undefined_alpha(tmp_path):
+    simulate(tmp_path, '--decel-g', '-0.3')
+    text = (tmp_path / 'truth.csv').read_text().splitlines()
+    assert tuple(text[0].split(',')) == TRUTH_COLUMNS
+    assert TRUTH_COLUMNS[:len(SHARED)] == SHARED
+    first = dict(zip(TRUTH_COLUMNS, text[1].split(',')))
+    assert first['alpha'] == '' and first['gamma_deg'] != ''
+    truth = read_truth_csv(tmp_path / 'truth.csv')
+    assert np.all(np.diff(truth['time_s']) > 0.0)
+    assert np.nanmax(truth['decel_g']) == pytest.approx(0.3, abs=0.02)
+
+
+def test_the_same_seed_writes_the_same_bag_and_another_seed_does_not(tmp_path):
+    for name, seed in (('a', '3'), ('b', '3'), ('c', '4')):
+        simulate(tmp_path / name, '--seed', seed)
+    raw = {name: (tmp_path / name / 'bag' / 'bag.mcap').read_bytes() for name in 'abc'}
+    assert raw['a'] == raw['b']
+    assert raw['a'] != raw['c']
+
+
+def test_noise_free_sensors_read_the_truth(tmp_path):
+    simulate(tmp_path, '--profile', 'noise-free', '--driveline', '4x2')
+    truth = read_truth_csv(tmp_path / 'truth.csv')
+    with Reader(tmp_path / 'bag') as reader:
+        imu = [decoder('imu')(TYPESTORE.deserialize_cdr(raw, c.msgtype))
+               for c, _, raw in reader.messages() if c.topic == 'imu']
+        radar = [decoder('ground_speed')(TYPESTORE.deserialize_cdr(raw, c.msgtype))
+                 for c, _, raw in reader.messages() if c.topic == 'ground_speed']
+    t = np.array([s.stamp_s for s in radar])
+    np.testing.assert_allclose([s.speed_m_s for s in radar],
+                               np.interp(t, truth['time_s'], truth['speed_m_s']), atol=1e-6)
+    t = np.array([s.stamp_s for s in imu])
+    np.testing.assert_allclose([s.gyro_y_rad_s for s in imu],
+                               np.radians(np.interp(t, truth['time_s'],
+                                                    truth['pitch_rate_deg_s'])), atol=1e-4)
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize('content, message', [
+    ('initial_speed_m_s: 10\nduration_s: 5\nprofile:\n  time_s: [0, 1]\n'
+     '  rear_brake_nm: [0]\n', 'profile.rear_brake_nm has 1 values for 2 time_s knots'),
+    ('initial_speed_m_s: 10\nprofile:\n  time_s: [0]\n', 'missing field duration_s'),
+    ('initial_speed_m_s: [10\n', 'is not valid YAML'),
+])
+def test_a_bad_manoeuvre_file_is_one_line_naming_the_field(tmp_path, capsys, content,
+                                                           message):
+    path = write(tmp_path / 'm.yaml', content)
+    assert main(['simulate', '--out', str(tmp_path / 'o'), '--manoeuvre', str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and message in err and 'm.yaml' in err
+
+
+def test_a_bad_parameter_file_is_one_line_naming_the_parameter(tmp_path, capsys):
+    path = write(tmp_path / 'p.yaml', '/**:\n  ros__parameters:\n    mass_kg: -5.0\n')
+    assert main(['simulate', '--out', str(tmp_path / 'o'), '--config', str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'mass_kg' in err
+
+
+def test_a_user_manoeuvre_file_runs(tmp_path):
+    path = write(tmp_path / 'stop.yaml', 'name: gentle stop\ninitial_speed_m_s: 8\n'
+                 'duration_s: 4\nprofile:\n  time_s: [0, 1, 1.5]\n  front_brake_nm: [0, 0, 150]'
+                 '\n  rear_brake_nm: [0, 0, 300]\n')
+    simulate(tmp_path / 'o', '--manoeuvre', str(path))
+    truth = read_truth_csv(tmp_path / 'o' / 'truth.csv')
+    assert truth['speed_m_s'][0] == 8.0 and truth['speed_m_s'][-1] < 8.0
+
+
+def test_an_output_directory_that_is_not_a_bag_is_never_overwritten(tmp_path, capsys):
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'notes.txt').write_text('keep me')
+    assert main(['simulate', '--out', str(tmp_path)]) == 2
+    assert 'not a previous bag' in capsys.readouterr().err
+    assert (tmp_path / 'bag' / 'notes.txt').read_text() == 'keep me'

@@ -1,0 +1,174 @@
+"""Truth model mechanics: conservation, integration accuracy, tyres, inputs and their errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
+from tractor_pitch_ros.core.params import GRAVITY_M_S2
+from tractor_pitch_ros.sim.manoeuvres import (
+    Manoeuvre, manoeuvre_from_mapping, paper_braking, traction)
+from tractor_pitch_ros.sim.run import build_model, simulate, truth_table
+from tractor_pitch_ros.sim.tractor import SimParams, TractorModel
+from tractor_pitch_ros.sim.tyres import ASPHALT, FIELD_SOIL, TyreParams, longitudinal_force_n
+
+
+def coasting(duration_s: float = 6.0) -> Manoeuvre:
+    """No brake, no drive: the tractor rolls on from 15 m/s."""
+    return Manoeuvre('coast', 15.0, duration_s, 0.0, (0.0,), (0.0,), (0.0,), (0.0,))
+
+
+@pytest.mark.parametrize('driveline', ['4x4', '4x2'])
+def test_without_brakes_and_lead_the_speed_is_conserved(driveline):
+    params = load_params().replace(driveline=driveline, front_wheel_lead=1.0)
+    traj = simulate(TractorModel(params), coasting())
+    np.testing.assert_allclose(traj.state('v'), 15.0, atol=1e-9)
+    np.testing.assert_allclose(traj.state('B_f'), 0.0, atol=1e-6)
+    np.testing.assert_allclose(traj.state('phi'), 0.0, atol=1e-12)
+
+
+def test_with_lead_a_circulating_torque_appears_and_the_axle_forces_cancel():
+    params = load_params()
+    traj = simulate(TractorModel(params), coasting())
+    b_f, b_r, mf_prime = traj.state('B_f'), traj.state('B_r'), traj.signal('mf_prime_nm')
+    assert np.all(b_f < -300.0) and np.all(b_r > 300.0)   # the front pulls, the rear brakes
+    assert np.all(mf_prime < -30.0)                       # ... driven through the driveline
+    # The forces cancel up to the slip losses, which is all that decelerates the tractor.
+    assert np.max(np.abs(b_f + b_r)) < 0.02 * np.min(np.abs(b_f))
+    m = params.body().mass_kg
+    np.testing.assert_allclose(-m * np.gradient(traj.state('v'), traj.t_s)[5:-5],
+                               (b_f + b_r)[5:-5], rtol=1e-3, atol=1e-3)
+    # Power balance: the kinetic energy lost equals the tyres' slip power (lossless driveline).
+    model = TractorModel(params)
+    slip_power = (b_f * (traj.state('v') - traj.state('w_f') * model.re_f)
+                  + b_r * (traj.state('v') - traj.state('w_r') * model.re_r))
+    assert np.all(slip_power > 0.0)
+    kinetic = (0.5 * m * traj.state('v') ** 2 + 0.5 * model.i_f * traj.state('w_f') ** 2
+               + 0.5 * model.i_r * traj.state('w_r') ** 2)
+    lost = kinetic[0] - kinetic[-1]
+    dissipated = np.sum(0.5 * (slip_power[1:] + slip_power[:-1]) * np.diff(traj.t_s))
+    assert lost == pytest.approx(dissipated, rel=0.01)
+
+
+COMPARED = ('B_f_n', 'B_r_n', 'mf_prime_nm', 'pitch_deg', 'slip_front', 'slip_rear',
+            'load_front_n', 'speed_m_s', 'hsf_100_m', 'gamma_deg')
+
+
+@pytest.mark.parametrize('driveline, brakes', [('4x4', 'hub'), ('4x2', 'body')])
+def test_halving_the_step_changes_no_output_by_more_than_one_percent(driveline, brakes):
+    params = load_params().replace(driveline=driveline, brake_location=brakes)
+    model = build_model(params)
+    manoeuvre = paper_braking(params, model.effective_mass_kg, -0.5)
+    coarse = truth_table(params, simulate(model, manoeuvre, 0.004))
+    fine = truth_table(params, simulate(model, manoeuvre, 0.002))
+    n = min(coarse['time_s'].size, fine['time_s'][::2].size)   # the stop may differ a step
+    np.testing.assert_allclose(fine['time_s'][::2][:n], coarse['time_s'][:n])
+    for key in COMPARED:
+        a, b = coarse[key][:n], fine[key][::2][:n]
+        scale = np.nanmax(np.abs(b))
+        assert np.nanmax(np.abs(a - b)) <= 0.01 * scale, key
+
+
+def test_the_magic_formula_is_odd_with_its_slip_stiffness_and_peak():
+    load = 6000.0
+    slip = np.array([0.001, 0.05, 0.3])
+    forces = [longitudinal_force_n(ASPHALT, s, load, load) for s in slip]
+    negative = [longitudinal_force_n(ASPHALT, -s, load, load) for s in slip]
+    np.testing.assert_allclose(negative, -np.array(forces))
+    assert forces[0] / slip[0] == pytest.approx(ASPHALT.slip_stiffness_per_load * load, rel=1e-3)
+    curve = [longitudinal_force_n(ASPHALT, s, load, load) for s in np.linspace(0, 1, 201)]
+    assert max(curve) == pytest.approx(ASPHALT.friction * load, rel=1e-3)
+    assert max(longitudinal_force_n(FIELD_SOIL, s, load, load) for s in np.linspace(0, 1, 201)
+               ) < 0.7 * load
+    assert longitudinal_force_n(ASPHALT, 0.1, 0.0, load) == 0.0
+
+
+@pytest.mark.parametrize('changes, field', [
+    ({'friction': 0.0}, 'friction'), ({'shape_factor': 2.5}, 'shape_factor'),
+    ({'relaxation_length_m': float('nan')}, 'relaxation_length_m')])
+def test_bad_tyre_coefficients_are_refused_naming_the_field(changes, field):
+    with pytest.raises(ParameterError, match=f'TyreParams.{field}'):
+        dataclasses.replace(TyreParams(), **changes)
+
+
+@pytest.mark.parametrize('changes, field', [
+    ({'front_wheel_inertia_kg_m2': -1.0}, 'front_wheel_inertia_kg_m2'),
+    ({'slip_stiffness_variation': 0.9}, 'slip_stiffness_variation'),
+    ({'rear_rolling_radius_scale': 2.0}, 'rear_rolling_radius_scale')])
+def test_bad_simulator_parameters_are_refused_naming_the_field(changes, field):
+    with pytest.raises(ParameterError, match=f'SimParams.{field}'):
+        SimParams(**changes)
+
+
+def test_an_undamped_front_node_is_refused():
+    params = load_params().replace(front_suspension_damping_n_s_m=0.0)
+    with pytest.raises(ParameterError, match='front_tyre_damping_n_s_m'):
+        TractorModel(params, SimParams(front_tyre_damping_n_s_m=0.0))
+
+
+GOOD = {'initial_speed_m_s': 12.0, 'duration_s': 4.0,
+        'profile': {'time_s': [0.0, 1.0, 1.5], 'rear_brake_nm': [0.0, 0.0, 400.0]}}
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'duration_s': -1.0}, 'duration_s = -1.0 is out of range'),
+    ({'initial_speed_m_s': 'fast'}, 'initial_speed_m_s must be a finite number'),
+    ({'brake': 1}, 'unknown field.s. brake'),
+    ({'profile': {'time_s': [0.0, 2.0, 1.0], 'rear_brake_nm': [0, 1, 2]}},
+     'profile.time_s must be strictly increasing'),
+    ({'profile': {'time_s': [0.0, 1.0], 'rear_brake_nm': [0.0]}},
+     'profile.rear_brake_nm has 1 values for 2'),
+    ({'profile': {'time_s': [0.0, 1.0], 'front_brake_nm': [0.0, -5.0]}},
+     'profile.front_brake_nm must be >= 0'),
+    ({'profile': {'time_s': [0.0, 1.0], 'drive_nm': ['a', 1]}},
+     'profile.drive_nm must be a list of numbers'),
+    ({'profile': {'rear_brake_nm': [0.0]}}, 'missing field profile.time_s'),
+])
+def test_a_bad_manoeuvre_is_refused_naming_the_field(change, message):
+    doc = {**GOOD, **change}
+    with pytest.raises(ManoeuvreError, match=message):
+        manoeuvre_from_mapping(doc, 'test.yaml')
+
+
+def test_a_user_profile_brakes_as_its_torques_say():
+    params = load_params().replace(driveline='4x2')
+    manoeuvre = manoeuvre_from_mapping(GOOD)
+    truth = truth_table(params, simulate(TractorModel(params), manoeuvre))
+    t = truth['time_s']
+    assert np.all(truth['rear_brake_nm'][t < 1.0] == 0.0)
+    np.testing.assert_allclose(truth['rear_brake_nm'][t >= 1.5], 400.0)
+    # 400 N m at the rear brakes decelerate the tractor and the rear wheels' spin inertia:
+    # B_r R_r = 400 / tau_r - I_r B_r / (m R_r).
+    model = TractorModel(params)
+    late = t > 3.0
+    expected = (400.0 / params.rear_hub_ratio
+                / (model.r_r + model.i_r / (model.m * model.r_r)))
+    assert np.mean(truth['B_r_n'][late]) == pytest.approx(expected, rel=0.005)
+
+
+def test_front_brake_torque_on_a_rear_braked_tractor_is_refused():
+    params = load_params().replace(brake_location='rear')
+    manoeuvre = manoeuvre_from_mapping(
+        {**GOOD, 'profile': {'time_s': [0.0, 1.0], 'front_brake_nm': [0.0, 10.0]}})
+    with pytest.raises(ManoeuvreError, match='profile.front_brake_nm must be zero'):
+        simulate(TractorModel(params), manoeuvre)
+
+
+def test_a_traction_run_accelerates_with_the_front_axle_pulling_too():
+    params = load_params()
+    model = build_model(params)
+    truth = truth_table(params, simulate(model, traction(params, model.effective_mass_kg, 0.2)))
+    late = truth['time_s'] > 3.0
+    assert np.mean(truth['accel_x_m_s2'][late]) == pytest.approx(0.2 * GRAVITY_M_S2, rel=0.05)
+    assert np.all(truth['B_f_n'][late] < 0.0) and np.all(truth['B_r_n'][late] < 0.0)
+    assert np.all(truth['pitch_deg'][late] < 0.0)   # lift: nose up
+
+
+def test_braking_decelerations_must_be_negative():
+    params = load_params()
+    with pytest.raises(ManoeuvreError, match='negative acceleration'):
+        paper_braking(params, 2600.0, 0.3)
