@@ -33,7 +33,8 @@ import numpy as np
 from scipy.stats import chi2
 
 from tractor_pitch_ros.core import estimator_models as em
-from tractor_pitch_ros.core.antidive import AntiDiveLine, AxleForces, anti_dive_line
+from tractor_pitch_ros.core.antidive import AntiDiveLine, AxleForces, anti_dive_line, \
+    beta_from_alpha
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.measurements import (
     BrakeTorqueSample, GroundSpeedSample, ImuSample, Sample, WheelSlipSample,
@@ -45,7 +46,7 @@ JACOBIAN_TICKS = 10
 """The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
 
 _FORCE_IDX = np.array([em.F, em.BF, em.MBF])
-_PITCH_IDX = np.array([em.PHI, em.F])
+_E_MBF = np.array([0.0, 0.0, 1.0])
 
 ROLE_ORDER = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
 """Input roles; buffered samples with equal stamps are assimilated in this order."""
@@ -76,6 +77,13 @@ class EstimatorSettings:
     physical quantities may change (see ``docs/estimator.md``).
     """
 
+    # Vehicle data the filter needs beyond TractorParams.
+    front_wheel_inertia_kg_m2: float = _num(6.0, 'kg m^2', 'spin inertia of one front wheel '
+                                            'with hub gear and brake, referred to the wheel',
+                                            0.0, 1e4)
+    rear_wheel_inertia_kg_m2: float = _num(25.0, 'kg m^2', 'spin inertia of one rear wheel '
+                                           'with the rear driveline, referred to the wheel',
+                                           0.0, 1e4)
     # Measurement noise (1 sigma per sample).
     accel_noise_m_s2: float = _num(0.03, 'm/s^2', 'accelerometer x white noise plus '
                                    'unmodelled vibration', 1e-5, 10.0)
@@ -90,21 +98,48 @@ class EstimatorSettings:
                                       0.01, 1e4)
     slip_noise: float = _num(0.004, '1', 'slip ratio noise per wheel (speed noise and '
                              'tyre model error)', 1e-6, 1.0)
+    slip_model_error_rel: float = _num(0.1, '1', 'error of the linear slip-force relation, '
+                                       'share of the slip (nonlinear tyre curve)', 0.0, 10.0)
+    slip_model_error: float = _num(5e-4, '1', 'error of the slip-force relation, constant '
+                                   'part', 0.0, 1.0)
     wheel_speed_noise_rad_s: float = _num(0.05, 'rad/s', 'wheel spin noise per wheel '
                                           '(encoder quantisation)', 1e-5, 100.0)
-    torque_balance_noise_nm: float = _num(25.0, 'N m', 'model error of the axle torque '
+    torque_balance_noise_nm: float = _num(30.0, 'N m', 'model error of the axle torque '
                                           'balance at the hub input (wheel inertia, losses)',
                                           0.01, 1e5)
+    pitch_model_error_rad: float = _num(5e-4, 'rad', 'error of the pitch model (Eqs. 25, '
+                                        '39) against the strapdown pitch at steady state',
+                                        1e-7, 1.0)
+    transient_pitch_s: float = _num(3e-4, 'rad/(kN/s)', 'further pitch model error while the '
+                                    'forces change, times |dF/dt| (tyre relaxation, heave '
+                                    'and wheel dynamics the filter does not model)', 0.0, 1.0)
+    transient_torque_s: float = _num(2.0, 'N m/(kN/s)', 'further torque balance error while '
+                                     'the forces change, times |dF/dt| (slip build-up spins '
+                                     'the wheels down)', 0.0, 1e4)
+    model_error_time_s: float = _num(0.5, 's', 'correlation time of the model errors of the '
+                                     'pseudo-measurements (applied at every tick, so their '
+                                     'variance per tick is error^2 times this over the tick '
+                                     'interval)', 1e-4, 100.0)
     # Process noise (power spectral densities of the random walks).
-    force_jerk_psd: float = _num(2.0e4, 'kN^2/s^3', 'white jerk of the total braking '
-                                 'force', 1e-6, 1e12)
+    force_jerk_psd: float = _num(3.0e5, 'kN^2/s^3', 'white jerk of the total braking '
+                                 'force while a manoeuvre changes it', 1e-6, 1e12)
+    force_jerk_quiet_psd: float = _num(30.0, 'kN^2/s^3', 'white jerk of the total braking '
+                                       'force at steady state', 1e-9, 1e12)
+    manoeuvre_hold_s: float = _num(0.3, 's', 'a detected force change keeps the manoeuvre '
+                                   'noise on this long', 0.0, 100.0)
+    manoeuvre_nis: float = _num(4.0, '1', 'running mean of the accelerometer NIS (or one '
+                                'brake torque NIS / 2.25) above this detects a manoeuvre',
+                                0.5, 1e6)
     front_force_psd: float = _num(0.2, 'kN^2/s', 'random walk of B_f beside the nominal '
                                   'split', 1e-9, 1e9)
+    front_share_change_sd: float = _num(0.15, '1', 'uncertainty of the share of a change of '
+                                        'the total force that goes to the front axle',
+                                        0.0, 2.0)
     brake_torque_psd: float = _num(2.0, '(kN m)^2/s', 'random walk of the true brake '
                                    'torques', 1e-9, 1e9)
     accel_bias_psd: float = _num(1e-6, '(m/s^2)^2/s', 'accelerometer bias drift', 0.0, 1.0)
     gyro_bias_psd: float = _num(1e-10, '(rad/s)^2/s', 'gyro bias drift', 0.0, 1.0)
-    compliance_psd: float = _num(1e-5, '1/s', 'random walk of the slip compliances 1/C '
+    compliance_psd: float = _num(1e-3, '1/s', 'random walk of the slip compliances 1/C '
                                  '(slowly varying slip stiffness)', 0.0, 1.0)
     constant_psd: float = _num(1e-12, '1/s', 'tiny drift of the per-run constant errors '
                                '(gains, scale, radii) that keeps them adaptable', 0.0, 1.0)
@@ -124,15 +159,18 @@ class EstimatorSettings:
     compliance_mean: float = _num(0.1, '1', 'prior mean of the slip compliance 1/C '
                                   '(C: slip stiffness per unit load)', 1e-4, 10.0)
     compliance_prior: float = _num(0.06, '1', 'prior of the slip compliance', 1e-6, 10.0)
+    compliance_ratio_prior: float = _num(0.1, '1', 'prior of the front/rear compliance '
+                                         'difference relative to the mean (same tyre family '
+                                         'front and rear)', 1e-4, 10.0)
     drive_torque_prior_nm: float = _num(50.0, 'N m', 'prior of the engine torque at the '
                                         'rear axle input', 0.0, 1e5)
     force_prior_g: float = _num(0.6, 'g', 'prior of the total and front force, in units of '
                                 'the weight', 1e-3, 5.0)
     # Gating, validity and staleness.
-    gate_probability: float = _num(0.9999, '1', 'innovation gate: a measurement whose NIS '
+    gate_probability: float = _num(0.99999, '1', 'innovation gate: a measurement whose NIS '
                                    'exceeds this chi-square quantile is rejected',
                                    0.5, 1.0 - 1e-12)
-    gate_max_consecutive: int = _num(25, '1', 'after this many consecutive gated samples of '
+    gate_max_consecutive: int = _num(10, '1', 'after this many consecutive gated samples of '
                                      'one input the next is accepted (re-synchronise)',
                                      1, 1e6)
     max_accel_m_s2: float = _num(30.0, 'm/s^2', 'accelerations beyond this are out of range',
@@ -296,6 +334,16 @@ def _line_values(line: AntiDiveLine) -> list[float]:
     return [math.nan if v is None else float(v) for v in values]
 
 
+def _mean2(pair: np.ndarray) -> float:
+    """Mean of the finite entries of a wheel pair (one may be nan, not both)."""
+    a, b = float(pair[0]), float(pair[1])
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return 0.5 * (a + b)
+
+
 class _Input:
     """Mutable counters of one role."""
 
@@ -326,32 +374,33 @@ class PitchEstimator:
         self.params = params
         self.settings = settings or EstimatorSettings()
         s = self.settings
-        self.model = em.VehicleModel.from_params(params)
+        self.model = em.VehicleModel.from_params(params, s.front_wheel_inertia_kg_m2,
+                                                 s.rear_wheel_inertia_kg_m2)
         psd = np.zeros(em.N_STATES)
-        psd[em.FD] = s.force_jerk_psd
         psd[em.BF] = s.front_force_psd
         psd[em.BA] = s.accel_bias_psd
         psd[em.BG] = s.gyro_bias_psd / em.MRAD ** 2
         psd[[em.SR, em.GF, em.GR, em.GWF, em.GWR, em.EF, em.ER]] = s.constant_psd
         psd[[em.MBF, em.MBR]] = s.brake_torque_psd
         psd[[em.CF, em.CR]] = s.compliance_psd
-        self._psd_braking = psd.copy()
-        psd[em.MD] = s.drive_torque_psd
-        self._psd_braking[em.MD] = s.drive_torque_braking_psd
-        a, g = self.model.continuous(psd)
-        self._disc = em.Discretiser(a, g)
-        self._disc_braking = em.Discretiser(a, np.diag(np.sqrt(self._psd_braking)))
+        self._disc = em.Discretiser(self.model.continuous(), psd, (em.FD, em.MD))
+        self._wheel_rows = []
+        for row, gain in ((self.model.front_wheel_torque_row(), em.GWF),
+                          (self.model.rear_wheel_torque_row(), em.GWR)):
+            nz = np.flatnonzero(row)
+            self._wheel_rows.append((nz, row[nz], gain))
         self._tb_rows = em.torque_balance_rows(self.model)
         self._tb_idx = [np.flatnonzero(r) for r in self._tb_rows]
         self._mf_row = self.model.driveline_torque_row()
-        self._gyro_jac = em.gyro_jacobian(self.model)
+        row = em.pitch_consistency_row(self.model)
+        self._pc_idx = np.flatnonzero(row)
+        self._pc_jac = row[self._pc_idx]
         self._rigid_axle = params.suspension_type == 'rigid_axle'
         self._line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
         # (B_f, B_r, M_f') = force_map @ (F, Bf, Mbf), in N, N, N m.
         self._force_map = em.KN * np.array([
             [0.0, 1.0, 0.0], [1.0, -1.0, 0.0],
             [0.0, self._mf_row[em.BF], self._mf_row[em.MBF]]])
-        self._pitch_row = np.array([em.MRAD, self.model.tyre_pitch_rad_per_n * em.KN])
         self._q_row = self.model.pitch_moment_row()[_FORCE_IDX] * em.KN
         self._gate = float(chi2.ppf(s.gate_probability, 1))
         self._prior_var = self._prior_variances()
@@ -380,12 +429,17 @@ class PitchEstimator:
         sd[em.CF] = sd[em.CR] = s.compliance_prior
         sd[em.EF] = sd[em.ER] = s.radius_prior
         sd[em.MD] = s.drive_torque_prior_nm / em.KN
+        sd[em.TH] = 20.0
         return sd ** 2
 
     def _clear(self) -> None:
         self.x = np.zeros(em.N_STATES)
-        self.x[[em.CF, em.CR]] = self.settings.compliance_mean
+        s = self.settings
+        self.x[[em.CF, em.CR]] = s.compliance_mean
         self.P = np.diag(self._prior_var)
+        # Front and rear tyres of one family: their compliances are strongly correlated.
+        diff = min(s.compliance_ratio_prior * s.compliance_mean, s.compliance_prior)
+        self.P[em.CF, em.CR] = self.P[em.CR, em.CF] = s.compliance_prior ** 2 - 0.5 * diff ** 2
         self._t: Optional[float] = None
         self._buffer: list[tuple[float, int, Sample]] = []
         self._imu_seen = False
@@ -397,6 +451,11 @@ class PitchEstimator:
         self._jac: Optional[np.ndarray] = None
         self._jac_age = 0
         self._regime = ''
+        self._active_until = -math.inf
+        self._accel_nis = 1.0
+        self._gyro_prev = math.nan
+        self._gyro_rate = 0.0
+        self._tick_dt = 0.002
 
     def reset(self, reason: str) -> None:
         """Forget the state (back to the priors) and the buffered samples; count the reset."""
@@ -504,11 +563,22 @@ class PitchEstimator:
         dt = t - self._t
         if dt <= 0.0:
             return
-        disc = self._disc_braking if self._brake_front_nm + self.x[em.MBR] * em.KN > \
-            self.settings.brake_on_nm else self._disc
-        phi, q = disc(dt)
+        s = self.settings
+        phi, q, (unit_fd, unit_md) = self._disc(dt)
+        # Manoeuvre detection: the total force may change fast only while the brake torque
+        # or the accelerometer says it does; at steady state a quiet force model lets the
+        # gyro bias and the pitch be told apart from a tyre pitch rate.
+        jerk = s.force_jerk_psd if t <= self._active_until else s.force_jerk_quiet_psd
+        braking = self._brake_front_nm + self.x[em.MBR] * em.KN > s.brake_on_nm
+        drive = s.drive_torque_braking_psd if braking else s.drive_torque_psd
+        fd = self.x[em.FD]
         self.x = phi @ self.x
-        p = phi @ self.P @ phi.T + q
+        # Strapdown: the gyro rate of this tick interval drives the body pitch.
+        self.x[em.TH] += self._gyro_rate * dt
+        p = phi @ self.P @ phi.T + q + jerk * unit_fd + drive * unit_md
+        p[em.TH, em.TH] += (s.gyro_noise_rad_s / em.MRAD * dt) ** 2
+        # The split of a force change is uncertain: B_f' = (share_0 + e) F', e ~ N(0, sd^2).
+        p[em.BF, em.BF] += (s.front_share_change_sd * fd * dt) ** 2
         self.P = 0.5 * (p + p.T)
         # Unobservable states must not grow without bound: cap at the prior.
         diag = self.P.diagonal()
@@ -546,6 +616,22 @@ class PitchEstimator:
         t = sample.stamp_s
         self._nis_sum = 0.0
         self._nis_count = 0
+        if self._t is not None:
+            self._tick_dt = t - self._t
+        imu_ok = False
+        if role == 'imu':
+            reason = self._imu_valid(sample)
+            imu_ok = reason is None
+            if imu_ok:
+                gyro = sample.gyro_y_rad_s / em.MRAD
+                # Trapezoid over the tick interval; a rejected sample holds the last rate.
+                prev = gyro if self._gyro_prev != self._gyro_prev else self._gyro_prev
+                self._gyro_rate = 0.5 * (prev + gyro)
+                self._gyro_prev = gyro
+            else:
+                self._inputs['imu'].reject(reason)
+        else:
+            self._gyro_rate = 0.0
         if self._buffer:
             due = sorted((b for b in self._buffer if b[0] < t), key=lambda b: (b[0], b[1]))
             self._buffer = [b for b in self._buffer if b[0] >= t]
@@ -554,8 +640,9 @@ class PitchEstimator:
                     self._predict(stamp)
                 self._assimilate(_ROLE_OF[type(buffered)], buffered)
         self._predict(t)
-        self._assimilate(role, sample)
-        self._pseudo_measurements()
+        if role != 'imu' or imu_ok:
+            self._assimilate(role, sample)
+        self._pseudo_measurements(imu_ok)
         diag = self.P.diagonal()
         if not np.all(np.isfinite(self.x)) or not np.all(diag > 0.0):
             self.reset('covariance lost positive definiteness')
@@ -563,11 +650,24 @@ class PitchEstimator:
         self._ticks += 1
         return self._estimate(t)
 
-    def _pseudo_measurements(self) -> None:
-        """Apply the axle torque balance (zero-valued pseudo-measurements), once per tick."""
+    def _pseudo_measurements(self, imu_ok: bool) -> None:
+        """Apply the model relations as zero-valued pseudo-measurements, once per tick.
+
+        The pitch model against the strapdown pitch and the axle torque balance; their model
+        errors are correlated over ``model_error_time_s``, so the variance per tick is the
+        error squared times that time over the tick interval (the information per second is
+        then that of the error, not of 500 independent samples).
+        """
+        s = self.settings
+        fd = abs(self.x[em.FD])
+        per_tick = s.model_error_time_s / max(self._tick_dt, 1e-4)
+        if imu_ok:
+            err = math.hypot(s.pitch_model_error_rad, s.transient_pitch_s * fd) / em.MRAD
+            idx, jac = self._pc_idx, self._pc_jac
+            self._update_silent(idx, jac, -float(jac @ self.x[idx]), err * err * per_tick)
         if not self._brake_seen:
             return
-        var = (self.settings.torque_balance_noise_nm / em.KN) ** 2
+        var = ((s.torque_balance_noise_nm + s.transient_torque_s * fd) / em.KN) ** 2 * per_tick
         for row, idx in zip(self._tb_rows, self._tb_idx):
             jac = row[idx]
             self._update_silent(idx, jac, -float(jac @ self.x[idx]), var)
@@ -595,19 +695,26 @@ class PitchEstimator:
     _wheel_speed_recent = False
 
     def _meas_imu(self, sample: ImuSample) -> Optional[str]:
+        """Accelerometer update; the gyro was the input of the prediction to this tick."""
+        s = self.settings
+        acc = sample.accel_x_m_s2
+        value, idx, jac = em.accel_model(self.model, self.x)
+        var = s.accel_noise_m_s2 ** 2
+        nis = (acc - value) ** 2 / (float(jac @ self.P[np.ix_(idx, idx)] @ jac) + var)
+        self._accel_nis += 0.2 * (min(nis, 100.0) - self._accel_nis)
+        if self._accel_nis > s.manoeuvre_nis:
+            self._active_until = sample.stamp_s + s.manoeuvre_hold_s
+        ok = self._update('imu', idx, jac, acc - value, var)
+        return None if ok else 'innovation gate'
+
+    def _imu_valid(self, sample: ImuSample) -> Optional[str]:
         s = self.settings
         acc, gyro = sample.accel_x_m_s2, sample.gyro_y_rad_s
         if not (math.isfinite(acc) and math.isfinite(gyro)):
             return 'not finite'
         if abs(acc) > s.max_accel_m_s2 or abs(gyro) > s.max_rate_rad_s:
             return 'out of range'
-        value, idx, jac = em.accel_model(self.model, self.x)
-        ok_a = self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2)
-        g = self._gyro_jac
-        pred = float(g @ self.x[em.GYRO_IDX])
-        ok_g = self._update('imu', em.GYRO_IDX, g, gyro / em.MRAD - pred,
-                            (s.gyro_noise_rad_s / em.MRAD) ** 2)
-        return None if ok_a or ok_g else 'innovation gate'
+        return None
 
     def _meas_brake_torque(self, sample: BrakeTorqueSample) -> Optional[str]:
         s = self.settings
@@ -622,11 +729,14 @@ class PitchEstimator:
             if np.isnan(pair).all():
                 continue
             # One wheel missing: the brake circuit gives both wheels of an axle equal torque.
-            total = 2.0 * float(np.nanmean(pair)) / em.KN
+            total = 2.0 * _mean2(pair) / em.KN
             sd = math.sqrt(2.0) * (s.brake_noise_rel * total * em.KN / 2 + s.brake_noise_nm)
             idx = np.array([state, gain])
             jac = np.array([1.0 + self.x[gain], self.x[state]])
             resid = total - (1.0 + self.x[gain]) * self.x[state]
+            if resid * resid > 2.25 * s.manoeuvre_nis * (sd / em.KN) ** 2 + float(
+                    jac @ self.P[np.ix_(idx, idx)] @ jac) * 2.25 * s.manoeuvre_nis:
+                self._active_until = sample.stamp_s + s.manoeuvre_hold_s
             accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2)
             if axle == 0:
                 self._brake_front_nm = total * em.KN
@@ -648,26 +758,20 @@ class PitchEstimator:
         used = False
         m = self.model
         self._hub_torque_recent = not np.isnan(eff).all()
-        for axle in (0, 1):
+        for axle, (row_idx, row, gain) in enumerate(self._wheel_rows):
             pair = eff[2 * axle:2 * axle + 2]
             if np.isnan(pair).all():
                 continue
-            total = 2.0 * float(np.nanmean(pair)) / em.KN
+            # Transducers give the torque the axle applies to the wheel (+ drives): -M_f.
+            total = 2.0 * _mean2(pair) / em.KN
             sd = math.sqrt(2.0) * (s.hub_torque_noise_rel * abs(total) * em.KN / 2
                                    + s.hub_torque_noise_nm)
-            if axle == 0:
-                r, gain = m.front_radius_m, em.GWF
-                force = self.x[em.BF]
-                idx = np.array([em.BF, gain])
-                jac = np.array([-(1.0 + self.x[gain]) * r, -r * force])
-            else:
-                r, gain = m.rear_radius_m, em.GWR
-                force = self.x[em.F] - self.x[em.BF]
-                idx = np.array([em.F, em.BF, gain])
-                jac = np.array([-(1.0 + self.x[gain]) * r, (1.0 + self.x[gain]) * r,
-                                -r * force])
-            pred = -(1.0 + self.x[gain]) * r * force
-            used |= self._update('wheel_torque', idx, jac, total - pred, (sd / em.KN) ** 2)
+            torque = float(row @ self.x[row_idx])
+            one_g = 1.0 + self.x[gain]
+            idx = np.append(row_idx, gain)
+            jac = np.append(-one_g * row, -torque)
+            used |= self._update('wheel_torque', idx, jac, total + one_g * torque,
+                                 (sd / em.KN) ** 2)
         self._wheel_speed_recent = not np.isnan(vel).all()
         if self._wheel_speed_recent and self.x[em.V] > s.min_slip_speed_m_s:
             for axle, front in ((0, True), (1, False)):
@@ -676,10 +780,27 @@ class PitchEstimator:
                     continue
                 value, idx, jac = em.wheel_speed_model(m, self.x, front)
                 n = int(np.isfinite(pair).sum())
-                used |= self._update('wheel_torque', idx, jac,
-                                     float(np.nanmean(pair)) - value,
-                                     s.wheel_speed_noise_rad_s ** 2 / n)
+                radius = m.front_radius_m if front else m.rear_radius_m
+                model = self._slip_model_var(front) * (self.x[em.V] / radius) ** 2
+                used |= self._update('wheel_torque', idx, jac, _mean2(pair) - value,
+                                     s.wheel_speed_noise_rad_s ** 2 / n
+                                     + model * self._per_sample('wheel_torque'))
         return None if used else 'innovation gate'
+
+    def _slip_model_var(self, front: bool) -> float:
+        """Variance of the slip-force relation's error (nonlinear tyre, load sensitivity)."""
+        s = self.settings
+        load_f, load_r = em.axle_loads_n(self.model, self.x[em.F])
+        if front:
+            kappa = self.x[em.CF] * self.x[em.BF] * em.KN / load_f
+        else:
+            kappa = self.x[em.CR] * (self.x[em.F] - self.x[em.BF]) * em.KN / load_r
+        return (s.slip_model_error_rel * abs(kappa) + s.slip_model_error) ** 2
+
+    def _per_sample(self, role: str) -> float:
+        """Correlation factor of a model error for one sample of ``role``."""
+        rate = {'wheel_torque': 200.0, 'wheel_slip': 50.0}[role]
+        return self.settings.model_error_time_s * rate
 
     def _meas_wheel_slip(self, sample: WheelSlipSample) -> Optional[str]:
         s = self.settings
@@ -690,6 +811,11 @@ class PitchEstimator:
             return 'out of range'
         if self.x[em.V] < s.min_slip_speed_m_s:
             return 'below minimum speed'
+        if self._wheel_speed_recent and self._t is not None and not self._stale(
+                'wheel_torque', self._t):
+            # wheel_slip is computed from the wheel speeds and the radar the filter already
+            # has: using it too would count the same information twice.
+            return 'redundant with wheel speed and ground speed'
         used = False
         for axle, front in ((0, True), (1, False)):
             pair = slip[2 * axle:2 * axle + 2]
@@ -697,8 +823,9 @@ class PitchEstimator:
                 continue
             value, idx, jac = em.slip_model(self.model, self.x, front)
             n = int(np.isfinite(pair).sum())
-            used |= self._update('wheel_slip', idx, jac, float(np.nanmean(pair)) - value,
-                                 s.slip_noise ** 2 / n)
+            used |= self._update('wheel_slip', idx, jac, _mean2(pair) - value,
+                                 s.slip_noise ** 2 / n
+                                 + self._slip_model_var(front) * self._per_sample('wheel_slip'))
         return None if used else 'innovation gate'
 
     def _meas_ground_speed(self, sample: GroundSpeedSample) -> Optional[str]:
@@ -774,23 +901,38 @@ class PitchEstimator:
         stds = np.sqrt(np.maximum(var, 0.0))
         out = dict(zip(_LINE_OUTPUTS, values))
         out_std = dict(zip(_LINE_OUTPUTS, (float(v) for v in stds)))
-        brake_front = float(mean[0]) * m.tau_r_front_m - m_f if m.hub_brakes else 0.0
+        # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
+        # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f').
+        brake_front = float(x[em.MBF]) * em.KN if m.hub_brakes else 0.0
         brake_sd = math.sqrt(max(p[em.MBF, em.MBF], 0.0)) * em.KN
-        alpha_defined = (regime == 'braking' and m.hub_brakes and self._brake_seen
-                         and brake_front > max(s.brake_on_nm, 3.0 * brake_sd))
+        alpha_defined = (regime == 'braking' and self._brake_seen and (
+            not m.hub_brakes or brake_front > max(s.brake_on_nm, 3.0 * brake_sd)))
+        if alpha_defined and m.hub_brakes and m.four_by_four:
+            alpha = m_f / brake_front
+            grad = (self._force_map[2] - alpha * em.KN * _E_MBF) / brake_front
+            alpha_sd = math.sqrt(max(float(grad @ sub @ grad), 0.0))
+            out['alpha'], out_std['alpha'] = alpha, alpha_sd
+            out['beta'] = beta_from_alpha(alpha)
+            out_std['beta'] = alpha_sd / (1.0 + alpha) ** 2 if alpha != -1.0 else math.inf
+        elif alpha_defined:
+            # 4x2 with hub brakes: nothing reaches the front through a driveline (alpha = 0,
+            # Section 3.1); brakes on the body or none in front: M_brk = 0, alpha = inf.
+            alpha = 0.0 if m.hub_brakes else math.inf
+            out['alpha'], out_std['alpha'] = alpha, 0.0
+            out['beta'], out_std['beta'] = beta_from_alpha(alpha), 0.0
         undefined = list(_LINE_OUTPUTS[:1] + _LINE_OUTPUTS[1:2] + _LINE_OUTPUTS[4:]) \
             if regime == 'coasting' else []
-        # alpha = M_f'/M_brk (Eq. 21) needs hub brake torque; without hub brakes it is inf
-        # (the core says so), while hub brakes that are not applied leave it undefined.
-        if regime == 'coasting' or (m.hub_brakes and not alpha_defined):
+        # Before the brakes act (and in traction) alpha is undefined (Fig. 10).
+        if not alpha_defined:
             undefined += ['alpha', 'beta']
         for name in undefined:
             out[name] = math.nan
             out_std[name] = math.nan
         # Pitch: suspension state plus the tyre pitch of the total force (Eq. 39).
-        prow = self._pitch_row
-        pitch = float(prow @ x[_PITCH_IDX])
-        pitch_sd = math.sqrt(max(float(prow @ p[_PITCH_IDX][:, _PITCH_IDX] @ prow), 0.0))
+        # The body pitch (suspension plus tyres, Eqs. 25 and 39) fused with the strapdown
+        # gyro pitch.
+        pitch = float(x[em.TH]) * em.MRAD
+        pitch_sd = math.sqrt(max(float(p[em.TH, em.TH]), 0.0)) * em.MRAD
         forces = AxleForces(b_f, b_r, m_f)
         q_nm = pitch_moment_nm(self.params, forces)
         qrow = self._q_row

@@ -23,6 +23,7 @@ The filter state, in internal units chosen so that the covariance stays well con
     17 ef     front rolling radius error: omega R_cfg = v (1 + kappa + ef)
     18 er     rear rolling radius error
     19 Md     driveline input torque at the rear axle input (engine), braking positive, kN m
+    20 th     body pitch (suspension plus tyres), mrad: the gyro integrated (strapdown)
 
 The process model is linear and time invariant (exactly discretised with Van Loan's method,
 filterpy); the only nonlinear models are the measurements (gain times torque, compliance times
@@ -42,13 +43,14 @@ from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.pitch import pitch_moment_nm, pitch_stiffness_nm_per_rad, \
     tyre_pitch_rad
 
-V, F, FD, BF, PHI, DPHI, BA, BG, SR, MBF, MBR, GF, GR, GWF, GWR, CF, CR, EF, ER, MD = range(20)
-N_STATES = 20
+(V, F, FD, BF, PHI, DPHI, BA, BG, SR, MBF, MBR, GF, GR, GWF, GWR, CF, CR, EF, ER, MD,
+ TH) = range(21)
+N_STATES = 21
 
 STATE_NAMES = ('v', 'F', 'Fd', 'Bf', 'phi', 'dphi', 'ba', 'bg', 's', 'Mbf', 'Mbr', 'gf', 'gr',
-               'gwf', 'gwr', 'cf', 'cr', 'ef', 'er', 'Md')
+               'gwf', 'gwr', 'cf', 'cr', 'ef', 'er', 'Md', 'th')
 STATE_UNITS = ('m/s', 'kN', 'kN/s', 'kN', 'mrad', 'mrad/s', 'm/s^2', 'mrad/s', '1', 'kN m',
-               'kN m', '1', '1', '1', '1', '1', '1', '1', '1', 'kN m')
+               'kN m', '1', '1', '1', '1', '1', '1', '1', '1', 'kN m', 'mrad')
 
 KN = 1000.0
 """Newtons per internal force unit (and N m per internal torque unit)."""
@@ -84,18 +86,31 @@ class VehicleModel:
     rear_radius_m: float
     four_by_four: bool
     hub_brakes: bool
+    body_brakes: bool
     front_brakes: bool
     nominal_front_share: float
+    front_wheel_inertia_kg_m2: float
+    rear_wheel_inertia_kg_m2: float
+    front_spin_per_force: float
+    rear_spin_per_force: float
+    pole_distance_m: float
+    wheelbase_m: float
 
     @classmethod
-    def from_params(cls, params: TractorParams) -> VehicleModel:
+    def from_params(cls, params: TractorParams, front_wheel_inertia_kg_m2: float = 0.0,
+                    rear_wheel_inertia_kg_m2: float = 0.0) -> VehicleModel:
+        """Constants of ``params``; wheel spin inertias are per wheel (two per axle)."""
         body = params.body()
+        four = params.driveline == '4x4'
+        coupling = params.front_wheel_lead * params.rear_wheel_radius_m \
+            / params.front_wheel_radius_m
         weight = body.mass_kg * GRAVITY_M_S2
         l_len = params.wheelbase_m
         ratio = params.front_to_rear_force_ratio_4x2
         return cls(
             mass_kg=body.mass_kg,
-            inertia_kg_m2=body.pitch_inertia_kg_m2,
+            # The body pitches about the rear axle O (Eq. 1), so its inertia about O counts.
+            inertia_kg_m2=body.pitch_inertia_kg_m2 + body.mass_kg * body.cg_to_rear_axle_m ** 2,
             pitch_stiffness_nm_rad=pitch_stiffness_nm_per_rad(params),
             pitch_damping_nms_rad=params.front_suspension_damping_n_s_m * l_len ** 2,
             q_front_m=pitch_moment_nm(params, AxleForces(1.0, 0.0, 0.0)),
@@ -104,39 +119,90 @@ class VehicleModel:
             tyre_pitch_rad_per_n=tyre_pitch_rad(params, 1.0),
             static_load_front_n=weight * body.cg_to_rear_axle_m / l_len,
             static_load_rear_n=weight * body.cg_to_front_axle_m / l_len,
-            load_transfer=body.cg_height_m / l_len,
+            load_transfer=(body.cg_height_m + 2.0 * front_wheel_inertia_kg_m2 * (
+                coupling / (body.mass_kg * params.rear_wheel_radius_m) if four else
+                1.0 / (body.mass_kg * params.front_wheel_radius_m))
+                + 2.0 * rear_wheel_inertia_kg_m2 / (body.mass_kg * params.rear_wheel_radius_m))
+            / l_len,
             tau_r_front_m=params.front_hub_ratio * params.front_wheel_radius_m,
             tau_r_rear_m=params.rear_hub_ratio * params.rear_wheel_radius_m,
             gear_ratio=params.front_rear_gear_ratio,
             front_radius_m=params.front_wheel_radius_m,
             rear_radius_m=params.rear_wheel_radius_m,
-            four_by_four=params.driveline == '4x4',
+            four_by_four=four,
             hub_brakes=params.brake_location == 'hub',
+            body_brakes=params.brake_location == 'body',
             front_brakes=params.brake_location != 'rear',
-            nominal_front_share=ratio / (1.0 + ratio),
+            # How a change of the total force splits: in 4x2 by the brake ratio (Section 3.1);
+            # in 4x4 the rigid driveline makes the axles share it roughly like their loads
+            # (equal slips), taken at 0.3 g of load transfer.
+            nominal_front_share=((body.cg_to_rear_axle_m + 0.3 * body.cg_height_m) / l_len
+                                 if four else ratio / (1.0 + ratio)),
+            front_wheel_inertia_kg_m2=2.0 * front_wheel_inertia_kg_m2,
+            rear_wheel_inertia_kg_m2=2.0 * rear_wheel_inertia_kg_m2,
+            # Wheel spin acceleration per newton of total braking force (rolling, v' = -F/m);
+            # in 4x4 the front wheels are geared to the rear ones (w_f = c w_r).
+            front_spin_per_force=(-coupling / (body.mass_kg * params.rear_wheel_radius_m)
+                                  if four else
+                                  -1.0 / (body.mass_kg * params.front_wheel_radius_m)),
+            rear_spin_per_force=-1.0 / (body.mass_kg * params.rear_wheel_radius_m),
+            pole_distance_m=params.pole_distance_m,
+            wheelbase_m=params.wheelbase_m,
         )
 
-    def driveline_torque_row(self) -> np.ndarray:
-        """Row r with M_f' = r . x (kN m): M_f' = tau R_f B_f - M_brk (Eqs. 20-22).
-
-        With the front brakes on the hubs M_brk is the front brake torque; with body brakes
-        (or none) the whole front wheel torque arrives through the driveline, M_brk = 0.
+    def front_wheel_torque_row(self) -> np.ndarray:
+        """Row r with M_f = r . x (kN m): torque of the axle on the front wheels (Eq. 20),
+        M_f = R_f B_f - I_f w_f' (the wheels' spin inertia takes its share).
         """
         row = np.zeros(N_STATES)
-        row[BF] = self.tau_r_front_m
-        if self.hub_brakes:
-            row[MBF] = -1.0
+        row[BF] = self.front_radius_m
+        row[F] = -self.front_wheel_inertia_kg_m2 * self.front_spin_per_force
         return row
 
+    def rear_wheel_torque_row(self) -> np.ndarray:
+        """Row r with M_r = r . x (kN m): M_r = R_r B_r - I_r w_r'."""
+        row = np.zeros(N_STATES)
+        row[F] = self.rear_radius_m - self.rear_wheel_inertia_kg_m2 * self.rear_spin_per_force
+        row[BF] = -self.rear_radius_m
+        return row
+
+    def driveline_torque_row(self) -> np.ndarray:
+        """Row r with M_f' = r . x (kN m), the driveline torque at the front hub input.
+
+        4x4: M_f' = tau M_f - M_brk (Eq. 20 with M_f the wheel torque): with the front brakes
+        on the hubs M_brk is the front brake torque; with body brakes (or none) the whole
+        front wheel torque arrives through the driveline, M_brk = 0. 4x2: no driveline to the
+        front; only brakes on the body reach the hub input that way (M_f' = M_body).
+        """
+        row = np.zeros(N_STATES)
+        if self.four_by_four:
+            row = self.front_hub_ratio * self.front_wheel_torque_row()
+            if self.hub_brakes:
+                row[MBF] = -1.0
+        elif self.body_brakes:
+            row[MBF] = 1.0
+        return row
+
+    @property
+    def front_hub_ratio(self) -> float:
+        """tau_f."""
+        return self.tau_r_front_m / self.front_radius_m
+
     def pitch_moment_row(self) -> np.ndarray:
-        """Row r with Q = r . x (kN m), Q of Eq. (25) with B_r = F - B_f."""
+        """Row r with Q = r . x (kN m): Q of Eq. (25) with B_r = F - B_f, plus the reaction
+        of the wheels' spin inertia, -I_r w_r' + (l/l_sf - 1) I_f w_f' (it acts on the body
+        through the rear hub and the front arm).
+        """
         row = self.q_driveline * self.driveline_torque_row()
         row[F] += self.q_rear_m
         row[BF] += self.q_front_m - self.q_rear_m
+        row[F] += (-self.rear_wheel_inertia_kg_m2 * self.rear_spin_per_force
+                   + (self.wheelbase_m / self.pole_distance_m - 1.0)
+                   * self.front_wheel_inertia_kg_m2 * self.front_spin_per_force)
         return row
 
-    def continuous(self, settings_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (A, G) of x' = A x + G w, w unit white noise; ``settings_q`` holds the PSDs.
+    def continuous(self) -> np.ndarray:
+        """Return A of x' = A x + w (w white noise of the filter's PSDs).
 
         v' = -F/m; F'' = white jerk; B_f' = share_0 F' + white (the front force follows the
         total at the nominal brake split plus a random walk); pitch: J phi'' + r_f l^2 phi' +
@@ -151,92 +217,108 @@ class VehicleModel:
         a[DPHI, DPHI] = -self.pitch_damping_nms_rad / self.inertia_kg_m2
         # Q in kN m -> N m, divided by J, in mrad/s^2.
         a[DPHI] += self.pitch_moment_row() * KN / self.inertia_kg_m2 / MRAD
-        g = np.diag(np.sqrt(settings_q))
-        return a, g
+        # Strapdown pitch: th' = gyro - b_g (the gyro enters as the input, see gyro_input).
+        a[TH, BG] = -1.0
+        return a
 
 
 class Discretiser:
-    """Van Loan discretisation of the linear process model, cached per time step."""
+    """Van Loan discretisation of the linear process model, cached per time step.
 
-    def __init__(self, a: np.ndarray, g: np.ndarray) -> None:
+    Van Loan's Q_d is linear in the noise intensities, so the noise of the ``switched``
+    states is kept apart, per unit PSD: ``Q_d = base + sum_j psd_j unit_j`` lets the filter
+    change those intensities (manoeuvre detection, braking or not) without a new matrix
+    exponential.
+    """
+
+    def __init__(self, a: np.ndarray, psd: np.ndarray, switched: tuple[int, ...]) -> None:
         self._a = a
-        self._g = g
-        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        base = psd.copy()
+        base[list(switched)] = 0.0
+        self._base_g = np.diag(np.sqrt(base))
+        self._switched = switched
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = {}
 
-    def __call__(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(Phi, Q_d) for a step of ``dt_s`` seconds (cached at 1 us resolution)."""
+    def __call__(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        """(Phi, Q_base, [Q per unit PSD of each switched state]) for ``dt_s`` (1 us grid)."""
         key = int(round(dt_s * 1e6))
         hit = self._cache.get(key)
         if hit is None:
-            phi, q = van_loan_discretization(self._a, self._g, key * 1e-6)
-            q = 0.5 * (q + q.T)
-            hit = (phi, q)
+            dt = key * 1e-6
+            phi, q = van_loan_discretization(self._a, self._base_g, dt)
+            units = []
+            for j in self._switched:
+                g = np.zeros_like(self._a)
+                g[j, j] = 1.0
+                units.append(van_loan_discretization(self._a, g, dt)[1])
+            hit = (np.ascontiguousarray(phi), 0.5 * (q + q.T),
+                   [0.5 * (u + u.T) for u in units])
             if len(self._cache) < 256:
                 self._cache[key] = hit
         return hit
 
 
 def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
-    """Front and rear vertical axle loads with the longitudinal load transfer F h / l, N."""
+    """Front and rear vertical axle loads with the longitudinal load transfer, N.
+
+    The transfer is (F h + I_f |w_f'| + I_r |w_r'|) / l: the braking force at the centre of
+    gravity height plus the reaction of the wheels' spin deceleration.
+    """
     transfer = model.load_transfer * total_kn * KN
     return (max(model.static_load_front_n + transfer, 0.05 * model.static_load_front_n),
             max(model.static_load_rear_n - transfer, 0.05 * model.static_load_rear_n))
 
 
 def accel_model(model: VehicleModel, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta = phi + phi_tyres.
+    """Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
 
-    Returns (h(x), indices, Jacobian entries). The body pitch theta is the suspension pitch
-    plus the tyre pitch of Eq. (39) (nose down positive tilts the x axis downwards, so
-    gravity adds -g sin theta to the specific force).
+    Returns (h(x), indices, Jacobian entries). Nose down positive tilts the x axis
+    downwards, so gravity adds -g sin theta to the specific force; the heave acceleration is
+    neglected (it is small against g).
     """
-    theta = x[PHI] * MRAD + model.tyre_pitch_rad_per_n * x[F] * KN
+    theta = x[TH] * MRAD
     accel = -x[F] * KN / model.mass_kg
     c, s = math.cos(theta), math.sin(theta)
     value = accel * c - GRAVITY_M_S2 * s + x[BA]
-    dtheta = -accel * s - GRAVITY_M_S2 * c
-    jac = np.array([-KN / model.mass_kg * c + dtheta * model.tyre_pitch_rad_per_n * KN,
-                    dtheta * MRAD, 1.0])
+    jac = np.array([-KN / model.mass_kg * c, (-accel * s - GRAVITY_M_S2 * c) * MRAD, 1.0])
     return value, ACCEL_IDX, jac
 
 
-ACCEL_IDX = np.array([F, PHI, BA])
-GYRO_IDX = np.array([DPHI, FD, BG])
+ACCEL_IDX = np.array([F, TH, BA])
 RADAR_IDX = np.array([V, SR])
 
 
-def gyro_jacobian(model: VehicleModel) -> np.ndarray:
-    """Gyro y (mrad/s) = phi' + d(phi_tyres)/dt + b_g, linear in (dphi, Fd, bg)."""
-    return np.array([1.0, model.tyre_pitch_rad_per_n * KN / MRAD, 1.0])
+def pitch_consistency_row(model: VehicleModel) -> np.ndarray:
+    """Row r with r . x = th - phi - phi_tyres (mrad): the strapdown pitch must equal the
+    suspension pitch of Eq. (25) plus the tyre pitch of Eq. (39) (a pseudo-measurement
+    whose noise is the pitch model's error).
+    """
+    row = np.zeros(N_STATES)
+    row[TH] = 1.0
+    row[PHI] = -1.0
+    row[F] = -model.tyre_pitch_rad_per_n * KN / MRAD
+    return row
 
 
 def torque_balance_rows(model: VehicleModel) -> list[np.ndarray]:
     """Rows r with r . x = 0: the quasi-static torque balance of the axles (kN m).
 
     4x4 (one rigid shaft, no centre differential, Section 3.2): per axle
-    tau_f R_f B_f = M_f' + M_brk,f and tau_r R_r B_r = M_brk,r + M_d - G M_f' (the front hub
+    tau_f M_f = M_f' + M_brk,f and tau_r M_r = M_brk,r + M_d - G M_f' (the front hub
     input turns G times faster than the rear one, so the driveline draws G M_f' from the
     rear). Eliminating the unmeasured M_f' leaves one row,
-    G tau_f R_f B_f + tau_r R_r B_r - G M_bf - M_br - M_d = 0 (hub or body front brakes both
+    G tau_f M_f + tau_r M_r - G M_bf - M_br - M_d = 0 (hub or body front brakes both
     act on the front hub input). 4x2: the axles are independent, tau_f R_f B_f = M_bf and
     tau_r R_r B_r = M_br + M_d. Wheel inertia is left to the measurement noise.
     """
-    if model.four_by_four:
-        row = np.zeros(N_STATES)
-        row[BF] = model.gear_ratio * model.tau_r_front_m - model.tau_r_rear_m
-        row[F] = model.tau_r_rear_m
-        row[MBF] = -model.gear_ratio
-        row[MBR] = -1.0
-        row[MD] = -1.0
-        return [row]
-    front = np.zeros(N_STATES)
-    front[BF] = model.tau_r_front_m
+    tau_r = model.tau_r_rear_m / model.rear_radius_m
+    front = model.front_hub_ratio * model.front_wheel_torque_row()
     front[MBF] = -1.0
-    rear = np.zeros(N_STATES)
-    rear[BF] = -model.tau_r_rear_m
-    rear[F] = model.tau_r_rear_m
+    rear = tau_r * model.rear_wheel_torque_row()
     rear[MBR] = -1.0
     rear[MD] = -1.0
+    if model.four_by_four:
+        return [model.gear_ratio * front + rear]
     return [front, rear]
 
 
