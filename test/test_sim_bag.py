@@ -141,3 +141,17 @@ def test_an_output_directory_that_is_not_a_bag_is_never_overwritten(tmp_path, ca
     assert main(['simulate', '--out', str(tmp_path)]) == 2
     assert 'not a previous bag' in capsys.readouterr().err
     assert (tmp_path / 'bag' / 'notes.txt').read_text() == 'keep me'
+
+
+def test_a_run_plots_with_truth_and_estimate_bands(tmp_path):
+    simulate(tmp_path, '--decel-g', '-0.3', '--plot', str(tmp_path / 'run.png'))
+    png = (tmp_path / 'run.png').read_bytes()
+    assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20_000
+    truth = read_truth_csv(tmp_path / 'truth.csv')
+    estimate = {'time_s': truth['time_s'], 'hsf_100_m': truth['hsf_100_m'] + 0.01,
+                'hsf_100_m_std': np.full(truth['time_s'].size, 0.005)}
+    from tractor_pitch_ros.plots import plot_run
+    out = plot_run(truth, estimate, tmp_path / 'both.png', pole_height_m=0.45)
+    assert out.stat().st_size > 20_000
+    with pytest.raises(ValueError, match='truth or estimate'):
+        plot_run(None, None, tmp_path / 'none.png')

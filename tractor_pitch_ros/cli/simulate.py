@@ -104,8 +104,9 @@ def run(args: argparse.Namespace) -> int:
     write_truth_csv(out / 'truth.csv', result.truth)
     if args.plot is not None:
         from tractor_pitch_ros.plots import plot_run
-        plot_run(result.truth, None, args.plot, title=f'{result.manoeuvre.name}, '
-                 f'{params.driveline}, brakes {params.brake_location}')
+        plot_run(result.truth, None, args.plot, pole_height_m=params.pole_height_m,
+                 title=f'{result.manoeuvre.name}, {params.driveline}, brakes '
+                 f'{params.brake_location} (truth)')
     duration = float(result.truth['time_s'][-1])
     print(f'{result.manoeuvre.name}: {duration:.2f} s simulated, {count} messages -> '
           f'{out / "bag"} ({args.storage}), truth -> {out / "truth.csv"} '

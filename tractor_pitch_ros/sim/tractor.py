@@ -98,9 +98,9 @@ class SimParams:
     rear_wheel_inertia_kg_m2: float = num(
         25.0, 'kg m^2', 'spin inertia of one rear wheel with tyre and the rear driveline '
         'referred to the wheel', 0.0, 1.0e4, low_open=True)
-    front_tyre_damping_n_s_m: float = num(1500.0, 'N s/m', 'radial damping of one front tyre',
+    front_tyre_damping_n_s_m: float = num(3000.0, 'N s/m', 'radial damping of one front tyre',
                                           0.0, 1.0e7)
-    rear_tyre_damping_n_s_m: float = num(1500.0, 'N s/m', 'radial damping of one rear tyre',
+    rear_tyre_damping_n_s_m: float = num(3000.0, 'N s/m', 'radial damping of one rear tyre',
                                          0.0, 1.0e7)
     front_rolling_radius_scale: float = num(1.0, '1', 'true effective rolling radius of the '
                                             'front tyres over the configured R_f', 0.5, 1.5)
