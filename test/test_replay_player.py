@@ -46,22 +46,23 @@ class FakeTime:
 
 def messages(stamps_s, topic='/a'):
     """Messages at bag times T0 + stamps (s), the payload naming their index."""
-    return [(topic, T0 + round(s * NS), f'{topic}:{i}'.encode()) for i, s in enumerate(stamps_s)]
+    return [(topic, 'pkg/msg/T', T0 + round(s * NS), f'{topic}:{i}'.encode())
+            for i, s in enumerate(stamps_s)]
 
 
 def make_player(msgs, fake=None, **options):
     """A player over ``msgs`` on a fake clock; returns it, the clock and the publish log."""
     fake = fake or FakeTime()
     log: list[tuple[str, int, bytes]] = []
-    msgs = sorted(msgs, key=lambda m: m[1])
+    msgs = sorted(msgs, key=lambda m: m[2])
 
     def source(start, stop):
-        return iter([m for m in msgs if m[1] >= start and (stop is None or m[1] < stop)])
+        return iter([m for m in msgs if m[2] >= start and (stop is None or m[2] < stop)])
 
     def publish(topic, data):
         log.append((topic, fake.now(), data))
 
-    player = Player(source, publish, PlayOptions(**options), msgs[0][1], msgs[-1][1],
+    player = Player(source, publish, PlayOptions(**options), msgs[0][2], msgs[-1][2],
                     now_ns=fake.now, wait=fake.wait, spin_margin_s=0.0)
     return player, fake, log
 
@@ -78,7 +79,7 @@ def test_rate_one_publishes_every_message_at_its_recorded_offset():
     player, _fake, log = make_player(messages(STAMPS))
     assert player.run() == len(STAMPS)
     np.testing.assert_allclose(wall_s(log), STAMPS, atol=1e-9)
-    assert [d for _t, _w, d in log] == [m[2] for m in messages(STAMPS)]
+    assert [d for _t, _w, d in log] == [m[3] for m in messages(STAMPS)]
 
 
 @pytest.mark.parametrize('rate', [2.0, 0.5, 10.0])
@@ -235,9 +236,9 @@ def test_real_clock_plays_in_order_and_records_lateness():
     msgs = messages(np.arange(20) * 1e-3)
     player, _fake, log = make_player(msgs)
     real = Player(player._source, lambda topic, data: log.append((topic, 0, data)),
-                  PlayOptions(rate=1.0), msgs[0][1], msgs[-1][1], record_lateness=True)
+                  PlayOptions(rate=1.0), msgs[0][2], msgs[-1][2], record_lateness=True)
     assert real.run() == 20
-    assert [d for _t, _w, d in log] == [m[2] for m in msgs]
+    assert [d for _t, _w, d in log] == [m[3] for m in msgs]
     assert len(real.lateness_ns) == 20 and min(real.lateness_ns) >= 0
 
 

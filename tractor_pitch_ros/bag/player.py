@@ -28,6 +28,7 @@ Injectable ``now_ns`` and ``wait`` make the timing testable without DDS or real 
 
 from __future__ import annotations
 
+import itertools
 import re
 import threading
 import time
@@ -36,8 +37,9 @@ from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 from tractor_pitch_ros.core.errors import ParameterError
 
-Message = tuple[str, int, bytes]
-"""One message to play: recorded topic name, bag timestamp (ns) and the stored CDR bytes."""
+Message = tuple[str, str, int, bytes]
+"""One message to play, as the bag reader yields it: recorded topic name, type, bag
+timestamp (ns) and the stored CDR bytes."""
 
 Source = Callable[[int, int | None], Iterator[Message]]
 """``source(start_ns, stop_ns)``: the selected topics' messages with ``start <= t < stop``."""
@@ -46,6 +48,10 @@ Publish = Callable[[str, bytes], None]
 """``publish(recorded_topic, rawdata)``: sends one message (the caller applies the remap)."""
 
 NS = 1_000_000_000
+
+SPIN_MARGIN_S = 4e-4
+"""How long before a deadline the player stops waiting and spins (sleep overshoot p99 here is
+0.1-0.3 ms on an idle core)."""
 
 
 @dataclass(frozen=True)
@@ -119,41 +125,50 @@ def parse_remap(rules: Sequence[str]) -> dict[str, str]:
 
 
 class PlaybackClock:
-    """Bag time as a function of wall time, with rate, pause and jumps (not thread-safe)."""
+    """Bag time as a function of wall time, with rate, pause and jumps.
+
+    The whole state is one tuple, ``anchor = (bag_ns, wall_ns, rate, paused)``, replaced at
+    once by every change: a reader in another thread always sees a consistent state without
+    a lock (writers are serialised by the player's lock).
+    """
 
     def __init__(self, now_ns: Callable[[], int], rate: float = 1.0) -> None:
         self._now = now_ns
-        self.rate = check_rate(rate)
-        self.paused = False
-        self._bag_anchor = 0
-        self._wall_anchor = now_ns()
+        self.anchor = (0, now_ns(), check_rate(rate), False)
+
+    @property
+    def rate(self) -> float:
+        """The playback rate."""
+        return self.anchor[2]
+
+    @property
+    def paused(self) -> bool:
+        """Whether bag time stands still."""
+        return self.anchor[3]
 
     def bag_ns(self) -> int:
         """Return the current bag time, ns."""
-        if self.paused:
-            return self._bag_anchor
-        return self._bag_anchor + int((self._now() - self._wall_anchor) * self.rate)
+        bag, wall, rate, paused = self.anchor
+        return bag if paused else bag + int((self._now() - wall) * rate)
 
     def wall_ns(self, bag_ns: int) -> int:
         """Return the wall time at which bag time ``bag_ns`` is reached (while playing)."""
-        return self._wall_anchor + int((bag_ns - self._bag_anchor) / self.rate)
+        bag, wall, rate, _paused = self.anchor
+        return wall + int((bag_ns - bag) / rate)
 
     def jump(self, bag_ns: int) -> None:
         """Make ``bag_ns`` the bag time now."""
-        self._bag_anchor = bag_ns
-        self._wall_anchor = self._now()
+        self.anchor = (bag_ns, self._now(), self.rate, self.paused)
 
     def set_paused(self, paused: bool) -> None:
         """Freeze or unfreeze bag time."""
         if paused != self.paused:
-            self.jump(self.bag_ns())
-            self.paused = paused
+            self.anchor = (self.bag_ns(), self._now(), self.rate, paused)
 
     def set_rate(self, rate: float) -> None:
         """Change the rate from now on, keeping the current bag time."""
         rate = check_rate(rate)
-        self.jump(self.bag_ns())
-        self.rate = rate
+        self.anchor = (self.bag_ns(), self._now(), rate, self.paused)
 
 
 @dataclass
@@ -181,7 +196,7 @@ class Player:
                  start_ns: int, end_ns: int, *,
                  now_ns: Callable[[], int] = time.monotonic_ns,
                  wait: Callable[[threading.Condition, float | None], None] | None = None,
-                 spin_margin_s: float = 4e-4, record_lateness: bool = False) -> None:
+                 spin_margin_s: float = SPIN_MARGIN_S, record_lateness: bool = False) -> None:
         self._source = source
         self._publish = publish
         self.options = options
@@ -276,16 +291,12 @@ class Player:
         try:
             if self.options.delay_s > 0.0 and not self._sleep_wall(self.options.delay_s):
                 return self.published
-            with self._cond:
-                # The delay and any time spent before run() must not count as bag time.
-                self.clock.jump(self.window_start_ns)
             while True:
                 played = self._play_window()
                 with self._cond:
                     if self._stopped or not self.options.loop or played == 0:
                         break
                     self.loops += 1
-                    self.clock.jump(self.window_start_ns)
             return self.published
         finally:
             with self._cond:
@@ -304,17 +315,32 @@ class Player:
             return False
 
     def _play_window(self) -> int:
+        """Play the window once; the loop is lean, as it sets the full-speed message rate."""
+        messages = iter(self._source(self.window_start_ns, self.window_stop_ns))
+        first = next(messages, None)  # opening the storage can take many milliseconds
+        if first is None:
+            return 0
+        with self._cond:
+            # Anchor after the first read: the delay, set-up and storage opening are no
+            # bag time.
+            self.clock.jump(self.window_start_ns)
         played = 0
-        for topic, timestamp, data in self._source(self.window_start_ns, self.window_stop_ns):
-            late = self._wait_for(timestamp)
+        publish, now, clock, lateness = self._publish, self._now, self.clock, self.lateness_ns
+        for topic, _msgtype, timestamp, data in itertools.chain((first,), messages):
+            bag, wall, rate, paused = clock.anchor  # one consistent snapshot, no lock
+            if paused or self._stopped:
+                late = self._wait_for(timestamp)
+            else:
+                late = now() - wall - int((timestamp - bag) / rate)
+                if late < 0:
+                    late = self._wait_for(timestamp)
             if late is None:
                 break
-            self._publish(topic, data)
-            if self.lateness_ns is not None:
-                self.lateness_ns.append(late)
+            publish(topic, data)
+            if lateness is not None:
+                lateness.append(late)
             played += 1
-            with self._cond:
-                self.published += 1
+            self.published += 1  # only this thread writes it
         return played
 
     def _wait_for(self, timestamp: int) -> int | None:

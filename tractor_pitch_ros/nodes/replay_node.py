@@ -26,8 +26,9 @@ import logging
 import sys
 import threading
 import time
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -38,6 +39,7 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
@@ -123,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _rclpy_qos(profile: QosOffer) -> QoSProfile:
+def qos_profile(profile: QosOffer) -> QoSProfile:
+    """Return the rclpy profile of a ROS-free one (durations ``None``: not set)."""
     def duration(ns: int | None) -> Duration:
         return Duration(nanoseconds=ns) if ns else Duration()
     return QoSProfile(
@@ -143,6 +146,22 @@ def message_class(msgtype: str) -> Any | None:
         return getattr(importlib.import_module(package.replace('/', '.')), name)
     except (ImportError, AttributeError, ValueError):
         return None
+
+
+@contextmanager
+def raw_publishing(publishers: dict[str, Publisher]
+                   ) -> Iterator[dict[str, Callable[[bytes], None]]]:
+    """Publish CDR bytes through each publisher's rcl handle, held for the duration.
+
+    ``Publisher.publish(bytes)`` enters the handle's context and type-checks on every call,
+    which halves the rate (255,000 against 526,000 messages/s here); holding every handle
+    once for the whole playback keeps the same guarantee (the publisher cannot be destroyed
+    while playback uses it) at the rate that full-speed replay needs.
+    """
+    with ExitStack() as stack:
+        for pub in publishers.values():
+            stack.enter_context(pub.handle)
+        yield {name: pub.handle.publish_raw for name, pub in publishers.items()}
 
 
 def _stamp(ns: int) -> Time:
@@ -270,18 +289,17 @@ class ReplayNode(Node):
             qos = playback_qos(bag.topics[name], overrides.get(name))
             try:
                 self.publishers_by_topic[name] = self.create_publisher(
-                    classes[name], out, _rclpy_qos(qos))
+                    classes[name], out, qos_profile(qos))
             except NameValidationException as err:
                 raise ParameterError(f'cannot publish {name} as {out!r}: '
                                      f'{str(err).splitlines()[0].rstrip(":")}') from err
         self.topic_names = playable
         self.options = options
-        publish = {name: pub.publish for name, pub in self.publishers_by_topic.items()}
-        topics = tuple(playable)
+        self._raw: dict[str, Callable[[bytes], None]] = {}  # filled while playing
+        topics, raw = tuple(playable), self._raw
         self.player = Player(
-            lambda start, stop: ((t, ts, raw) for t, _m, ts, raw in
-                                 bag.messages(topics, start, stop)),
-            lambda topic, data: publish[topic](data),
+            lambda start, stop: bag.messages(topics, start, stop),
+            lambda topic, data: raw[topic](data),
             options, bag.start_ns, bag.end_ns)
         self._make_services()
         if options.clock_hz > 0.0:
@@ -345,7 +363,9 @@ class ReplayNode(Node):
 
     def _run_player(self) -> None:
         try:
-            self.player.run()
+            with raw_publishing(self.publishers_by_topic) as publish:
+                self._raw.update(publish)
+                self.player.run()
             self._wait_for_all_acked(self._param('wait_for_all_acked'))
         except BaseException as err:  # reported by main() unless we are shutting down
             self.error = err
