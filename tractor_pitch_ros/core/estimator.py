@@ -59,9 +59,12 @@ CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m',
                'anti_dive_pct', 'pitch_pred_deg')
 """Shared CSV columns (DESIGN-NOTES section 5); each but ``time_s`` also has ``_std``."""
 
-EXTRA_COLUMNS = ('braking_front_n', 'braking_rear_n', 'front_driveline_torque_nm', 'beta',
-                 'pitch_moment_nm', 'feedforward_front_force_n')
-"""Further estimate columns of :meth:`Estimate.as_row` (each with ``_std``)."""
+EXTRA_COLUMNS = {'B_f_n': 'braking_front_n', 'B_r_n': 'braking_rear_n',
+                 'mf_prime_nm': 'front_driveline_torque_nm', 'beta': 'beta',
+                 'pitch_moment_nm': 'pitch_moment_nm',
+                 'feedforward_front_force_n': 'feedforward_front_force_n'}
+"""Further columns of :meth:`Estimate.as_row` (each with ``_std``) and their fields; the
+forces are named as in ``truth.csv``."""
 
 
 def _num(default: float, unit: str, doc: str, low: float, high: float) -> Any:
@@ -316,9 +319,12 @@ class Estimate:
     def as_row(self) -> dict[str, float]:
         """Return the CSV row: shared columns first, then the extra ones, each with ``_std``."""
         row = {'time_s': self.stamp_s}
-        for name in CSV_COLUMNS[1:] + EXTRA_COLUMNS:
+        for name in CSV_COLUMNS[1:]:
             row[name] = getattr(self, name)
             row[name + '_std'] = getattr(self, name + '_std')
+        for column, name in EXTRA_COLUMNS.items():
+            row[column] = getattr(self, name)
+            row[column + '_std'] = getattr(self, name + '_std')
         row['alpha_defined'] = 1.0 if self.alpha_defined else 0.0
         return row
 
