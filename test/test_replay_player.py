@@ -1,4 +1,4 @@
-"""The ROS-free playback core: schedule, rate, loop, offset, delay, duration, controls."""
+"""The ROS-free playback core (schedule, rate, loop, offset, delay, duration, controls, QoS)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,15 @@ import heapq
 import itertools
 import math
 import threading
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from tractor_pitch_ros.bag.player import (
     NS, PlaybackClock, Player, PlayOptions, parse_remap)
+from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
+from tractor_pitch_ros.bag.reader import QosOffer, TopicInfo
 from tractor_pitch_ros.core.errors import ParameterError
 
 T0 = 1_700_000_000 * NS
@@ -278,3 +281,65 @@ def test_remap_rules_parse_like_ros2_bag_play():
 def test_invalid_options_are_parameter_errors(options, message):
     with pytest.raises(ParameterError, match=message):
         PlayOptions(**options)
+
+
+def offer(**changes) -> QosOffer:
+    base = QosOffer(history='keep_last', depth=5, reliability='reliable', durability='volatile',
+                    deadline_ns=None, lifespan_ns=None, liveliness='automatic',
+                    liveliness_lease_duration_ns=None, avoid_ros_namespace_conventions=False)
+    return replace(base, **changes)
+
+
+def topic(*offers: QosOffer) -> TopicInfo:
+    return TopicInfo('/t', 'std_msgs/msg/String', 1, offers, '', True)
+
+
+@pytest.mark.parametrize('offers, reliability, durability, depth', [
+    ((offer(),), 'reliable', 'volatile', 10),
+    ((offer(reliability='best_effort', depth=50),), 'best_effort', 'volatile', 50),
+    ((offer(reliability='best_effort'), offer()), 'reliable', 'volatile', 10),
+    ((offer(durability='transient_local'),), 'reliable', 'transient_local', 10),
+    ((offer(durability='transient_local'), offer()), 'reliable', 'volatile', 10),
+    ((), 'reliable', 'volatile', 10),
+])
+def test_playback_qos_adapts_the_recorded_offers(offers, reliability, durability, depth):
+    qos = playback_qos(topic(*offers))
+    assert (qos.reliability, qos.durability, qos.depth) == (reliability, durability, depth)
+    assert qos.lifespan_ns is None and qos.deadline_ns is None
+
+
+def test_recorded_lifespan_and_deadline_are_not_replayed():
+    qos = playback_qos(topic(offer(lifespan_ns=10 * NS, deadline_ns=NS,
+                                   durability='transient_local')))
+    assert qos.lifespan_ns is None and qos.deadline_ns is None
+    assert qos.durability == 'transient_local'
+
+
+def test_override_file_sets_policies_per_topic(tmp_path):
+    path = tmp_path / 'qos.yaml'
+    path.write_text('/t:\n  reliability: best_effort\n  durability: 1\n  history: keep_all\n'
+                    '  depth: 3\n  deadline: {sec: 1, nsec: 5}\n  lifespan: {sec: 0, nsec: 0}\n'
+                    '/other:\n  reliability: reliable\n')
+    overrides = load_qos_overrides(path, {'/t': topic(offer())})
+    t = overrides['/t']
+    assert (t.reliability, t.durability, t.history, t.depth) == (
+        'best_effort', 'transient_local', 'keep_all', 3)
+    assert t.deadline_ns == NS + 5 and t.lifespan_ns is None
+    assert overrides['/other'].reliability == 'reliable'
+
+
+@pytest.mark.parametrize('text, message', [
+    ('/t: 3\n', '/t: expected a mapping of policies'),
+    ('- /t\n', 'expected a mapping of topic names'),
+    ('/t:\n  reliability: sometimes\n', 'reliability must be one of system_default, '
+                                        'reliable, best_effort'),
+    ('/t:\n  depth: -1\n', 'depth must be an integer >= 0'),
+    ('/t:\n  deadline: 5\n', r'deadline must be \{sec: N, nsec: N\}'),
+    ('/t:\n  colour: red\n', "unknown policy 'colour'"),
+    ('/t: [\n', 'not valid YAML'),
+])
+def test_bad_override_files_are_parameter_errors(tmp_path, text, message):
+    path = tmp_path / 'qos.yaml'
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=message):
+        load_qos_overrides(path, {})
