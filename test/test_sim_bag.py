@@ -126,6 +126,14 @@ def test_a_bad_parameter_file_is_one_line_naming_the_parameter(tmp_path, capsys)
     assert err.count('\n') == 1 and 'mass_kg' in err
 
 
+def test_decel_g_with_a_manoeuvre_file_is_refused(tmp_path, capsys):
+    path = write(tmp_path / 'm.yaml', 'initial_speed_m_s: 5\nduration_s: 1\nprofile:\n'
+                 '  time_s: [0]\n')
+    assert main(['simulate', '--out', str(tmp_path / 'o'), '--manoeuvre', str(path),
+                 '--decel-g', '-0.3']) == 2
+    assert '--decel-g applies to the brake and traction' in capsys.readouterr().err
+
+
 def test_a_user_manoeuvre_file_runs(tmp_path):
     path = write(tmp_path / 'stop.yaml', 'name: gentle stop\ninitial_speed_m_s: 8\n'
                  'duration_s: 4\nprofile:\n  time_s: [0, 1, 1.5]\n  front_brake_nm: [0, 0, 150]'

@@ -16,7 +16,7 @@ from typing import Any
 
 from tractor_pitch_ros.bag.writer import STORAGES, write_bag, write_truth_csv
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.core.errors import BagError
+from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
 from tractor_pitch_ros.core.params import BRAKE_LOCATIONS, DRIVELINES
 from tractor_pitch_ros.sim.manoeuvres import load_manoeuvre
 from tractor_pitch_ros.sim.run import run_scenario
@@ -90,6 +90,9 @@ def run(args: argparse.Namespace) -> int:
     params = params.replace(**changes) if changes else params
     if args.manoeuvre in ('brake', 'traction'):
         manoeuvre: Any = args.manoeuvre
+    elif args.decel_g is not None:
+        raise ManoeuvreError('--decel-g applies to the brake and traction manoeuvres; a '
+                             'manoeuvre file sets its own torques')
     else:
         manoeuvre = load_manoeuvre(args.manoeuvre)
     result = run_scenario(params, manoeuvre, args.decel_g, profile=args.profile,
