@@ -8,6 +8,8 @@ matched starts paused and is resumed by the node's own service.
 
 from __future__ import annotations
 
+import os
+import pty
 import re
 import shutil
 import subprocess
@@ -481,3 +483,33 @@ def test_qos_override_file_changes_the_published_profile(
     infos = listener.node.get_publishers_info_by_topic('/wheel_torque')
     assert [i.qos_profile.durability for i in infos] == [DurabilityPolicy.TRANSIENT_LOCAL]
     assert stop(proc) == 0
+
+
+def test_progress_line_is_drawn_on_a_terminal_only(env, tractor_bag):
+    main, child = pty.openpty()
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'tractor_pitch_ros.nodes.replay_node', str(tractor_bag),
+             '--rate', '0.5'], env=env, stdout=subprocess.DEVNULL, stderr=child)
+        os.close(child)
+        output = b''
+        while True:
+            try:
+                chunk = os.read(main, 4096)
+            except OSError:  # the child closed the terminal
+                break
+            if not chunk:
+                break
+            output += chunk
+        assert proc.wait(timeout=TIMEOUT_S) == 0
+    finally:
+        os.close(main)
+    lines = output.decode().split('\r')
+    progress = [line for line in lines if 'msgs' in line]
+    assert len(progress) >= 4  # 2 s of playback, four lines a second
+    assert re.search(r'\[done\]\s+0\.98\d / 0\.98\d s  rate 0\.5  76 msgs', progress[-1])
+    # The same run with stderr piped has no progress line.
+    piped = subprocess.run(
+        [sys.executable, '-m', 'tractor_pitch_ros.nodes.replay_node', str(tractor_bag),
+         '--rate', '8'], env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert piped.returncode == 0 and 'msgs' not in piped.stderr

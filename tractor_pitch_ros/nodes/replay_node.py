@@ -87,13 +87,19 @@ OPTIONS = (
     Option('qos_profile_overrides_path', str, '', ('--qos-profile-overrides-path',),
            'YAML file of per-topic QoS overrides (ros2 bag play format)'),
     Option('progress', bool, True, ('--no-progress',),
-           'progress line on stderr when it is a terminal'),
+           'no progress line (by default one is drawn on stderr when it is a terminal)'),
     Option('linger', float, 0.0, ('--linger',),
            'stay up this long after the end (latched topics, services), s; < 0: until Ctrl-C'),
     Option('wait_for_all_acked', int, -1, ('--wait-for-all-acked',),
            'at the end wait this long for reliable subscribers to acknowledge every '
            'message, ms; 0: without limit; < 0: do not wait'),
 )
+
+
+METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duration': 'S',
+            'linger': 'S', 'wait_for_all_acked': 'MS', 'qos_profile_overrides_path': 'FILE',
+            'regex': 'REGEX', 'exclude_regex': 'REGEX', 'remap': 'FROM:=TO',
+            'topics': 'TOPIC', 'exclude_topics': 'TOPIC'}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -104,8 +110,8 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options; each one's default ``None`` means "not given"."""
     parser = _Parser(prog=NODE_NAME, description=(
-        'Play a rosbag2 bag (sqlite3 or mcap) like ros2 bag play; options are also node '
-        'parameters (--ros-args -p NAME:=VALUE).'))
+        'Play a rosbag2 bag (sqlite3 or mcap) like ros2 bag play. Give BAG first; every '
+        'option is also a node parameter (--ros-args -p NAME:=VALUE, names with _).'))
     for opt in OPTIONS:
         if opt.name == 'bag':
             parser.add_argument('bag', nargs='?', default=None, help=opt.help)
@@ -115,13 +121,13 @@ def build_parser() -> argparse.ArgumentParser:
                                 help=opt.help)
         elif opt.kind is list:
             parser.add_argument(*opt.flags, dest=opt.name, nargs='+', default=None,
-                                metavar='NAME', help=opt.help)
+                                metavar=METAVARS[opt.name], help=opt.help)
         elif opt.name == 'clock':
             parser.add_argument(*opt.flags, dest=opt.name, nargs='?', const=40.0, type=float,
                                 default=None, metavar='HZ', help=opt.help)
         else:
             parser.add_argument(*opt.flags, dest=opt.name, type=opt.kind, default=None,
-                                help=opt.help)
+                                metavar=METAVARS[opt.name], help=opt.help)
     return parser
 
 
