@@ -123,7 +123,6 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
     f = model.derivatives
     stop = manoeuvre.stop_speed_m_s
     h, h2, h6 = step_s, 0.5 * step_s, step_s / 6.0
-    rng = range(n_state)
     last = steps
     for k in range(steps + 1):
         k1, a1 = f(y, *u_list[2 * k])
@@ -133,10 +132,10 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
             last = k
             break
         ua, ub = u_list[2 * k + 1], u_list[2 * k + 2]
-        k2, _ = f([y[i] + h2 * k1[i] for i in rng], *ua)
-        k3, _ = f([y[i] + h2 * k2[i] for i in rng], *ua)
-        k4, _ = f([y[i] + h * k3[i] for i in rng], *ub)
-        y = [y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in rng]
+        k2, _ = f([a + h2 * b for a, b in zip(y, k1)], *ua)
+        k3, _ = f([a + h2 * b for a, b in zip(y, k2)], *ua)
+        k4, _ = f([a + h * b for a, b in zip(y, k3)], *ub)
+        y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
     n = last + 1
     return Trajectory(t_s=np.arange(n) * step_s, states=states[:n], aux=aux[:n],
                       torques=u_half[:2 * n:2])
