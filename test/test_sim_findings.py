@@ -22,7 +22,7 @@ def steady(truth: dict[str, np.ndarray], key: str) -> float:
 
 @pytest.fixture(scope='module')
 def runs_4x4() -> dict[float, dict[str, np.ndarray]]:
-    """The paper tractor's 4x4 braking runs (brakes on the hubs), exact sensors' radii."""
+    """Simulate the paper tractor's 4x4 braking runs (hub brakes, exact rolling radii)."""
     params = load_params()
     return {a: run_scenario(params, 'brake', a, profile='noise-free').truth
             for a in (-0.3, -0.5)}
