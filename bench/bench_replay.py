@@ -1,4 +1,5 @@
-"""Benchmark of ``bag_replay``'s playback: timing precision at rate 1, throughput at full speed.
+"""
+Benchmark of ``bag_replay``'s playback: timing precision at rate 1, throughput at full speed.
 
 Plays a simulated tractor bag (``tractor-pitch simulate``: 5 s, about 1000 messages/s over
 five topics) through the real player and real rclpy publishers (raw CDR, loopback DDS, no

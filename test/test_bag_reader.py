@@ -42,7 +42,7 @@ QOS_LATCHED = QOS_VOLATILE._replace(durability=QosDurability.TRANSIENT_LOCAL, de
 
 
 def storage_file(bag: str) -> Path:
-    """The one storage file of a fixture bag folder."""
+    """Return the one storage file of a fixture bag folder."""
     return next(p for p in (FIXTURES / bag).iterdir() if p.suffix in ('.mcap', '.db3'))
 
 
@@ -64,7 +64,8 @@ def joint_state(stamp_ns: int, effort: Iterable[float]) -> bytes:
 def write_bag(path: Path, topics: dict[str, tuple[str, list[tuple[int, bytes]], Qos]], *,
               storage: str = 'mcap', msgdef: dict[str, str] | None = None,
               compression: bool = False) -> Path:
-    """Write a rosbag2 bag: ``topics`` maps a name to (type, [(t_ns, cdr)], offered QoS).
+    """
+    Write a rosbag2 bag: ``topics`` maps a name to (type, [(t_ns, cdr)], offered QoS).
 
     Types missing from the Jazzy typestore are written with the definition in ``msgdef``.
     """
@@ -92,7 +93,7 @@ def write_bag(path: Path, topics: dict[str, tuple[str, list[tuple[int, bytes]], 
 
 def joint_state_bag(path: Path, *, storage: str = 'mcap', n: int = 50, period_ns: int = 10**7,
                     t0_ns: int = 1_700_000_000 * 10**9, compression: bool = False) -> Path:
-    """A small tractor-like bag: two JointState topics, one latched, seeded efforts."""
+    """Write a small tractor-like bag: two JointState topics, one latched, seeded efforts."""
     rng = np.random.default_rng(5)
     torque = [(t0_ns + i * period_ns, joint_state(t0_ns + i * period_ns, rng.normal(0, 100, 4)))
               for i in range(n)]
@@ -222,7 +223,7 @@ def test_types_defined_in_the_bag_are_registered(tmp_path):
 
 
 def truncated(tmp_path: Path, bag: str) -> Path:
-    """A copy of a fixture folder whose storage file lost its second half."""
+    """Copy a fixture folder and cut its storage file in half."""
     target = tmp_path / bag
     shutil.copytree(FIXTURES / bag, target)
     data = storage_file(bag).read_bytes()

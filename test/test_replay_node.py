@@ -1,4 +1,5 @@
-"""``bag_replay`` as a real process over loopback DDS, heard by a subscriber of the test's own.
+"""
+``bag_replay`` as a real process over loopback DDS, heard by a subscriber of the test's own.
 
 Every test starts the replay node as a subprocess (same ``ROS_DOMAIN_ID`` as this process,
 loopback only) and listens with raw subscriptions in an rclpy context of its own, so what is
@@ -174,7 +175,8 @@ def replay(env):
 
 
 def padded(stored: bytes) -> bytes:
-    """A stored CDR message as DDS delivers it: zero-padded to a multiple of 4 bytes.
+    """
+    Return a stored CDR message as DDS delivers it: zero-padded to a multiple of 4 bytes.
 
     rosbag2 recorded some messages without the encapsulation's trailing alignment; the DDS
     serialized payload always carries it, so the receiver gets up to 3 more zero bytes.
@@ -189,7 +191,7 @@ def finish(proc: subprocess.Popen, timeout_s: float = TIMEOUT_S) -> tuple[int, s
 
 
 def stored(bag: Path, topics=None) -> dict[str, list[tuple[int, bytes]]]:
-    """The bag's messages per topic, as the reader yields them."""
+    """Return the bag's messages per topic, as the reader yields them."""
     result: dict[str, list[tuple[int, bytes]]] = {}
     with open_bag(bag) as reader:
         for topic, _m, t, raw in reader.messages(topics):
@@ -207,7 +209,7 @@ def start_paused_and_resume(listener, replay, bag, topics, *options):
 
 @pytest.fixture(scope='module')
 def tractor_bag(tmp_path_factory):
-    """A tractor-like bag written here: JointState topics, one of them latched."""
+    """Write a tractor-like bag here: JointState topics, one of them latched."""
     return joint_state_bag(tmp_path_factory.mktemp('bags') / 'tractor', n=50,
                            period_ns=20_000_000)
 

@@ -54,7 +54,7 @@ def messages(stamps_s, topic='/a'):
 
 
 def make_player(msgs, fake=None, **options):
-    """A player over ``msgs`` on a fake clock; returns it, the clock and the publish log."""
+    """Make a player over ``msgs`` on a fake clock; return it, the clock and the publish log."""
     fake = fake or FakeTime()
     log: list[tuple[str, int, bytes]] = []
     msgs = sorted(msgs, key=lambda m: m[2])

@@ -1,4 +1,5 @@
-"""The ROS-free playback core of ``bag_replay``: schedule, rate, loop, pause, step, filters.
+"""
+The ROS-free playback core of ``bag_replay``: schedule, rate, loop, pause, step, filters.
 
 The player maps bag time (the recorded receive timestamps, ns) to wall time
 (``now_ns``, a monotonic clock) through a :class:`PlaybackClock`:
@@ -38,7 +39,8 @@ from typing import Callable, Iterable, Iterator, Mapping, Sequence
 from tractor_pitch_ros.core.errors import ParameterError
 
 Message = tuple[str, str, int, bytes]
-"""One message to play, as the bag reader yields it: recorded topic name, type, bag
+"""
+One message to play, as the bag reader yields it: recorded topic name, type, bag
 timestamp (ns) and the stored CDR bytes."""
 
 Source = Callable[[int, int | None], Iterator[Message]]
@@ -50,13 +52,15 @@ Publish = Callable[[str, bytes], None]
 NS = 1_000_000_000
 
 SPIN_MARGIN_S = 4e-4
-"""How long before a deadline the player stops waiting and spins (sleep overshoot p99 here is
+"""
+How long before a deadline the player stops waiting and spins (sleep overshoot p99 here is
 0.1-0.3 ms on an idle core)."""
 
 
 @dataclass(frozen=True)
 class PlayOptions:
-    """Playback options, the same set as node parameters and command-line options.
+    """
+    Playback options, the same set as node parameters and command-line options.
 
     All times are seconds (bag time, except ``delay_s`` which is wall time).
     """
@@ -125,7 +129,8 @@ def parse_remap(rules: Sequence[str]) -> dict[str, str]:
 
 
 class PlaybackClock:
-    """Bag time as a function of wall time, with rate, pause and jumps.
+    """
+    Bag time as a function of wall time, with rate, pause and jumps.
 
     The whole state is one tuple, ``anchor = (bag_ns, wall_ns, rate, paused)``, replaced at
     once by every change: a reader in another thread always sees a consistent state without
@@ -138,12 +143,12 @@ class PlaybackClock:
 
     @property
     def rate(self) -> float:
-        """The playback rate."""
+        """Return the playback rate."""
         return self.anchor[2]
 
     @property
     def paused(self) -> bool:
-        """Whether bag time stands still."""
+        """Return whether bag time stands still."""
         return self.anchor[3]
 
     def bag_ns(self) -> int:
@@ -186,7 +191,8 @@ class Progress:
 
 
 class Player:
-    """Plays messages from a source through a publish callable on the bag's schedule.
+    """
+    Plays messages from a source through a publish callable on the bag's schedule.
 
     ``run()`` blocks until the end (or ``stop()``); the control methods are thread-safe and
     are meant to be called from other threads (service callbacks) while ``run()`` plays.

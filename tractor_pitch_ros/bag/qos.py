@@ -1,4 +1,5 @@
-"""Playback QoS: from the recorded offers, with ``--qos-profile-overrides-path`` files.
+"""
+Playback QoS: from the recorded offers, with ``--qos-profile-overrides-path`` files.
 
 ROS-free: profiles are :class:`~tractor_pitch_ros.bag.reader.QosOffer` values (policy names
 as rclpy spells them, durations in ns, ``None`` for "not set"); the node turns them into

@@ -1,4 +1,5 @@
-"""The one place that opens rosbag2 bags (with rosbags) for replay, ``analyze`` and tests.
+"""
+The one place that opens rosbag2 bags (with rosbags) for replay, ``analyze`` and tests.
 
 API (stable; replay and ``tractor-pitch analyze`` build on it)::
 
@@ -65,7 +66,8 @@ _INFINITE_S = 2**31 - 1
 
 @dataclass(frozen=True)
 class QosOffer:
-    """One QoS profile a recorded publisher offered, ROS-free.
+    """
+    One QoS profile a recorded publisher offered, ROS-free.
 
     Policies are lower-case rclpy names (``reliable``, ``transient_local``, ...); durations
     are integer nanoseconds, ``None`` where the recording says "unspecified" or "infinite".
@@ -130,7 +132,8 @@ def _offers(conn: Connection) -> tuple[QosOffer, ...]:
 
 
 def _service_event_types(srvdef: str, msgtype: str) -> dict[str, Any]:
-    """Types of ``pkg/srv/Name_Event`` from a carried ``.srv`` definition (request --- reply).
+    """
+    Types of ``pkg/srv/Name_Event`` from a carried ``.srv`` definition (request --- reply).
 
     rosbag2 stores a service event topic's definition as the service's text; rosbags
     parses messages only, so the request, the response and the event (REP 2012 layout) are

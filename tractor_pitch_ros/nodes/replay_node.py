@@ -1,4 +1,5 @@
-"""``bag_replay``: a rosbag2 player for machines that get ROS 2 from PyPI.
+"""
+``bag_replay``: a rosbag2 player for machines that get ROS 2 from PyPI.
 
 ``ros2 run tractor_pitch_ros bag_replay BAG [options] [--ros-args ...]`` publishes the stored
 CDR bytes of every selected topic on the recorded schedule (the playback core is
@@ -157,7 +158,8 @@ def message_class(msgtype: str) -> Any | None:
 @contextmanager
 def raw_publishing(publishers: dict[str, Publisher]
                    ) -> Iterator[dict[str, Callable[[bytes], None]]]:
-    """Publish CDR bytes through each publisher's rcl handle, held for the duration.
+    """
+    Publish CDR bytes through each publisher's rcl handle, held for the duration.
 
     ``Publisher.publish(bytes)`` enters the handle's context and type-checks on every call,
     which halves the rate (255,000 against 526,000 messages/s here); holding every handle
