@@ -22,7 +22,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Sequence
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from tractor_pitch_ros.bag.writer import read_truth_csv, write_truth_csv
 from tractor_pitch_ros.config import load_params, load_ros_parameters, shipped_config_path
 from tractor_pitch_ros.core.errors import BagError, InputError, ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
+from tractor_pitch_ros.core.measurements import Sample
 
 
 def _remap(text: str) -> tuple[str, str]:
@@ -142,20 +143,21 @@ class _Progress:
             sys.stderr.write('\n')
 
 
-def analyze_bag(bag_path: Path, estimator: PitchEstimator,
-                remaps: Sequence[tuple[str, str]] = (),
+def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                progress: bool = False) -> tuple[list[dict[str, float]], dict[str, int]]:
-    """Estimates (CSV rows) of the whole bag and the count of undecodable messages by role."""
-    rows: list[dict[str, float]] = []
-    bad: dict[str, int] = {}
+                bad: Optional[dict[str, int]] = None, progress: bool = False
+                ) -> Iterator[Sample]:
+    """Decoded samples of a bag's input topics in the bag's order (contract decoders).
+
+    Messages the contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by
+    role and skipped, as the node does.
+    """
+    bad = {} if bad is None else bad
     with open_bag(bag_path) as bag:
         chosen = select_topics(bag.topics, remaps)
         decoders: dict[str, Callable[[Any], Any]] = {
             topic: decoder(role, joint_names) for topic, role in chosen.items()}
-        total = sum(bag.topics[t].count for t in chosen)
-        bar = _Progress(total, progress)
-        process = estimator.process
+        bar = _Progress(sum(bag.topics[t].count for t in chosen), progress)
         deserialize = bag.deserialize
         for done, (topic, msgtype, _, raw) in enumerate(bag.messages(topics=list(chosen))):
             try:
@@ -164,11 +166,23 @@ def analyze_bag(bag_path: Path, estimator: PitchEstimator,
                 role = chosen[topic]
                 bad[role] = bad.get(role, 0) + 1
                 continue
-            estimate = process(sample)
-            if estimate is not None:
-                rows.append(estimate.as_row())
             bar.update(done)
+            yield sample
         bar.close()
+
+
+def analyze_bag(bag_path: Path, estimator: PitchEstimator,
+                remaps: Sequence[tuple[str, str]] = (),
+                joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
+                progress: bool = False) -> tuple[list[dict[str, float]], dict[str, int]]:
+    """Estimates (CSV rows) of the whole bag and the count of undecodable messages by role."""
+    rows: list[dict[str, float]] = []
+    bad: dict[str, int] = {}
+    process = estimator.process
+    for sample in bag_samples(bag_path, remaps, joint_names, bad, progress):
+        estimate = process(sample)
+        if estimate is not None:
+            rows.append(estimate.as_row())
     return rows, bad
 
 

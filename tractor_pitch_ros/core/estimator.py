@@ -47,6 +47,7 @@ JACOBIAN_TICKS = 10
 
 _FORCE_IDX = np.array([em.F, em.BF, em.MBF])
 _E_MBF = np.array([0.0, 0.0, 1.0])
+_RADAR_IDX = np.array([em.V, em.SR, em.F])
 
 ROLE_ORDER = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
 """Input roles; buffered samples with equal stamps are assimilated in this order."""
@@ -402,12 +403,17 @@ class PitchEstimator:
         self._pc_idx = np.flatnonzero(row)
         self._pc_jac = row[self._pc_idx]
         self._rigid_axle = params.suspension_type == 'rigid_axle'
-        self._line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
+        line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
+        self._line_constants = tuple(getattr(line0, f.name) for f in
+                                     dataclasses.fields(line0))[3:]
         # (B_f, B_r, M_f') = force_map @ (F, Bf, Mbf), in N, N, N m.
         self._force_map = em.KN * np.array([
-            [0.0, 1.0, 0.0], [1.0, -1.0, 0.0],
-            [0.0, self._mf_row[em.BF], self._mf_row[em.MBF]]])
-        self._q_row = self.model.pitch_moment_row()[_FORCE_IDX] * em.KN
+            [0.0, 1.0, 0.0], [1.0, -1.0, 0.0], self._mf_row[_FORCE_IDX]])
+        # Pitch moment about O and the feedforward force are linear in (B_f, B_r, M_f'):
+        # their coefficients come from the core's functions once (Eq. 25; Q / l).
+        unit = [AxleForces(1.0, 0.0, 0.0), AxleForces(0.0, 1.0, 0.0), AxleForces(0.0, 0.0, 1.0)]
+        self._q_coef = np.array([pitch_moment_nm(params, f) for f in unit])
+        self._ff_coef = np.array([cancelling_front_force_n(params, f) for f in unit])
         self._gate = float(chi2.ppf(s.gate_probability, 1))
         self._prior_var = self._prior_variances()
         self._inputs = {role: _Input() for role in ROLE_ORDER}
@@ -460,6 +466,8 @@ class PitchEstimator:
         self._active_until = -math.inf
         self._accel_nis = 1.0
         self._gyro_prev = math.nan
+        self._rows: list[tuple[str, np.ndarray, np.ndarray, float, float, str]] = []
+        self._lag = 0.0
         self._gyro_rate = 0.0
         self._tick_dt = 0.002
 
@@ -581,11 +589,15 @@ class PitchEstimator:
         self.x = phi @ self.x
         # Strapdown: the gyro rate of this tick interval drives the body pitch.
         self.x[em.TH] += self._gyro_rate * dt
-        p = phi @ self.P @ phi.T + q + jerk * unit_fd + drive * unit_md
+        p = phi @ self.P @ phi.T
+        p += q
+        p += jerk * unit_fd
+        if drive:
+            p += drive * unit_md
         p[em.TH, em.TH] += (s.gyro_noise_rad_s / em.MRAD * dt) ** 2
         # The split of a force change is uncertain: B_f' = (share_0 + e) F', e ~ N(0, sd^2).
         p[em.BF, em.BF] += (s.front_share_change_sd * fd * dt) ** 2
-        self.P = 0.5 * (p + p.T)
+        self.P = p
         # Unobservable states must not grow without bound: cap at the prior.
         diag = self.P.diagonal()
         over = diag > 1.01 * self._prior_var
@@ -596,27 +608,70 @@ class PitchEstimator:
         self._t = t
 
     def _update(self, role: str, idx: np.ndarray, jac: np.ndarray, resid: float,
-                var: float) -> bool:
-        """Scalar EKF update with innovation gating; False when gated out."""
-        ph = self.P[:, idx] @ jac
-        s = float(jac @ ph[idx]) + var
-        if not s > 0.0 or not math.isfinite(resid):
-            self._inputs[role].reject('numerical')
-            return False
-        nis = resid * resid / s
-        inp = self._inputs[role]
-        if nis > self._gate:
-            inp.gated_run += 1
-            if inp.gated_run <= self.settings.gate_max_consecutive:
-                inp.reject('innovation gate')
-                return False
-        inp.gated_run = 0
-        self._nis_sum += nis
-        self._nis_count += 1
-        k = ph / s
-        self.x += k * resid
-        self.P -= np.outer(k, ph)
+                var: float, detect: str = '') -> bool:
+        """Queue one scalar measurement row for the tick's update (see :meth:`_flush`)."""
+        self._rows.append((role, idx, jac, resid, var, detect))
         return True
+
+    def _flush(self) -> None:
+        """One EKF update with every row of the tick, each gated on its own innovation.
+
+        All rows are linearised at the same prior (the state predicted to the tick), so one
+        vector update equals the sequential scalar ones up to second-order terms and costs a
+        fraction of them. A row whose normalised innovation y^2/S_ii exceeds the gate is
+        dropped (counted as ``innovation gate`` of its input) unless its input has been
+        gated ``gate_max_consecutive`` times in a row (then it re-synchronises the filter).
+        """
+        rows = self._rows
+        if not rows:
+            return
+        self._rows = []
+        n_rows = len(rows)
+        h = np.zeros((n_rows, em.N_STATES))
+        y = np.empty(n_rows)
+        r = np.empty(n_rows)
+        for i, (_, idx, jac, resid, var, _) in enumerate(rows):
+            h[i, idx] = jac
+            y[i] = resid
+            r[i] = var
+        pht = self.P @ h.T
+        smat = h @ pht
+        smat.flat[::n_rows + 1] += r
+        nis = y * y / smat.diagonal()
+        keep = np.ones(n_rows, dtype=bool)
+        s = self.settings
+        for i, (role, _, _, _, _, detect) in enumerate(rows):
+            value = float(nis[i])
+            if detect == 'accel':
+                self._accel_nis += 0.2 * (min(value, 100.0) - self._accel_nis)
+                if self._accel_nis > s.manoeuvre_nis:
+                    self._active_until = self._t + s.manoeuvre_hold_s
+            elif detect == 'brake' and value > 2.25 * s.manoeuvre_nis:
+                self._active_until = self._t + s.manoeuvre_hold_s
+            if not role:
+                continue
+            inp = self._inputs[role]
+            if not math.isfinite(value):
+                keep[i] = False
+                inp.reject('numerical')
+            elif value > self._gate:
+                inp.gated_run += 1
+                if inp.gated_run <= s.gate_max_consecutive:
+                    keep[i] = False
+                    inp.reject('innovation gate')
+            else:
+                inp.gated_run = 0
+        if not keep.all():
+            if not keep.any():
+                return
+            pht = pht[:, keep]
+            smat = smat[keep][:, keep]
+            y = y[keep]
+        z = np.linalg.solve(smat, np.hstack((pht.T, y[:, None])))
+        self.x += pht @ z[:, -1]
+        self.P -= pht @ z[:, :-1]
+        self._nis_sum = float(y @ z[:, -1])
+        self._nis_count = int(y.size)
 
     def _tick(self, role: str, sample: Sample) -> Optional[Estimate]:
         t = sample.stamp_s
@@ -638,17 +693,21 @@ class PitchEstimator:
                 self._inputs['imu'].reject(reason)
         else:
             self._gyro_rate = 0.0
+        self._predict(t)
         if self._buffer:
+            # Every buffered sample older than the tick, in stamp order (ties: ROLE_ORDER),
+            # linearised at the tick; the speed models account for the sample's age.
             due = sorted((b for b in self._buffer if b[0] < t), key=lambda b: (b[0], b[1]))
             self._buffer = [b for b in self._buffer if b[0] >= t]
             for stamp, _, buffered in due:
-                if self._t is not None and stamp > self._t:
-                    self._predict(stamp)
+                self._lag = t - stamp
                 self._assimilate(_ROLE_OF[type(buffered)], buffered)
-        self._predict(t)
+        self._lag = 0.0
         if role != 'imu' or imu_ok:
             self._assimilate(role, sample)
         self._pseudo_measurements(imu_ok)
+        self._flush()
+        self.P = 0.5 * (self.P + self.P.T)
         diag = self.P.diagonal()
         if not np.all(np.isfinite(self.x)) or not np.all(diag > 0.0):
             self.reset('covariance lost positive definiteness')
@@ -680,11 +739,8 @@ class PitchEstimator:
 
     def _update_silent(self, idx: np.ndarray, jac: np.ndarray, resid: float,
                        var: float) -> None:
-        ph = self.P[:, idx] @ jac
-        s = float(jac @ ph[idx]) + var
-        k = ph / s
-        self.x += k * resid
-        self.P -= np.outer(k, ph)
+        """Queue an ungated pseudo-measurement row."""
+        self._rows.append(('', idx, jac, resid, var, ''))
 
     # ----------------------------------------------------------------- measurements
     def _assimilate(self, role: str, sample: Sample) -> None:
@@ -705,12 +761,7 @@ class PitchEstimator:
         s = self.settings
         acc = sample.accel_x_m_s2
         value, idx, jac = em.accel_model(self.model, self.x)
-        var = s.accel_noise_m_s2 ** 2
-        nis = (acc - value) ** 2 / (float(jac @ self.P[np.ix_(idx, idx)] @ jac) + var)
-        self._accel_nis += 0.2 * (min(nis, 100.0) - self._accel_nis)
-        if self._accel_nis > s.manoeuvre_nis:
-            self._active_until = sample.stamp_s + s.manoeuvre_hold_s
-        ok = self._update('imu', idx, jac, acc - value, var)
+        ok = self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2, 'accel')
         return None if ok else 'innovation gate'
 
     def _imu_valid(self, sample: ImuSample) -> Optional[str]:
@@ -740,10 +791,8 @@ class PitchEstimator:
             idx = np.array([state, gain])
             jac = np.array([1.0 + self.x[gain], self.x[state]])
             resid = total - (1.0 + self.x[gain]) * self.x[state]
-            if resid * resid > 2.25 * s.manoeuvre_nis * (sd / em.KN) ** 2 + float(
-                    jac @ self.P[np.ix_(idx, idx)] @ jac) * 2.25 * s.manoeuvre_nis:
-                self._active_until = sample.stamp_s + s.manoeuvre_hold_s
-            accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2)
+            accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2,
+                                     'brake')
             if axle == 0:
                 self._brake_front_nm = total * em.KN
         if not self.model.front_brakes:
@@ -841,21 +890,23 @@ class PitchEstimator:
             return 'not finite'
         if abs(v) > s.max_speed_m_s:
             return 'out of range'
-        jac = np.array([1.0 + self.x[em.SR], self.x[em.V]])
-        pred = (1.0 + self.x[em.SR]) * self.x[em.V]
+        # The state is at the tick, the sample self._lag earlier: v(t_s) = v + F/m lag.
+        back = em.KN / self.model.mass_kg * self._lag
+        speed = self.x[em.V] + back * self.x[em.F]
+        one_s = 1.0 + self.x[em.SR]
+        jac = np.array([one_s, speed, one_s * back])
+        pred = one_s * speed
         if self._ticks == 0 or self.P[em.V, em.V] > 4.0:
             # First fix: take the speed directly rather than gating against the prior.
             self._inputs['ground_speed'].gated_run = self.settings.gate_max_consecutive
-        ok = self._update('ground_speed', em.RADAR_IDX, jac, v - pred, s.radar_noise_m_s ** 2)
+        ok = self._update('ground_speed', _RADAR_IDX, jac, v - pred, s.radar_noise_m_s ** 2)
         return None if ok else 'innovation gate'
 
     # ----------------------------------------------------------------- outputs
     def _line(self, forces: np.ndarray) -> AntiDiveLine:
         """Build the core's line object at (B_f, B_r, M_f') without re-reading the params."""
         m_f = 0.0 if self._rigid_axle else float(forces[2])
-        return dataclasses.replace(self._line0, braking_front_n=float(forces[0]),
-                                   braking_rear_n=float(forces[1]),
-                                   pitching_driveline_torque_nm=m_f)
+        return AntiDiveLine(float(forces[0]), float(forces[1]), m_f, *self._line_constants)
 
     def _line_jacobian(self, mean: np.ndarray, cov: np.ndarray,
                        values: list[float]) -> np.ndarray:
@@ -939,13 +990,11 @@ class PitchEstimator:
         # gyro pitch.
         pitch = float(x[em.TH]) * em.MRAD
         pitch_sd = math.sqrt(max(float(p[em.TH, em.TH]), 0.0)) * em.MRAD
-        forces = AxleForces(b_f, b_r, m_f)
-        q_nm = pitch_moment_nm(self.params, forces)
-        qrow = self._q_row
-        q_sd = math.sqrt(max(float(qrow @ sub @ qrow), 0.0))
-        ff = cancelling_front_force_n(self.params, forces)
-        ff_sd = q_sd / self.params.wheelbase_m
-        sd3 = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        q_nm = float(self._q_coef @ mean)
+        q_sd = math.sqrt(max(float(self._q_coef @ cov @ self._q_coef), 0.0))
+        ff = float(self._ff_coef @ mean)
+        ff_sd = math.sqrt(max(float(self._ff_coef @ cov @ self._ff_coef), 0.0))
+        sd3 = np.sqrt(np.maximum(cov.diagonal(), 0.0))
         return Estimate(
             stamp_s=t, regime=regime, alpha_defined=bool(alpha_defined),
             braking_front_n=b_f, braking_front_n_std=float(sd3[0]),
