@@ -458,6 +458,7 @@ def truncated_copy(tmp_path: Path) -> Path:
     (lambda tmp: [tmp], 'folder has no metadata.yaml'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--topics', '/none'], 'no playable topic'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--rate', '0'], 'rate must be a finite number'),
+    (lambda tmp: [FIXTURES / 'mcap_talker', '--start-offset', '5'], 'beyond the end'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--rate', 'fast'], "invalid float value: 'fast'"),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--remap', 'nothing'], 'not of the form FROM:=TO'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--qos-profile-overrides-path', tmp / 'no.yaml'],

@@ -260,6 +260,14 @@ def test_filters_and_remap_select_what_they_say(options, selected):
     assert PlayOptions(**options).select(['/a', '/b/x', '/c']) == selected
 
 
+def test_relative_and_absolute_names_are_the_same_topic_to_filters():
+    options = PlayOptions(topics=('/imu', 'wheel_slip'), exclude_regex='^/wheel_slip$',
+                          remap={'/imu': '/replayed/imu'})
+    assert options.select(['imu', '/wheel_slip', 'ground_speed']) == {'imu': '/replayed/imu'}
+    assert PlayOptions(topics_regex='^/gr').select(['ground_speed']) == {
+        'ground_speed': 'ground_speed'}
+
+
 def test_remap_rules_parse_like_ros2_bag_play():
     assert parse_remap(['/a:=/b', '/c:=d']) == {'/a': '/b', '/c': 'd'}
     with pytest.raises(ParameterError, match="'/a=/b' is not of the form FROM:=TO"):

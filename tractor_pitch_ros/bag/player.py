@@ -20,6 +20,8 @@ Semantics follow ``ros2 bag play`` (Jazzy):
 - Topic selection: a topic plays if no include filter is given, or it is named in
   ``topics`` or matches ``topics_regex`` (``re.search``, like ``ros2 bag play -e``); then
   topics named in ``exclude_topics`` or matching ``exclude_regex`` are dropped.
+- Filters and ``remap`` compare names as absolute ones: ``imu`` (as the simulator records
+  it) and ``/imu`` are the same topic, and regexes see ``/imu``.
 - ``remap`` maps recorded names to published names (applied after selection).
 - ``step()`` publishes the next message at once while paused (``ros2 bag play``'s
   ``play_next``) and moves the bag clock to its timestamp; it does nothing while playing.
@@ -98,16 +100,24 @@ class PlayOptions:
                 raise ParameterError(f'remap {source!r} -> {target!r}: both names are needed')
 
     def selects(self, topic: str) -> bool:
-        """Whether a recorded topic plays under the include and exclude filters."""
-        included = ((not self.topics and not self.topics_regex) or topic in self.topics
-                    or bool(self.topics_regex and re.search(self.topics_regex, topic)))
-        excluded = (topic in self.exclude_topics
-                    or bool(self.exclude_regex and re.search(self.exclude_regex, topic)))
+        """Return whether a recorded topic plays under the include and exclude filters."""
+        name = absolute(topic)
+        included = ((not self.topics and not self.topics_regex)
+                    or name in map(absolute, self.topics)
+                    or bool(self.topics_regex and re.search(self.topics_regex, name)))
+        excluded = (name in map(absolute, self.exclude_topics)
+                    or bool(self.exclude_regex and re.search(self.exclude_regex, name)))
         return included and not excluded
 
     def select(self, topics: Iterable[str]) -> dict[str, str]:
         """Map each recorded topic that plays to its published (remapped) name."""
-        return {t: self.remap.get(t, t) for t in topics if self.selects(t)}
+        remap = {absolute(k): v for k, v in self.remap.items()}
+        return {t: remap.get(absolute(t), t) for t in topics if self.selects(t)}
+
+
+def absolute(topic: str) -> str:
+    """Return a topic name as filters compare it: ``imu`` and ``/imu`` are the same."""
+    return '/' + topic.lstrip('/')
 
 
 def check_rate(rate: float) -> float:

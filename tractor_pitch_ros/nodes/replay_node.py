@@ -275,6 +275,9 @@ class ReplayNode(Node):
     # --- set-up --------------------------------------------------------------------------
 
     def _setup(self, bag: BagReader, options: PlayOptions, overrides_path: str) -> None:
+        if options.start_offset_s * NS > bag.duration_ns:
+            raise ParameterError(f'start_offset {options.start_offset_s:g} s is beyond the end '
+                                 f'of {bag.path} ({bag.duration_ns / NS:.3f} s long)')
         with_messages = [name for name, info in bag.topics.items() if info.count > 0]
         selected = options.select(with_messages)
         classes = {name: message_class(bag.topics[name].msgtype) for name in selected}
