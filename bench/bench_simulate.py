@@ -11,6 +11,7 @@ Target (issue 3): at least 20x real time.
 from __future__ import annotations
 
 import dataclasses
+import os
 import statistics
 import sys
 import tempfile
@@ -28,13 +29,13 @@ RATE_HZ = 500.0
 REPEATS = 5
 
 
-def one_run(out: Path, accel_g: float) -> tuple[float, float, int]:
-    """Run the pipeline once: simulated seconds, wall seconds, message count."""
+def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int]:
+    """Run the pipeline once: simulated seconds, wall and CPU seconds, message count."""
     params = load_params()
     profile = dataclasses.replace(PROFILES['standard'], imu_rate_hz=RATE_HZ,
                                   brake_rate_hz=RATE_HZ, hub_rate_hz=RATE_HZ,
                                   wheel_rate_hz=RATE_HZ, radar_rate_hz=RATE_HZ)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(0)
     errors = draw_errors(profile, rng)
     model = sim_run.build_model(params, 'standard', errors)
@@ -45,24 +46,30 @@ def one_run(out: Path, accel_g: float) -> tuple[float, float, int]:
     sensors = simulate_sensors(params, truth, angles, profile, errors, 'instrumented', rng)
     count = write_bag(out / 'bag', sensors, 'mcap')
     write_truth_csv(out / 'truth.csv', truth)
-    return float(traj.t_s[-1]), time.perf_counter() - started, count
+    return (float(traj.t_s[-1]), time.perf_counter() - started, time.process_time() - cpu,
+            count)
 
 
 def main() -> int:
     """Print the cold and warm ratios of both paper runs."""
     with tempfile.TemporaryDirectory() as tmp:
         for accel_g in (-0.5, -0.3):
-            ratios = []
+            ratios, cpu_ratios = [], []
             for k in range(REPEATS):
-                sim_s, wall_s, count = one_run(Path(tmp), accel_g)
+                sim_s, wall_s, cpu_s, count = one_run(Path(tmp), accel_g)
                 ratios.append(sim_s / wall_s)
+                cpu_ratios.append(sim_s / cpu_s)
                 if k == 0:
                     print(f'brake {accel_g:+.1f} g: {sim_s:.2f} s simulated, {count} messages '
                           f'(all topics at {RATE_HZ:.0f} Hz, instrumented)')
-                    print(f'  cold: {wall_s:.3f} s wall = {ratios[0]:.1f}x real time')
-            warm = ratios[1:]
+                    print(f'  cold: {wall_s:.3f} s wall = {ratios[0]:.1f}x real time '
+                          f'({cpu_ratios[0]:.1f}x on CPU time)')
+            warm, warm_cpu = ratios[1:], cpu_ratios[1:]
             print(f'  warm: median {statistics.median(warm):.1f}x, best {max(warm):.1f}x '
-                  f'real time over {len(warm)} runs (target >= 20x)')
+                  f'real time over {len(warm)} runs ({statistics.median(warm_cpu):.1f}x on '
+                  f'CPU time; target >= 20x)')
+    print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (others slow the '
+          f'wall-clock figures; CPU time counts this process only)')
     return 0
 
 

@@ -172,3 +172,17 @@ def test_braking_decelerations_must_be_negative():
     params = load_params()
     with pytest.raises(ManoeuvreError, match='negative acceleration'):
         paper_braking(params, 2600.0, 0.3)
+
+
+def test_the_model_uses_the_tyre_module_s_magic_formula():
+    params = load_params()
+    model = TractorModel(params, tyre=FIELD_SOIL)
+    y = [0.0, 10.0, 10.0 / model.r_f * 0.97, 10.0 / model.r_r * 0.95, 0.0, 0.0, 100.0, 200.0,
+         0.001, 0.0, 0.002, 0.0, 0.001]
+    deriv, aux = model.derivatives(y, 50.0, 0.0, 100.0, 0.0)
+    rate = 10.0 / FIELD_SOIL.relaxation_length_m
+    load_f, load_r, slip_f, slip_r = aux[2:6]
+    for i, (slip, load, nominal) in ((6, (slip_f, load_f, model.fz_f0)),
+                                     (7, (slip_r, load_r, model.fz_r0))):
+        expected = -2.0 * longitudinal_force_n(FIELD_SOIL, slip, 0.5 * load, 0.5 * nominal)
+        assert y[i] + deriv[i] / rate == pytest.approx(expected, rel=1e-12)

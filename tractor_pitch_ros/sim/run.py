@@ -117,27 +117,24 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
     u_half = _actuators(model, manoeuvre.torques(half))
     u_list = u_half.tolist()
     y = initial_state(model, manoeuvre.initial_speed_m_s, tuple(u_list[0]))
-    n_state = len(y)
-    states = np.empty((steps + 1, n_state))
-    aux = np.empty((steps + 1, len(AUX_NAMES)))
+    states: list[list[float]] = []
+    aux: list[tuple[float, ...]] = []
     f = model.derivatives
     stop = manoeuvre.stop_speed_m_s
     h, h2, h6 = step_s, 0.5 * step_s, step_s / 6.0
-    last = steps
     for k in range(steps + 1):
         k1, a1 = f(y, *u_list[2 * k])
-        states[k] = y
-        aux[k] = a1
+        states.append(y)
+        aux.append(a1)
         if k == steps or y[1] <= stop:
-            last = k
             break
         ua, ub = u_list[2 * k + 1], u_list[2 * k + 2]
         k2, _ = f([a + h2 * b for a, b in zip(y, k1)], *ua)
         k3, _ = f([a + h2 * b for a, b in zip(y, k2)], *ua)
         k4, _ = f([a + h * b for a, b in zip(y, k3)], *ub)
         y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
-    n = last + 1
-    return Trajectory(t_s=np.arange(n) * step_s, states=states[:n], aux=aux[:n],
+    n = len(states)
+    return Trajectory(t_s=np.arange(n) * step_s, states=np.array(states), aux=np.array(aux),
                       torques=u_half[:2 * n:2])
 
 

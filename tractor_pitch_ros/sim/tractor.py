@@ -261,20 +261,22 @@ class TractorModel:
         slip_r = (w_r * (re_r - _RE_DEFLECTION * d_r) - v) / speed
         scale = self.stiffness_scale(x) if self.variation else 1.0
         # Magic Formula per axle (two tyres, each at half the axle load), inlined for speed:
-        # the same as 2 * tyres.longitudinal_force_n(...).
-        forces = []
-        for slip, load, nominal in ((slip_f, fz_f, fz_f0), (slip_r, fz_r, fz_r0)):
-            if load <= 0.0:
-                forces.append(0.0)
-                continue
-            dfz = (load - nominal) / nominal
-            d = mu0 * (1.0 + p_mu * dfz) * load
-            bk = k_x * (1.0 + p_k * dfz) * load * scale / (shape * d) * slip
-            forces.append(-d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk)))))
+        # the same as -2 * tyres.longitudinal_force_n(...) (test_sim_model checks it).
+        bf_ss = br_ss = 0.0
+        if fz_f > 0.0:
+            dfz = (fz_f - fz_f0) / fz_f0
+            d = mu0 * (1.0 + p_mu * dfz) * fz_f
+            bk = k_x * (1.0 + p_k * dfz) * fz_f * scale / (shape * d) * slip_f
+            bf_ss = -d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk))))
+        if fz_r > 0.0:
+            dfz = (fz_r - fz_r0) / fz_r0
+            d = mu0 * (1.0 + p_mu * dfz) * fz_r
+            bk = k_x * (1.0 + p_k * dfz) * fz_r * scale / (shape * d) * slip_r
+            br_ss = -d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk))))
         rate = speed * inv_sigma
         accel_x = -(b_f + b_r) / m
-        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (forces[0] - b_f),
-                 rate * (forces[1] - b_r), dphi, phidd, dd_r, drdd, dd_f]
+        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (bf_ss - b_f), rate * (br_ss - b_r),
+                 dphi, phidd, dd_r, drdd, dd_f]
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
                wd_f, wd_r)
         return deriv, aux
