@@ -42,17 +42,22 @@ PANELS: Sequence[tuple[str, str, Sequence[tuple[str, str, float]], bool]] = (
 _COLOURS = ('tab:blue', 'tab:red', 'tab:green', 'tab:purple')
 
 
-def _robust_limits(values: Sequence[np.ndarray]) -> Optional[tuple[float, float]]:
-    """Y limits that ignore a ratio's transient spikes; reference lines stay in view."""
+def _limits(values: Sequence[np.ndarray], robust: bool) -> Optional[tuple[float, float]]:
+    """Y limits from the curves (not the std bands, which may start out huge).
+
+    ``robust`` ignores the transient spikes of a ratio (3rd to 97th percentile); single
+    values (reference lines) always stay in view.
+    """
     finite = [v[np.isfinite(v)] for v in values]
     curves = [v for v in finite if v.size > 1]
     if sum(v.size for v in curves) < 10:
         return None
-    low, high = np.percentile(np.concatenate(curves), [3.0, 97.0])
+    low, high = np.percentile(np.concatenate(curves), [3.0, 97.0] if robust else [0.0, 100.0])
     for point in (v for v in finite if v.size == 1):
         low, high = min(low, float(point[0])), max(high, float(point[0]))
     span = max(high - low, 1e-9)
-    return float(low - 0.15 * span), float(high + 0.15 * span)
+    pad = 0.15 if robust else 0.08
+    return float(low - pad * span), float(high + pad * span)
 
 
 def plot_run(truth: Optional[Columns], estimate: Optional[Columns], path: str | Path, *,
@@ -84,9 +89,12 @@ def plot_run(truth: Optional[Columns], estimate: Optional[Columns], path: str | 
         if column == 'hsf_100_m' and pole_height_m is not None:
             ax.axhline(pole_height_m * 1e3, color='k', lw=0.8, ls=':', label='actual pole')
             shown.append(np.array([pole_height_m * 1e3]))
-        limits = _robust_limits(shown) if robust else None
+        limits = _limits(shown, robust)
         if limits is not None:
             ax.set_ylim(*limits)
+        if not any(np.isfinite(v).any() for v in shown):
+            ax.text(0.5, 0.5, 'undefined in this run (e.g. alpha without braking)',
+                    transform=ax.transAxes, ha='center', va='center', color='0.4')
         ax.set_title(panel, fontsize=10)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
