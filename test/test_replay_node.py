@@ -312,14 +312,14 @@ def test_playback_duration_stops_playback(listener, replay, tractor_bag):
 
 def test_delay_delays_the_first_message(listener, replay, tractor_bag):
     listener.subscribe('/wheel_torque', 'sensor_msgs/msg/JointState')
+    spawned = time.monotonic_ns()
     proc = replay(tractor_bag, '--delay', '2.5', '--rate', '4')
-    listener.wait_matched(['/wheel_torque'])
-    matched = time.monotonic_ns()
+    listener.wait_matched(['/wheel_torque'])  # well inside the delay: nothing is lost
+    assert listener.count('/wheel_torque') == 0
     assert finish(proc)[0] == 0
     assert listener.wait(lambda: len(listener.received['/wheel_torque']) == 50, 5)
     first = listener.received['/wheel_torque'][0][0]
-    # The publisher existed before the delay began; the 0.3 s settle is inside `matched`.
-    assert (first - matched) / NS > 1.0
+    assert (first - spawned) / NS >= 2.5
 
 
 def test_clock_follows_the_bag_time(listener, replay, tractor_bag):
