@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,9 @@ def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9
     assert meta['storage_identifier'] == storage
+    record = json.loads(meta['custom_data']['tractor_pitch_ros.simulation'])
+    assert record['seed'] == 7 and record['sensors'] == sensors
+    assert set(record['sensor_errors']) >= {'accel_bias_m_s2', 'brake_gain', 'radius_scale'}
     counts: dict[str, int] = {}
     efforts = orientations = 0
     with Reader(bag) as reader:

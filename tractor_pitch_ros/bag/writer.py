@@ -209,10 +209,12 @@ def prepare_bag_dir(path: Path) -> None:
 
 def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
               joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-              topic_names: Mapping[str, str] | None = None) -> int:
+              topic_names: Mapping[str, str] | None = None,
+              custom_data: Mapping[str, str] | None = None) -> int:
     """Write every topic of ``data`` to a new bag folder ``path``; returns the message count.
 
-    ``topic_names`` maps input roles to topic names (default: the roles themselves).
+    ``topic_names`` maps input roles to topic names (default: the roles themselves);
+    ``custom_data`` goes to the metadata's ``custom_data`` map (string values).
     """
     if storage not in STORAGES:
         raise BagError(f'storage {storage!r} is not supported: choose {", ".join(STORAGES)}')
@@ -230,6 +232,8 @@ def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
     ]
     try:
         writer = Writer(path, version=METADATA_VERSION, storage_plugin=STORAGES[storage])
+        for key, value in (custom_data or {}).items():
+            writer.set_custom_data(key, value)
         writer.open()
     except Exception as err:  # rosbags raises its own WriterError and OSErrors
         raise BagError(f'cannot create bag {path}: {err}') from err

@@ -9,6 +9,8 @@ production sensors with the standard error profile, seed 0, mcap storage.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import math
 import time
 from pathlib import Path
@@ -78,6 +80,16 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=run)
 
 
+def describe(args: argparse.Namespace, params: Any, result: Any) -> dict[str, Any]:
+    """What made this bag: options, vehicle configuration, the per-run sensor errors."""
+    return {
+        'manoeuvre': result.manoeuvre.name, 'seed': args.seed, 'profile': args.profile,
+        'sensors': args.sensors, 'rigid_tyres': args.rigid_tyres,
+        'driveline': params.driveline, 'brake_location': params.brake_location,
+        'sensor_errors': dataclasses.asdict(result.errors),
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the bag and the truth, print a one-line summary."""
     started = time.perf_counter()
@@ -103,7 +115,9 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise BagError(f'cannot create output directory {out}: {err.strerror}') from err
-    count = write_bag(out / 'bag', result.sensors, args.storage)
+    count = write_bag(out / 'bag', result.sensors, args.storage,
+                      custom_data={'tractor_pitch_ros.simulation': json.dumps(describe(
+                          args, params, result))})
     write_truth_csv(out / 'truth.csv', result.truth)
     if args.plot is not None:
         from tractor_pitch_ros.plots import plot_run
