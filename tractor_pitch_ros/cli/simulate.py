@@ -81,7 +81,7 @@ def register(subparsers: Any) -> None:
 
 
 def describe(args: argparse.Namespace, params: Any, result: Any) -> dict[str, Any]:
-    """What made this bag: options, vehicle configuration, the per-run sensor errors."""
+    """Describe the run: options, vehicle configuration, the per-run sensor errors."""
     return {
         'manoeuvre': result.manoeuvre.name, 'seed': args.seed, 'profile': args.profile,
         'sensors': args.sensors, 'rigid_tyres': args.rigid_tyres,
