@@ -197,10 +197,14 @@ def _noisy_torque(rng: np.random.Generator, true: np.ndarray, rel: float, abs_nm
     return true + sigma * rng.standard_normal(true.shape)
 
 
-def _encoder_speed(t: np.ndarray, angle: np.ndarray, t_samples: np.ndarray, pulses: float,
-                   phase: float) -> np.ndarray:
-    """Mean speed over the last full pulse interval before each sample (edge timing)."""
-    true = np.interp(t_samples, t, np.gradient(angle, t))
+def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples: np.ndarray,
+                   pulses: float, phase: float) -> np.ndarray:
+    """Mean speed over the last full pulse interval before each sample (edge timing).
+
+    Edge instants come from the wheel angle, interpolated linearly between truth rows
+    (at 4 ms and 30 rad/s the timing error is below 1 us, the timer's resolution).
+    """
+    true = np.interp(t_samples, t, spin)
     if pulses == 0.0:
         return true
     pitch = 2.0 * np.pi / pulses
@@ -250,10 +254,11 @@ def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles
     # Wheel encoders (200 Hz) and, instrumented, hub torque (500 Hz) on one topic.
     t_wheel = sample_times(end, profile.wheel_rate_hz)
     speeds = np.empty((t_wheel.size, 4))
+    spins = (truth['wheel_speed_front_rad_s'], truth['wheel_speed_rear_rad_s'])
     for i in range(4):
         axle = 0 if i < 2 else 1
-        speeds[:, i] = _encoder_speed(t, angles[:, axle], t_wheel, profile.encoder_pulses,
-                                      errors.encoder_phase[i])
+        speeds[:, i] = _encoder_speed(t, angles[:, axle], spins[axle], t_wheel,
+                                      profile.encoder_pulses, errors.encoder_phase[i])
     speeds += profile.wheel_noise_rad_s * rng.standard_normal(speeds.shape)
     if instrumented:
         t_hub = sample_times(end, profile.hub_rate_hz)
