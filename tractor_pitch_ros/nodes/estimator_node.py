@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import (
@@ -36,12 +37,14 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
 
 from tractor_pitch_ros.bag import contract
 from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
+from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
@@ -54,7 +57,8 @@ MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
                  'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
 """ROS message class of each input role (the contract names the types)."""
 
-JOINT_ROLES = ('wheel_torque', 'brake_torque', 'wheel_slip')
+STARTUP_HOLD_S = 0.1
+"""Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
 
 # The node's own parameters: (name, default, description, read_only, range).
 NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (
@@ -139,6 +143,7 @@ class EstimatorNode(Node):
         self._lock = threading.Lock()
         self._estimator = PitchEstimator(self._config.params, self._config.settings)
         self._decoders = self._make_decoders(self._config.node['joint_names'])
+        self._held: Optional[list] = []
         self._pending: Optional[_Config] = None
         self._pending_error = ''
         self._estimates = 0
@@ -158,10 +163,14 @@ class EstimatorNode(Node):
         self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, 10)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._stats: dict[str, InputStats] = {}
+        # Inputs are taken as CDR bytes and decoded with rosbags, as ``analyze`` reads a bag:
+        # the same message classes into the same contract decoders give bit-identical
+        # samples, and it is faster than building rclpy message objects.
+        self._typestore = get_typestore(Stores.ROS2_JAZZY)
         # Creation order matters (module docstring): the contract lists the IMU last.
         for role, spec in contract.INPUT_TOPICS.items():
             sub = self.create_subscription(MESSAGE_TYPES[role], spec.name,
-                                           self._callback(role), sensor_qos)
+                                           self._callback(role), sensor_qos, raw=True)
             self._stats[role] = InputStats(topic=sub.topic_name)
         self._timer = self.create_timer(
             float(self._config.node['diagnostics_period_s']), self._publish_diagnostics,
@@ -251,6 +260,7 @@ class EstimatorNode(Node):
                 self._estimator = PitchEstimator(config.params, config.settings)
                 self._resets_seen = 0
                 self._last_tick_s = None
+                self._held = []
         self._last_tick_s: Optional[float] = None
         self._param_changes['accepted'] += 1
         if rebuild:
@@ -265,10 +275,13 @@ class EstimatorNode(Node):
 
     # --- inputs ---------------------------------------------------------------------------
 
-    def _callback(self, role: str) -> Callable[[Any], None]:
-        return lambda msg: self._on_message(role, msg)
+    def _callback(self, role: str) -> Callable[[bytes], None]:
+        msgtype = contract.INPUT_TOPICS[role].msgtype
+        deserialize = self._typestore.deserialize_cdr
+        return lambda raw: self._on_message(role, deserialize(raw, msgtype))
 
     def _on_message(self, role: str, msg: Any) -> None:
+        """Handle one input (a rosbags message, decoded exactly as ``analyze`` decodes)."""
         stats = self._stats[role]
         stats.received += 1
         stats.window_count += 1
@@ -288,14 +301,40 @@ class EstimatorNode(Node):
             return
         stats.last_stamp_s = sample.stamp_s
         with self._lock:
-            estimate = self._estimator.process(sample)
-            if role == 'imu':
-                self._check_time_jump(sample.stamp_s)
-        if estimate is None:
-            return
-        stamp = (msg.header.stamp if estimate.stamp_s == sample.stamp_s
-                 else outputs.stamp_from_seconds(estimate.stamp_s))
-        self._publish(estimate, stamp)
+            estimates = self._feed(role, sample)
+        for estimate in estimates:
+            stamp = (Time(sec=msg.header.stamp.sec, nanosec=msg.header.stamp.nanosec)
+                     if estimate.stamp_s == sample.stamp_s
+                     else outputs.stamp_from_seconds(estimate.stamp_s))
+            self._publish(estimate, stamp)
+
+    def _feed(self, role: str, sample: Any) -> list[Any]:
+        """Pass a sample to the estimator (holding the first non-IMU ones, see below).
+
+        When the filter (re)starts, the first messages may wait in the queues together, and
+        the executor serves the IMU subscription last; the estimator would then tick on a
+        ``wheel_torque`` sample (its mode for a hub-transducer set without an IMU) before the
+        IMU sample that precedes it in time. So until the first IMU sample, the other samples
+        are held back and fed after it; if no IMU sample comes within
+        :data:`STARTUP_HOLD_S` of sample time, there is none, and they are fed as they are.
+        """
+        held = self._held
+        if held is not None and role != 'imu':
+            held.append(sample)
+            if sample.stamp_s - min(s.stamp_s for s in held) <= STARTUP_HOLD_S:
+                return []
+            order = sorted(held, key=lambda s: s.stamp_s)
+        else:
+            order = [sample] + sorted(held or (), key=lambda s: s.stamp_s)
+        self._held = None
+        estimates = []
+        for item in order:
+            estimate = self._estimator.process(item)
+            if isinstance(item, ImuSample):
+                self._check_time_jump(item.stamp_s)
+            if estimate is not None:
+                estimates.append(estimate)
+        return estimates
 
     def _reject(self, role: str, reason: str, text: str) -> None:
         self._stats[role].reject(reason, text)

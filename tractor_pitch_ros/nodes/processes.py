@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -97,17 +97,19 @@ def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
 class Recorder:
     """An rclpy node in this process recording ``pitch_estimate`` and ``/diagnostics``.
 
-    Each output message is kept with its receive time (``time.perf_counter_ns``) so benchmarks
-    can measure latency.
+    Each output message (or what ``keep`` makes of it, to save memory on long runs) is kept
+    with its receive time (``time.perf_counter_ns``) so benchmarks can measure latency.
     """
 
-    def __init__(self, name: str = 'pitch_recorder', depth: int = 10000) -> None:
+    def __init__(self, name: str = 'pitch_recorder', depth: int = 10000,
+                 keep: Optional[Callable[[JointState], Any]] = None) -> None:
+        self._keep = keep
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.lock = threading.Lock()
-        self.estimates: list[tuple[int, JointState]] = []
+        self.estimates: list[tuple[int, Any]] = []
         self.diagnostics: list[DiagnosticArray] = []
         self.node.create_subscription(JointState, OUTPUT_TOPIC, self._on_estimate, qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
@@ -118,8 +120,9 @@ class Recorder:
 
     def _on_estimate(self, msg: JointState) -> None:
         received = time.perf_counter_ns()
+        item = msg if self._keep is None else self._keep(msg)
         with self.lock:
-            self.estimates.append((received, msg))
+            self.estimates.append((received, item))
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         with self.lock:

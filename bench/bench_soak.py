@@ -1,0 +1,131 @@
+"""Benchmark: soak of pitch_estimator under a looping replay (time jumps back every loop).
+
+``bag_replay --loop`` plays a simulated 4x4 -0.5 g braking run again and again into the node
+(separate processes, loopback DDS, node pinned to one core); this process records the output
+and samples the node's resident memory (``VmRSS``) every few seconds. Printed:
+
+- RSS growth after the first minute (target < 5 %; for a short ``--minutes`` run the
+  baseline is taken at a sixth of the run);
+- per loop, the steady-phase errors against the simulator's truth and whether every estimate
+  of the phase lies within the estimator's bands (front share 0.03, alpha 0.15 or 15 %,
+  h_sf for 100 % 20 mm, pitch 0.05 deg; production sensor set).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tractor_pitch_ros.demo import BANDS, compare, read_csv, simulate, steady_phase
+from tractor_pitch_ros.nodes import processes
+from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES
+
+COLUMNS = tuple(dict.fromkeys(b.column for b in BANDS))
+_INDEX = [OUTPUT_NAMES.index(c) for c in COLUMNS]
+
+
+def _keep(msg) -> tuple[float, ...]:
+    """Only the stamp and the compared quantities: a 10-minute run stays small."""
+    return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+            *(msg.position[i] for i in _INDEX))
+
+
+def rss_kib(pid: int) -> int:
+    """Resident set size of a process, KiB."""
+    with open(f'/proc/{pid}/status', encoding='ascii') as handle:
+        for line in handle:
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1])
+    return 0
+
+
+def split_loops(rows: np.ndarray) -> list[np.ndarray]:
+    """Cut the recorded rows where the stamp jumps back (a new loop of the bag)."""
+    cuts = np.flatnonzero(np.diff(rows[:, 0]) < 0.0) + 1
+    return np.split(rows, cuts)
+
+
+def run(minutes: float, out: Path, cpu: int) -> int:
+    bag = simulate(out / 'sim')
+    truth = read_csv(out / 'sim' / 'truth.csv')
+    start_s, end_s = steady_phase(truth)
+    env = processes.ros_env()
+    recorder = processes.Recorder('bench_soak_recorder', keep=_keep)
+    node = processes.start_estimator(env, cpu=cpu, log=out / 'estimator.log')
+    samples: list[tuple[float, int]] = []
+    duration_s = minutes * 60.0
+    try:
+        if not recorder.wait_for_estimator():
+            print('pitch_estimator did not start; see', out / 'estimator.log')
+            return 1
+        replay = processes.start_replay(env, bag, ['--loop', '--delay', '2.0'],
+                                        log=out / 'replay.log')
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < duration_s:
+            if node.poll() is not None or replay.poll() is not None:
+                print('a process ended early; see', out)
+                return 1
+            samples.append((time.monotonic() - t0, rss_kib(node.pid)))
+            time.sleep(5.0)
+        samples.append((time.monotonic() - t0, rss_kib(node.pid)))
+        processes.stop(replay)
+        recorder.wait_idle(1.0)
+    finally:
+        processes.stop(node)
+        recorder.close()
+
+    baseline_at = min(60.0, duration_s / 6.0)
+    baseline = next(kib for t, kib in samples if t >= baseline_at)
+    final = samples[-1][1]
+    growth = 100.0 * (final - baseline) / baseline
+    rows = np.array([item for _, item in recorder.estimates])
+    loops = split_loops(rows)
+    complete = [lp for lp in loops[:-1] if lp[-1, 0] >= end_s and lp[0, 0] <= start_s]
+    print(f'pitch_estimator soak: {minutes:g} min of looping replay, {len(rows)} estimates, '
+          f'{len(complete)} complete loops, node pinned to CPU {cpu}')
+    print(f'  RSS: {samples[0][1] / 1024:.1f} MiB at start, {baseline / 1024:.1f} MiB at '
+          f'{baseline_at:.0f} s, {final / 1024:.1f} MiB at the end: growth {growth:+.2f} % '
+          f'after the first {"minute" if baseline_at == 60.0 else f"{baseline_at:.0f} s"} '
+          f'(target < 5 %)')
+    within = {b.column: 0 for b in BANDS if b.band is not None}
+    worst = {b.column: 0.0 for b in BANDS if b.band is not None}
+    for loop in complete:
+        columns = {'time_s': loop[:, 0]}
+        columns.update({c: loop[:, 1 + i] for i, c in enumerate(COLUMNS)})
+        for spec, row in zip(BANDS, compare(columns, truth)):
+            if spec.band is not None:
+                within[spec.column] += int(row['within'])
+                worst[spec.column] = max(worst[spec.column], row['max_error'])
+    print(f'  loops with every steady-phase estimate within the band ({start_s:.2f}-'
+          f'{end_s:.2f} s):')
+    for spec in BANDS:
+        if spec.band is not None:
+            print(f'    {spec.label:<28} {within[spec.column]:3d} of {len(complete)}, '
+                  f'worst |error| {worst[spec.column] * spec.scale:.3g} {spec.unit}')
+    ok = growth < 5.0 and all(v == len(complete) for v in within.values()) and complete
+    return 0 if ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--minutes', type=float, default=10.0, help='soak duration, min')
+    parser.add_argument('--cpu', type=int, default=None,
+                        help='core for the node (default: the last one available)')
+    parser.add_argument('--out', type=Path, default=None, help='keep files here')
+    args = parser.parse_args(argv)
+    cpu = args.cpu if args.cpu is not None else max(os.sched_getaffinity(0))
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        return run(args.minutes, args.out, cpu)
+    with tempfile.TemporaryDirectory() as tmp:
+        return run(args.minutes, Path(tmp), cpu)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
