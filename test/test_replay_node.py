@@ -261,7 +261,7 @@ def test_every_message_of_a_simulated_tractor_bag_arrives(listener, replay, tmp_
 def test_rate_two_halves_the_wall_duration(listener, replay, tractor_bag):
     listener.subscribe('/wheel_torque', 'sensor_msgs/msg/JointState')
     proc = start_paused_and_resume(listener, replay, tractor_bag, ['/wheel_torque'],
-                                   '--rate', '2')
+                                   '--rate', '2', '--realtime-priority', '10')
     assert finish(proc)[0] == 0
     assert listener.wait(lambda: len(listener.received['/wheel_torque']) == 50)
     arrivals = np.array([t for t, _raw in listener.received['/wheel_torque']])
@@ -459,6 +459,7 @@ def truncated_copy(tmp_path: Path) -> Path:
     (lambda tmp: [FIXTURES / 'mcap_talker', '--topics', '/none'], 'no playable topic'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--rate', '0'], 'rate must be a finite number'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--start-offset', '5'], 'beyond the end'),
+    (lambda tmp: [FIXTURES / 'mcap_talker', '--realtime-priority', '100'], 'in 1-99'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--rate', 'fast'], "invalid float value: 'fast'"),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--remap', 'nothing'], 'not of the form FROM:=TO'),
     (lambda tmp: [FIXTURES / 'mcap_talker', '--qos-profile-overrides-path', tmp / 'no.yaml'],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import os
 import threading
 from dataclasses import replace
 
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 from tractor_pitch_ros.bag.player import (
-    NS, PlaybackClock, Player, PlayOptions, parse_remap)
+    NS, PlaybackClock, Player, PlayOptions, parse_remap, set_realtime_priority)
 from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
 from tractor_pitch_ros.bag.reader import QosOffer, TopicInfo
 from tractor_pitch_ros.core.errors import ParameterError
@@ -351,3 +352,21 @@ def test_bad_override_files_are_parameter_errors(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(ParameterError, match=message):
         load_qos_overrides(path, {})
+
+
+def test_realtime_priority_applies_to_the_calling_thread_or_says_why_not():
+    result = {}
+
+    def run():
+        result['problem'] = set_realtime_priority(5)
+        result['policy'] = os.sched_getscheduler(0)
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    if result['problem']:
+        assert 'not granted' in result['problem']
+    else:
+        assert result['policy'] == os.SCHED_FIFO
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # this thread is untouched
+    with pytest.raises(ParameterError, match='realtime priority must be in 1-99'):
+        set_realtime_priority(100)

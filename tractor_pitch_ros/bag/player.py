@@ -32,6 +32,7 @@ Injectable ``now_ns`` and ``wait`` make the timing testable without DDS or real 
 from __future__ import annotations
 
 import itertools
+import os
 import re
 import threading
 import time
@@ -125,6 +126,24 @@ def check_rate(rate: float) -> float:
     if not (isinstance(rate, (int, float)) and 0.0 < rate < float('inf')):
         raise ParameterError(f'rate must be a finite number > 0, got {rate}')
     return float(rate)
+
+
+def set_realtime_priority(priority: int) -> str:
+    """
+    Run the calling thread under ``SCHED_FIFO`` at ``priority`` (1-99); ``''`` or why not.
+
+    On a machine whose cores are all busy, a normal thread that wakes for its next message
+    may wait for a core for milliseconds (a scheduler tick); a real-time one preempts at
+    once. It needs ``CAP_SYS_NICE`` (root, or ``setcap``); without it playback goes on under
+    normal scheduling and the returned text says so.
+    """
+    if not 1 <= priority <= 99:
+        raise ParameterError(f'realtime priority must be in 1-99, got {priority}')
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as err:  # EPERM without CAP_SYS_NICE; not on Linux
+        return f'real-time priority {priority} not granted ({err}); normal scheduling'
+    return ''
 
 
 def parse_remap(rules: Sequence[str]) -> dict[str, str]:

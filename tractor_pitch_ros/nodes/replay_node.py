@@ -46,7 +46,8 @@ from rclpy.qos import (
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from tractor_pitch_ros.bag.player import NS, Player, PlayOptions, parse_remap
+from tractor_pitch_ros.bag.player import (
+    NS, Player, PlayOptions, parse_remap, set_realtime_priority)
 from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
 from tractor_pitch_ros.bag.reader import BagReader, QosOffer, open_bag
 from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitchError
@@ -91,6 +92,9 @@ OPTIONS = (
            'no progress line (by default one is drawn on stderr when it is a terminal)'),
     Option('linger', float, 0.0, ('--linger',),
            'stay up this long after the end (latched topics, services), s; < 0: until Ctrl-C'),
+    Option('realtime_priority', int, 0, ('--realtime-priority',),
+           'play from a SCHED_FIFO thread of this priority, 1-99 (needs CAP_SYS_NICE): keeps '
+           'the timing on a busy machine; 0: normal scheduling'),
     Option('wait_for_all_acked', int, -1, ('--wait-for-all-acked',),
            'at the end wait this long for reliable subscribers to acknowledge every '
            'message, ms; 0: without limit; < 0: do not wait'),
@@ -99,6 +103,7 @@ OPTIONS = (
 
 METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duration': 'S',
             'linger': 'S', 'wait_for_all_acked': 'MS', 'qos_profile_overrides_path': 'FILE',
+            'realtime_priority': 'PRIO',
             'regex': 'REGEX', 'exclude_regex': 'REGEX', 'remap': 'FROM:=TO',
             'topics': 'TOPIC', 'exclude_topics': 'TOPIC'}
 
@@ -317,6 +322,11 @@ class ReplayNode(Node):
             self._clock_pub = self.create_publisher(Clock, '/clock', QoSProfile(
                 depth=1, reliability=ReliabilityPolicy.RELIABLE))
             self.create_timer(1.0 / options.clock_hz, self._publish_clock)
+        self._priority = self._param('realtime_priority')
+        if self._priority:
+            if not 1 <= self._priority <= 99:
+                raise ParameterError(f'realtime_priority must be in 1-99 (0: off), got '
+                                     f'{self._priority}')
         self._tty = self._param('progress') and sys.stderr.isatty()
         if self._tty:
             self.create_timer(0.25, self._print_progress)
@@ -374,6 +384,10 @@ class ReplayNode(Node):
 
     def _run_player(self) -> None:
         try:
+            if self._priority:
+                problem = set_realtime_priority(self._priority)
+                if problem:
+                    self.get_logger().warning(problem)
             with raw_publishing(self.publishers_by_topic) as publish:
                 self._raw.update(publish)
                 self.player.run()
