@@ -21,9 +21,10 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from tractor_pitch_ros import paper
+from tractor_pitch_ros import paper, plots
 from tractor_pitch_ros.config import load_params, shipped_config_path
 from tractor_pitch_ros.core.errors import TractorPitchError
+from tractor_pitch_ros.nodes import processes
 
 SEED = 1
 """Seed of the demo's simulated run (sensor noise and per-run constant errors)."""
@@ -156,7 +157,6 @@ def record_run(bag: Path, out: Path) -> tuple[list, dict[str, dict[str, str]]]:
     Both nodes run as separate processes; the estimator on the bag's time (``use_sim_time``
     with the replay's ``/clock``), as a node beside a replayed recording should.
     """
-    from tractor_pitch_ros.nodes import processes
     env = processes.ros_env()
     recorder = processes.Recorder('demo_recorder')
     estimator = processes.start_estimator(env, parameters=['use_sim_time:=true'],
@@ -198,7 +198,6 @@ def write_estimates(estimates: list, path: Path) -> dict[str, np.ndarray]:
 
 def end_to_end(out: Path) -> None:
     """Part 2: simulate, replay through the node over DDS, compare, plot."""
-    from tractor_pitch_ros import plots
     print('\nEnd to end: simulate -> bag_replay -> pitch_estimator (separate processes, '
           'loopback DDS)')
     bag = simulate(out / 'sim')
@@ -213,7 +212,14 @@ def end_to_end(out: Path) -> None:
     start, end = steady_phase(truth)
     print()
     print(format_comparison(compare(columns, truth), start, end))
-    png = plots.plot_node_run(columns, truth, (start, end), out / 'demo_run.png')
+    # The plot's force panel names the forces as truth.csv does.
+    columns = {**columns, 'B_f_n': columns['braking_front_n'],
+               'B_f_n_std': columns['braking_front_n_std'],
+               'B_r_n': columns['braking_rear_n'], 'B_r_n_std': columns['braking_rear_n_std']}
+    png = plots.plot_run(truth, columns, out / 'demo_run.png',
+                         title='make demo: 4x4 -0.5 g braking, pitch_estimator over DDS '
+                               '(dashed, +-1 std) against the truth (solid)',
+                         pole_height_m=load_params().pole_height_m)
     print(f'\nPlot of the run: {png.resolve()}')
 
 

@@ -77,7 +77,7 @@ NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]]
      'predicted pitch [1]', False, (0.0, 1000.0)),
     ('diagnostics_period_s', 1.0, 'period of the /diagnostics report (wall time) [s]', True,
      (0.01, 3600.0)),
-    ('qos_depth', 100, 'history depth of the input subscriptions (sensor-data QoS) and the '
+    ('qos_depth', 1000, 'history depth of the input subscriptions (sensor-data QoS) and the '
      'numeric output [messages]', True, (1, 100000)),
 )
 NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
