@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import field
-from typing import Any, Mapping
+from typing import Any
 
 from tractor_pitch_ros.core.errors import ParameterError
 
@@ -36,23 +36,6 @@ def validate(instance: Any) -> None:
         too_low = value <= low if spec.metadata['low_open'] else value < low
         if not math.isfinite(value) or too_low or value > high:
             left = '(' if spec.metadata['low_open'] else '['
-            unit = spec.metadata['unit']
-            raise ParameterError(
-                f'{owner}.{spec.name} = {value} {unit} is out of range: allowed '
-                f'{left}{low:g}, {high:g}] {unit}'.replace('  ', ' ').rstrip())
-
-
-def from_mapping(cls: Any, values: Mapping[str, Any], where: str) -> Any:
-    """Build dataclass ``cls`` from a mapping; unknown keys and bad values name the field."""
-    if not isinstance(values, Mapping):
-        raise ParameterError(f'{where} must be a mapping of {cls.__name__} fields')
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ParameterError(f'{where}: unknown {cls.__name__} field(s): {", ".join(unknown)}')
-    coerced = {}
-    for key, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f'{where}: {key} must be a number, got {value!r}')
-        coerced[key] = float(value)
-    return cls(**coerced)
+            unit = '' if spec.metadata['unit'] in ('', '1') else f' {spec.metadata["unit"]}'
+            raise ParameterError(f'{owner}.{spec.name} = {value}{unit} is out of range: '
+                                 f'allowed {left}{low:g}, {high:g}]{unit}')

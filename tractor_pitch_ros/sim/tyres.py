@@ -28,9 +28,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import ArrayLike
-
 from tractor_pitch_ros.sim.fields import num, validate
 
 
@@ -90,10 +87,3 @@ def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_l
     bk = b * slip
     e = tyre.curvature_factor
     return d * math.sin(c * math.atan(bk - e * (bk - math.atan(bk))))
-
-
-def force_curve_n(tyre: TyreParams, slip: ArrayLike, load_n: float,
-                  nominal_load_n: float) -> np.ndarray:
-    """Vectorised :func:`longitudinal_force_n` over an array of slips (plots, docs)."""
-    return np.array([longitudinal_force_n(tyre, float(s), load_n, nominal_load_n)
-                     for s in np.ravel(slip)]).reshape(np.shape(slip))
