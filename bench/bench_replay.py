@@ -53,32 +53,39 @@ def player(bag: BagReader, pubs: dict, options: PlayOptions, **kwargs) -> Player
                   **kwargs)
 
 
-def timing(bag: BagReader, pubs: dict, spin_margin_s: float, priority: int = 0) -> np.ndarray:
-    """Publish-time errors (ms) of one pass at rate 1, played from a thread of its own."""
-    play = player(bag, pubs, PlayOptions(rate=1.0), spin_margin_s=spin_margin_s,
-                  record_lateness=True)
-    problem = []
+def run_in_thread(play: Player, priority: int = 0) -> float:
+    """Run ``play`` from a thread of its own (as the node does); return the wall time, s."""
+    elapsed = []
 
     def run() -> None:
         if priority:
-            problem.append(set_realtime_priority(priority))
+            problem = set_realtime_priority(priority)
+            if problem:
+                print(f'  ({problem})')
+        start = time.perf_counter()
         play.run()
+        elapsed.append(time.perf_counter() - start)
     thread = threading.Thread(target=run)
     thread.start()
     thread.join()
-    if problem and problem[0]:
-        print(f'  ({problem[0]})')
+    return elapsed[0]
+
+
+def timing(bag: BagReader, pubs: dict, spin_margin_s: float, priority: int = 0) -> np.ndarray:
+    """Publish-time errors (ms) of one pass at rate 1."""
+    play = player(bag, pubs, PlayOptions(rate=1.0), spin_margin_s=spin_margin_s,
+                  record_lateness=True)
+    run_in_thread(play, priority)
     return np.asarray(play.lateness_ns) / 1e6
 
 
-def throughput(bag: BagReader, pubs: dict, seconds: float) -> float:
+def throughput(bag: BagReader, pubs: dict, seconds: float, priority: int = 0) -> float:
     """Messages per second while looping the bag at full speed for ``seconds``."""
     play = player(bag, pubs, PlayOptions(rate=FULL_SPEED, loop=True))
     timer = threading.Timer(seconds, play.stop)
-    start = time.perf_counter()
     timer.start()
-    play.run()
-    return play.published / (time.perf_counter() - start)
+    elapsed = run_in_thread(play, priority)
+    return play.published / elapsed
 
 
 def report(bag: BagReader, pubs: dict) -> bool:
@@ -94,11 +101,14 @@ def report(bag: BagReader, pubs: dict) -> bool:
         p99[label] = np.percentile(err, 99)
         print(f'rate 1, {label}: publish-time error p50 {np.percentile(err, 50):.4f} ms, '
               f'p99 {p99[label]:.4f} ms, max {err.max():.4f} ms ({len(err)} messages)')
-    rates = [throughput(bag, pubs, 2.0) for _ in range(3)]
-    print(f'highest rate ({FULL_SPEED:g}, looping the bag): {max(rates):,.0f} messages/s '
-          f'(best of 3 runs of 2 s: {", ".join(f"{r:,.0f}" for r in rates)})')
+    for label, priority in (('default', 0), ('--realtime-priority 10', 10)):
+        rates = [throughput(bag, pubs, 2.0, priority) for _ in range(3)]
+        print(f'highest rate ({FULL_SPEED:g}, looping the bag), {label}: {max(rates):,.0f} '
+              f'messages/s (best of 3 runs of 2 s: {", ".join(f"{r:,.0f}" for r in rates)})')
+        if not priority:
+            default_rate = max(rates)
     met_timing = p99['sleep + spin (default)'] <= TARGET_P99_MS
-    met_rate = max(rates) >= TARGET_RATE
+    met_rate = default_rate >= TARGET_RATE
     print(f'targets: p99 <= {TARGET_P99_MS} ms {"met" if met_timing else "MISSED"}; '
           f'>= {TARGET_RATE:,} messages/s {"met" if met_rate else "MISSED"}')
     return met_timing and met_rate
