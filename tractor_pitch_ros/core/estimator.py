@@ -102,6 +102,11 @@ class EstimatorSettings:
                                       0.01, 1e4)
     slip_noise: float = _num(0.004, '1', 'slip ratio noise per wheel (speed noise and '
                              'tyre model error)', 1e-6, 1.0)
+    hub_model_error_nm: float = _num(10.0, 'N m', 'error of the hub torque model (axle '
+                                     'total) at steady state', 0.0, 1e5)
+    transient_wheel_torque_s: float = _num(10.0, 'N m/(kN/s)', 'further hub torque model '
+                                           'error while the forces change, times |dF/dt|',
+                                           0.0, 1e5)
     slip_model_error_rel: float = _num(0.1, '1', 'error of the linear slip-force relation, '
                                        'share of the slip (nonlinear tyre curve)', 0.0, 10.0)
     slip_model_error: float = _num(5e-4, '1', 'error of the slip-force relation, constant '
@@ -388,8 +393,8 @@ class PitchEstimator:
         psd[em.BA] = s.accel_bias_psd
         psd[em.BG] = s.gyro_bias_psd / em.MRAD ** 2
         psd[[em.SR, em.GF, em.GR, em.GWF, em.GWR, em.EF, em.ER]] = s.constant_psd
-        psd[[em.MBF, em.MBR]] = s.brake_torque_psd
         psd[[em.CF, em.CR]] = s.compliance_psd
+        psd[[em.MBF, em.MBR]] = s.brake_torque_psd
         self._disc = em.Discretiser(self.model.continuous(), psd, (em.FD, em.MD))
         self._wheel_rows = []
         for row, gain in ((self.model.front_wheel_torque_row(), em.GWF),
@@ -812,6 +817,8 @@ class PitchEstimator:
             return 'out of range'
         used = False
         m = self.model
+        fd = abs(self.x[em.FD])
+        per_sample = s.model_error_time_s * 500.0
         self._hub_torque_recent = not np.isnan(eff).all()
         for axle, (row_idx, row, gain) in enumerate(self._wheel_rows):
             pair = eff[2 * axle:2 * axle + 2]
@@ -825,8 +832,11 @@ class PitchEstimator:
             one_g = 1.0 + self.x[gain]
             idx = np.append(row_idx, gain)
             jac = np.append(-one_g * row, -torque)
+            # Model error: the wheels' spin acceleration is taken as v'/R, which the slip
+            # build-up violates while the forces change (correlated, see model_error_time_s).
+            model = (s.hub_model_error_nm + s.transient_wheel_torque_s * fd) / em.KN
             used |= self._update('wheel_torque', idx, jac, total + one_g * torque,
-                                 (sd / em.KN) ** 2)
+                                 (sd / em.KN) ** 2 + model * model * per_sample)
         self._wheel_speed_recent = not np.isnan(vel).all()
         if self._wheel_speed_recent and self.x[em.V] > s.min_slip_speed_m_s:
             for axle, front in ((0, True), (1, False)):
@@ -961,9 +971,9 @@ class PitchEstimator:
         # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
         # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f').
         brake_front = float(x[em.MBF]) * em.KN if m.hub_brakes else 0.0
-        brake_sd = math.sqrt(max(p[em.MBF, em.MBF], 0.0)) * em.KN
         alpha_defined = (regime == 'braking' and self._brake_seen and (
-            not m.hub_brakes or brake_front > max(s.brake_on_nm, 3.0 * brake_sd)))
+            not m.hub_brakes or (self._brake_front_nm > s.brake_on_nm
+                                 and brake_front > s.brake_on_nm)))
         if alpha_defined and m.hub_brakes and m.four_by_four:
             alpha = m_f / brake_front
             grad = (self._force_map[2] - alpha * em.KN * _E_MBF) / brake_front
