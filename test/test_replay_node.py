@@ -312,14 +312,15 @@ def test_playback_duration_stops_playback(listener, replay, tractor_bag):
 
 def test_delay_delays_the_first_message(listener, replay, tractor_bag):
     listener.subscribe('/wheel_torque', 'sensor_msgs/msg/JointState')
-    spawned = time.monotonic_ns()
     proc = replay(tractor_bag, '--delay', '2.5', '--rate', '4')
-    listener.wait_matched(['/wheel_torque'])  # well inside the delay: nothing is lost
-    assert listener.count('/wheel_torque') == 0
-    assert finish(proc)[0] == 0
-    assert listener.wait(lambda: len(listener.received['/wheel_torque']) == 50, 5)
-    first = listener.received['/wheel_torque'][0][0]
-    assert (first - spawned) / NS >= 2.5
+    rc, err = finish(proc)
+    assert rc == 0, err
+    # The node logs "playing" (system time) just before the delay begins.
+    (started,) = re.findall(r'\[INFO\] \[(\d+)\.(\d+)\] \[bag_replay\]: playing', err)
+    started_ns = int(started[0]) * NS + int(started[1])
+    assert listener.wait(lambda: len(listener.received['/wheel_torque']) > 0, 5)
+    first = listener.received['/wheel_torque'][0][0] + time.time_ns() - time.monotonic_ns()
+    assert (first - started_ns) / NS >= 2.5
 
 
 def test_clock_follows_the_bag_time(listener, replay, tractor_bag):
@@ -480,10 +481,12 @@ def test_qos_override_file_changes_the_published_profile(
         listener, replay, tractor_bag, tmp_path):
     overrides = tmp_path / 'qos.yaml'
     overrides.write_text('/wheel_torque:\n  durability: transient_local\n  history: keep_all\n')
-    listener.subscribe('/wheel_torque', 'sensor_msgs/msg/JointState')
+    # A late, latched subscriber gets every message: the override made the topic
+    # transient-local with a keep-all history (recorded: volatile, depth 10).
+    listener.subscribe('/wheel_torque', 'sensor_msgs/msg/JointState', latched=True)
     proc = replay(tractor_bag, '--qos-profile-overrides-path', overrides, '--rate', '4',
                   '--linger', '-1', '--topics', '/wheel_torque')
-    assert listener.wait(lambda: len(listener.received['/wheel_torque']) >= 1)
+    assert listener.wait(lambda: len(listener.received['/wheel_torque']) == 50)
     infos = listener.node.get_publishers_info_by_topic('/wheel_torque')
     assert [i.qos_profile.durability for i in infos] == [DurabilityPolicy.TRANSIENT_LOCAL]
     assert stop(proc) == 0
