@@ -101,9 +101,11 @@ class Listener:
             return [raw for _t, raw in self.received[topic]]
 
     def wait_matched(self, topics, timeout_s: float = TIMEOUT_S) -> None:
-        ok = self.wait(lambda: all(self.node.count_publishers(t) > 0 for t in topics),
-                       timeout_s)
-        assert ok, f'no publisher for {topics}'
+        """Wait until our subscriptions on ``topics`` are matched with a publisher."""
+        subs = [s for s in self._subs if s.topic_name in topics]
+        ok = self.wait(lambda: all(s.get_publisher_count() > 0 for s in subs)
+                       and all(self.node.count_publishers(t) > 0 for t in topics), timeout_s)
+        assert ok, f'no publisher matched for {topics}'
         time.sleep(0.3)  # the writers' side of the match completes a moment later
 
     def call(self, service: str, srv_type=Trigger, request=None):
