@@ -48,11 +48,18 @@ def run(tmp_path_factory):
 
     env = processes.ros_env()
     recorder = processes.Recorder()
-    estimator = processes.start_estimator(env, parameters=['diagnostics_period_s:=0.25'],
-                                          log=tmp / 'estimator.log')
+    estimator = processes.start_estimator(
+        env, parameters=['diagnostics_period_s:=0.25', 'input_reliability:=reliable',
+                         'qos_depth:=5000'],
+        log=tmp / 'estimator.log')
     try:
         assert recorder.wait_for_estimator(), (tmp / 'estimator.log').read_text()
-        replay = processes.start_replay(env, bag, ['--delay', '2.0'], log=tmp / 'replay.log')
+        replay = processes.start_replay(
+            # Half speed and a linger: on a loaded machine the node may lag, and a reliable
+            # writer that goes away takes its unacknowledged messages with it.
+            env, bag, ['--delay', '2.0', '--rate', '0.5', '--linger', '3'],
+            log=tmp / 'replay.log',
+            reliable_overrides=processes.reliable_inputs_overrides(tmp / 'qos.yaml'))
         assert replay.wait(timeout=120) == 0, (tmp / 'replay.log').read_text()
         recorder.wait_idle(1.0)
         time.sleep(0.6)  # one more diagnostics period after the last message

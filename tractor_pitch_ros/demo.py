@@ -155,18 +155,23 @@ def record_run(bag: Path, out: Path) -> tuple[list, dict[str, dict[str, str]]]:
     """Replay ``bag`` through the estimator node; return its estimates and last diagnostics.
 
     Both nodes run as separate processes; the estimator on the bag's time (``use_sim_time``
-    with the replay's ``/clock``), as a node beside a replayed recording should.
+    with the replay's ``/clock``), as a node beside a replayed recording should. The inputs
+    are replayed reliably: every message counts in a comparison with the truth.
     """
     env = processes.ros_env()
     recorder = processes.Recorder('demo_recorder')
-    estimator = processes.start_estimator(env, parameters=['use_sim_time:=true'],
-                                          log=out / 'estimator.log')
+    estimator = processes.start_estimator(
+        env, parameters=['use_sim_time:=true', 'input_reliability:=reliable',
+                         'qos_depth:=5000'],
+        log=out / 'estimator.log')
     try:
         if not recorder.wait_for_estimator():
             raise TractorPitchError(f'pitch_estimator did not come up; see '
                                     f'{out / "estimator.log"}')
-        replay = processes.start_replay(env, bag, ['--clock', '100', '--delay', '2.0'],
-                                        log=out / 'replay.log')
+        replay = processes.start_replay(
+            env, bag, ['--clock', '100', '--delay', '2.0', '--linger', '3'],
+            log=out / 'replay.log',
+            reliable_overrides=processes.reliable_inputs_overrides(out / 'replay_qos.yaml'))
         if replay.wait(timeout=600) != 0:
             raise TractorPitchError(f'bag_replay failed; see {out / "replay.log"}')
         recorder.wait_idle(1.0)

@@ -36,7 +36,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
@@ -56,6 +56,10 @@ NODE_NAME = 'pitch_estimator'
 MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
                  'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
 """ROS message class of each input role (the contract names the types)."""
+
+RELIABILITIES = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
+                 'reliable': ReliabilityPolicy.RELIABLE}
+"""Choices of ``input_reliability`` (best effort is the sensor-data QoS)."""
 
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
@@ -77,6 +81,9 @@ NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]]
      'predicted pitch [1]', False, (0.0, 1000.0)),
     ('diagnostics_period_s', 1.0, 'period of the /diagnostics report (wall time) [s]', True,
      (0.01, 3600.0)),
+    ('input_reliability', 'best_effort', 'QoS reliability of the input subscriptions: '
+     'best_effort (sensor-data QoS, for live sensors) or reliable (a lossless replay, with '
+     'a reliable publisher)', True, None),
     ('qos_depth', 1000, 'history depth of the input subscriptions (sensor-data QoS) and the '
      'numeric output [messages]', True, (1, 100000)),
 )
@@ -156,7 +163,8 @@ class EstimatorNode(Node):
         self._window_start_ns = time.monotonic_ns()
 
         depth = int(self._config.node['qos_depth'])
-        sensor_qos = QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,
+        reliability = RELIABILITIES[self._config.node['input_reliability']]
+        sensor_qos = QoSProfile(depth=depth, reliability=reliability,
                                 durability=qos_profile_sensor_data.durability,
                                 history=qos_profile_sensor_data.history)
         self._out = self.create_publisher(JointState, OUTPUT_TOPIC, depth)
@@ -216,6 +224,9 @@ class EstimatorNode(Node):
         if len(names) != 4 or len(set(names)) != 4 or not all(names):
             raise ParameterError(f'joint_names must be 4 distinct, non-empty names (front '
                                  f'left, front right, rear left, rear right), got {names}')
+        if node['input_reliability'] not in RELIABILITIES:
+            raise ParameterError(f'input_reliability = {node["input_reliability"]!r}: choose '
+                                 f'one of {", ".join(RELIABILITIES)}')
         return _Config(TractorParams.from_mapping(vehicle),
                        EstimatorSettings.from_mapping(settings), node)
 

@@ -22,6 +22,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from tractor_pitch_ros.bag.contract import INPUT_TOPICS
 from tractor_pitch_ros.config import shipped_config_path
 from tractor_pitch_ros.nodes.outputs import OUTPUT_TOPIC
 
@@ -60,11 +61,31 @@ def start_estimator(env: dict[str, str], *, params_file: Optional[Path] = None,
     return _start(cmd, env, cpu, log)
 
 
+def reliable_inputs_overrides(path: Path, depth: int = 1000) -> Path:
+    """Write a ``bag_replay`` QoS override file that replays the input topics reliably.
+
+    Best effort (the sensor-data QoS of live sensors) drops messages when a process is
+    starved of CPU; a lossless replay needs a reliable publisher and subscriber (the
+    estimator's ``input_reliability:=reliable``). Topics are listed with and without the
+    leading slash, as bags store either.
+    """
+    lines = []
+    for spec in INPUT_TOPICS.values():
+        for name in (spec.name, '/' + spec.name):
+            lines.append(f'{name}: {{reliability: reliable, history: keep_last, '
+                         f'depth: {depth}}}')
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return path
+
+
 def start_replay(env: dict[str, str], bag: Path, options: Sequence[str] = (),
-                 log: Optional[Path] = None) -> subprocess.Popen:
-    """Start ``bag_replay BAG options``."""
+                 log: Optional[Path] = None, reliable_overrides: Optional[Path] = None
+                 ) -> subprocess.Popen:
+    """Start ``bag_replay BAG options`` (inputs reliable with an override file, see above)."""
     cmd = [sys.executable, '-m', 'tractor_pitch_ros.nodes.replay_node', str(bag),
            '--no-progress', *options]
+    if reliable_overrides is not None:
+        cmd += ['--qos-profile-overrides-path', str(reliable_overrides)]
     return _start(cmd, env, None, log)
 
 
