@@ -88,6 +88,9 @@ class EstimatorSettings:
     rear_wheel_inertia_kg_m2: float = _num(25.0, 'kg m^2', 'spin inertia of one rear wheel '
                                            'with the rear driveline, referred to the wheel',
                                            0.0, 1e4)
+    rolling_radius_deflection_share: float = _num(
+        1.0 / 3.0, '1', 'share of a tyre\'s extra radial deflection by which its effective '
+        'rolling radius shrinks (Pacejka 2002, Section 8.2)', 0.0, 1.0)
     # Measurement noise (1 sigma per sample).
     accel_noise_m_s2: float = _num(0.03, 'm/s^2', 'accelerometer x white noise plus '
                                    'unmodelled vibration', 1e-5, 10.0)
@@ -116,9 +119,13 @@ class EstimatorSettings:
     torque_balance_noise_nm: float = _num(30.0, 'N m', 'model error of the axle torque '
                                           'balance at the hub input (wheel inertia, losses)',
                                           0.01, 1e5)
-    pitch_model_error_rad: float = _num(5e-4, 'rad', 'error of the pitch model (Eqs. 25, '
-                                        '39) against the strapdown pitch at steady state',
+    pitch_model_error_rad: float = _num(5e-4, 'rad', 'prior of the error of the pitch '
+                                        'model (Eqs. 25, 39) against the body pitch',
                                         1e-7, 1.0)
+    pitch_model_drift_rad_s: float = _num(3e-5, 'rad/sqrt(s)', 'random walk of that error '
+                                          'at steady state', 0.0, 1.0)
+    pitch_noise_rad: float = _num(5e-5, 'rad', 'white noise of the pitch relation per tick',
+                                  1e-8, 1.0)
     transient_pitch_s: float = _num(3e-4, 'rad/(kN/s)', 'further pitch model error while the '
                                     'forces change, times |dF/dt| (tyre relaxation, heave '
                                     'and wheel dynamics the filter does not model)', 0.0, 1.0)
@@ -150,6 +157,8 @@ class EstimatorSettings:
     gyro_bias_psd: float = _num(1e-10, '(rad/s)^2/s', 'gyro bias drift', 0.0, 1.0)
     compliance_psd: float = _num(1e-3, '1/s', 'random walk of the slip compliances 1/C '
                                  '(slowly varying slip stiffness)', 0.0, 1.0)
+    compliance_difference_psd: float = _num(1e-5, '1/s', 'random walk of the difference '
+                                            'of the front and rear compliances', 0.0, 1.0)
     constant_psd: float = _num(1e-12, '1/s', 'tiny drift of the per-run constant errors '
                                '(gains, scale, radii) that keeps them adaptable', 0.0, 1.0)
     drive_torque_psd: float = _num(0.05, '(kN m)^2/s', 'random walk of the engine torque at '
@@ -387,7 +396,8 @@ class PitchEstimator:
         self.settings = settings or EstimatorSettings()
         s = self.settings
         self.model = em.VehicleModel.from_params(params, s.front_wheel_inertia_kg_m2,
-                                                 s.rear_wheel_inertia_kg_m2)
+                                                 s.rear_wheel_inertia_kg_m2,
+                                                 s.rolling_radius_deflection_share)
         psd = np.zeros(em.N_STATES)
         psd[em.BF] = s.front_force_psd
         psd[em.BA] = s.accel_bias_psd
@@ -447,6 +457,7 @@ class PitchEstimator:
         sd[em.EF] = sd[em.ER] = s.radius_prior
         sd[em.MD] = s.drive_torque_prior_nm / em.KN
         sd[em.TH] = 20.0
+        sd[em.PE] = s.pitch_model_error_rad / em.MRAD
         return sd ** 2
 
     def _clear(self) -> None:
@@ -516,6 +527,14 @@ class PitchEstimator:
                 self.reset(f'gap of {stamp - self._t:.3f} s on {role}')
                 self._imu_seen = role == 'imu'
         return self._tick(role, sample)
+
+    @property
+    def last_nis(self) -> tuple[float, int]:
+        """Normalised innovation squared of the last tick's update and its degrees of freedom.
+
+        Pseudo-measurements are included; a consistent filter averages NIS/dof near 1.
+        """
+        return self._nis_sum, self._nis_count
 
     def health(self) -> FilterHealth:
         """Counters, staleness, the sensor set in use and the unobservable quantities."""
@@ -600,6 +619,14 @@ class PitchEstimator:
         if drive:
             p += drive * unit_md
         p[em.TH, em.TH] += (s.gyro_noise_rad_s / em.MRAD * dt) ** 2
+        # Front and rear compliances drift together (one tyre family, one surface).
+        common = max(s.compliance_psd - 0.5 * s.compliance_difference_psd, 0.0) * dt
+        p[em.CF, em.CR] += common
+        p[em.CR, em.CF] += common
+        # The pitch model's error drifts slowly, fast only while the forces change.
+        p[em.PE, em.PE] += ((s.pitch_model_drift_rad_s / em.MRAD) ** 2
+                            + (s.transient_pitch_s * fd / em.MRAD) ** 2
+                            / s.model_error_time_s) * dt
         # The split of a force change is uncertain: B_f' = (share_0 + e) F', e ~ N(0, sd^2).
         p[em.BF, em.BF] += (s.front_share_change_sd * fd * dt) ** 2
         self.P = p
@@ -732,9 +759,9 @@ class PitchEstimator:
         fd = abs(self.x[em.FD])
         per_tick = s.model_error_time_s / max(self._tick_dt, 1e-4)
         if imu_ok:
-            err = math.hypot(s.pitch_model_error_rad, s.transient_pitch_s * fd) / em.MRAD
             idx, jac = self._pc_idx, self._pc_jac
-            self._update_silent(idx, jac, -float(jac @ self.x[idx]), err * err * per_tick)
+            self._update_silent(idx, jac, -float(jac @ self.x[idx]),
+                                (s.pitch_noise_rad / em.MRAD) ** 2)
         if not self._brake_seen:
             return
         var = ((s.torque_balance_noise_nm + s.transient_torque_s * fd) / em.KN) ** 2 * per_tick

@@ -24,6 +24,7 @@ The filter state, in internal units chosen so that the covariance stays well con
     18 er     rear rolling radius error
     19 Md     driveline input torque at the rear axle input (engine), braking positive, kN m
     20 th     body pitch (suspension plus tyres), mrad: the gyro integrated (strapdown)
+    21 pe     error of the pitch model (Eqs. 25, 39) against the body pitch, mrad
 
 The process model is linear and time invariant (exactly discretised with Van Loan's method,
 filterpy); the only nonlinear models are the measurements (gain times torque, compliance times
@@ -32,6 +33,7 @@ force over load, scale times speed), linearised about the prior (extended Kalman
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -44,13 +46,13 @@ from tractor_pitch_ros.core.pitch import pitch_moment_nm, pitch_stiffness_nm_per
     tyre_pitch_rad
 
 (V, F, FD, BF, PHI, DPHI, BA, BG, SR, MBF, MBR, GF, GR, GWF, GWR, CF, CR, EF, ER, MD,
- TH) = range(21)
-N_STATES = 21
+ TH, PE) = range(22)
+N_STATES = 22
 
 STATE_NAMES = ('v', 'F', 'Fd', 'Bf', 'phi', 'dphi', 'ba', 'bg', 's', 'Mbf', 'Mbr', 'gf', 'gr',
-               'gwf', 'gwr', 'cf', 'cr', 'ef', 'er', 'Md', 'th')
+               'gwf', 'gwr', 'cf', 'cr', 'ef', 'er', 'Md', 'th', 'pe')
 STATE_UNITS = ('m/s', 'kN', 'kN/s', 'kN', 'mrad', 'mrad/s', 'm/s^2', 'mrad/s', '1', 'kN m',
-               'kN m', '1', '1', '1', '1', '1', '1', '1', '1', 'kN m', 'mrad')
+               'kN m', '1', '1', '1', '1', '1', '1', '1', '1', 'kN m', 'mrad', 'mrad')
 
 KN = 1000.0
 """Newtons per internal force unit (and N m per internal torque unit)."""
@@ -95,10 +97,13 @@ class VehicleModel:
     rear_spin_per_force: float
     pole_distance_m: float
     wheelbase_m: float
+    radius_shrink_front: float
+    radius_shrink_rear: float
 
     @classmethod
     def from_params(cls, params: TractorParams, front_wheel_inertia_kg_m2: float = 0.0,
-                    rear_wheel_inertia_kg_m2: float = 0.0) -> VehicleModel:
+                    rear_wheel_inertia_kg_m2: float = 0.0,
+                    radius_deflection_share: float = 0.0) -> VehicleModel:
         """Constants of ``params``; wheel spin inertias are per wheel (two per axle)."""
         body = params.body()
         four = params.driveline == '4x4'
@@ -148,7 +153,17 @@ class VehicleModel:
             rear_spin_per_force=-1.0 / (body.mass_kg * params.rear_wheel_radius_m),
             pole_distance_m=params.pole_distance_m,
             wheelbase_m=params.wheelbase_m,
-        )
+            # Relative rolling radius change per kN of total force (slip units): the load
+            # transfer deflects the two tyres of an axle, the radius loses a share of it.
+            radius_shrink_front=0.0,
+            radius_shrink_rear=0.0,
+        )._with_radius(params, radius_deflection_share)
+
+    def _with_radius(self, params: TractorParams, share: float) -> VehicleModel:
+        transfer = self.load_transfer * KN          # N of axle load per kN of F
+        front = share * transfer / (2.0 * params.front_tyre_stiffness_n_m * self.front_radius_m)
+        rear = -share * transfer / (2.0 * params.rear_tyre_stiffness_n_m * self.rear_radius_m)
+        return dataclasses.replace(self, radius_shrink_front=front, radius_shrink_rear=rear)
 
     def front_wheel_torque_row(self) -> np.ndarray:
         """Row r with M_f = r . x (kN m): torque of the axle on the front wheels (Eq. 20),
@@ -289,14 +304,17 @@ RADAR_IDX = np.array([V, SR])
 
 
 def pitch_consistency_row(model: VehicleModel) -> np.ndarray:
-    """Row r with r . x = th - phi - phi_tyres (mrad): the strapdown pitch must equal the
-    suspension pitch of Eq. (25) plus the tyre pitch of Eq. (39) (a pseudo-measurement
-    whose noise is the pitch model's error).
+    """Row r with r . x = th - phi - phi_tyres - pe (mrad), a pseudo-measurement.
+
+    The strapdown pitch equals the suspension pitch of Eq. (25) plus the tyre pitch of
+    Eq. (39) up to the model error pe, a slowly varying state: a constant model error then
+    cannot pass for a gyro bias.
     """
     row = np.zeros(N_STATES)
     row[TH] = 1.0
     row[PHI] = -1.0
     row[F] = -model.tyre_pitch_rad_per_n * KN / MRAD
+    row[PE] = -1.0
     return row
 
 
@@ -339,10 +357,13 @@ def slip_model(model: VehicleModel, x: np.ndarray, front: bool
         force, comp, load, sign = x[F] - x[BF], x[CR], load_r, -1.0
         idx = SLIP_REAR_IDX
         d_force = np.array([-comp * KN / load, comp * KN / load])
-    value = -comp * force * KN / load + x[EF if front else ER] - x[SR]
+    # The loaded tyre rolls on a smaller effective radius (a share of its extra deflection,
+    # Pacejka 2002, Section 8.2): the load transfer slows the front wheels, speeds the rear.
+    shrink = model.radius_shrink_front if front else model.radius_shrink_rear
+    value = (-comp * force * KN / load + x[EF if front else ER] - x[SR] + shrink * x[F])
     # d/dF through the load: -c B (-1/F_z^2) dF_z/dF, dF_z/dF = +-h/l * KN.
     d_load = comp * force * KN / load ** 2 * sign * model.load_transfer * KN
-    jac = np.array([d_force[0] + d_load, d_force[1], -force * KN / load, 1.0, -1.0])
+    jac = np.array([d_force[0] + d_load + shrink, d_force[1], -force * KN / load, 1.0, -1.0])
     return value, idx, jac
 
 
