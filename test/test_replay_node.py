@@ -36,6 +36,8 @@ from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.nodes.processes import ros_env, stop
 from tractor_pitch_ros.nodes.replay_node import message_class
 
+pytestmark = pytest.mark.ros
+
 NS = 1_000_000_000
 TIMEOUT_S = 20.0
 
