@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import (
@@ -37,7 +36,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
 
@@ -151,6 +149,8 @@ class EstimatorNode(Node):
         self._estimator = PitchEstimator(self._config.params, self._config.settings)
         self._decoders = self._make_decoders(self._config.node['joint_names'])
         self._held: Optional[list] = []
+        self._clock_read_ns = -(1 << 62)
+        self._clock_ns = 0
         self._pending: Optional[_Config] = None
         self._pending_error = ''
         self._estimates = 0
@@ -168,17 +168,14 @@ class EstimatorNode(Node):
                                 durability=qos_profile_sensor_data.durability,
                                 history=qos_profile_sensor_data.history)
         self._out = self.create_publisher(JointState, OUTPUT_TOPIC, depth)
+        self._numeric = outputs.NumericOutput(self._config.node['frame_id'])
         self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, 10)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._stats: dict[str, InputStats] = {}
-        # Inputs are taken as CDR bytes and decoded with rosbags, as ``analyze`` reads a bag:
-        # the same message classes into the same contract decoders give bit-identical
-        # samples, and it is faster than building rclpy message objects.
-        self._typestore = get_typestore(Stores.ROS2_JAZZY)
         # Creation order matters (module docstring): the contract lists the IMU last.
         for role, spec in contract.INPUT_TOPICS.items():
             sub = self.create_subscription(MESSAGE_TYPES[role], spec.name,
-                                           self._callback(role), sensor_qos, raw=True)
+                                           self._callback(role), sensor_qos)
             self._stats[role] = InputStats(topic=sub.topic_name)
         self._timer = self.create_timer(
             float(self._config.node['diagnostics_period_s']), self._publish_diagnostics,
@@ -267,6 +264,7 @@ class EstimatorNode(Node):
         with self._lock:
             self._config = config
             self._decoders = self._make_decoders(config.node['joint_names'])
+            self._numeric = outputs.NumericOutput(config.node['frame_id'])
             if rebuild:
                 self._estimator = PitchEstimator(config.params, config.settings)
                 self._resets_seen = 0
@@ -286,13 +284,11 @@ class EstimatorNode(Node):
 
     # --- inputs ---------------------------------------------------------------------------
 
-    def _callback(self, role: str) -> Callable[[bytes], None]:
-        msgtype = contract.INPUT_TOPICS[role].msgtype
-        deserialize = self._typestore.deserialize_cdr
-        return lambda raw: self._on_message(role, deserialize(raw, msgtype))
+    def _callback(self, role: str) -> Callable[[Any], None]:
+        return lambda msg: self._on_message(role, msg)
 
     def _on_message(self, role: str, msg: Any) -> None:
-        """Handle one input (a rosbags message, decoded exactly as ``analyze`` decodes)."""
+        """Handle one input message: decode (contract), check its stamp, feed the filter."""
         stats = self._stats[role]
         stats.received += 1
         stats.window_count += 1
@@ -302,8 +298,8 @@ class EstimatorNode(Node):
         except InputError as err:
             self._reject(role, rejection_reason(err), str(err))
             return
-        stamp_ns = contract.stamp_ns(msg)
-        now_ns = self.get_clock().now().nanoseconds
+        stamp_ns = round(sample.stamp_s * 1e9)
+        now_ns = self._clock_now_ns(stats.last_receipt_ns)
         tolerance_ns = self._config.node['future_stamp_tolerance_s'] * 1e9
         if now_ns > 0 and stamp_ns - now_ns > tolerance_ns:
             self._reject(role, 'future_stamp',
@@ -314,8 +310,7 @@ class EstimatorNode(Node):
         with self._lock:
             estimates = self._feed(role, sample)
         for estimate in estimates:
-            stamp = (Time(sec=msg.header.stamp.sec, nanosec=msg.header.stamp.nanosec)
-                     if estimate.stamp_s == sample.stamp_s
+            stamp = (msg.header.stamp if estimate.stamp_s == sample.stamp_s
                      else outputs.stamp_from_seconds(estimate.stamp_s))
             self._publish(estimate, stamp)
 
@@ -347,6 +342,17 @@ class EstimatorNode(Node):
                 estimates.append(estimate)
         return estimates
 
+    def _clock_now_ns(self, monotonic_ns: int) -> int:
+        """Node clock (ROS or simulated time), read at most every 10 ms of wall time.
+
+        Reading the clock costs more than the rest of the stamp check; against a future-stamp
+        tolerance of half a second (default) a reading up to 10 ms old is as good.
+        """
+        if monotonic_ns - self._clock_read_ns > 10_000_000:
+            self._clock_read_ns = monotonic_ns
+            self._clock_ns = self.get_clock().now().nanoseconds
+        return self._clock_ns
+
     def _reject(self, role: str, reason: str, text: str) -> None:
         self._stats[role].reject(reason, text)
         self.get_logger().warning(f'rejected {role} message ({reason}): {text}',
@@ -369,7 +375,7 @@ class EstimatorNode(Node):
     def _publish(self, estimate: Any, stamp: Any) -> None:
         node = self._config.node
         frame_id = node['frame_id']
-        self._out.publish(outputs.numeric_output(estimate, stamp, frame_id))
+        self._out.publish(self._numeric(estimate, stamp))
         self._estimates += 1
         self._last_estimate = estimate
         due = estimate.stamp_s - self._last_marker_s

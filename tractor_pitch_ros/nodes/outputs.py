@@ -12,6 +12,7 @@ table is in ``docs/node.md``.
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any, Iterable
 
 from builtin_interfaces.msg import Time
@@ -29,24 +30,12 @@ MARKER_TOPIC = 'pitch_markers'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 """Diagnostics, absolute as the diagnostics aggregator expects."""
 
-VALUE_FIELDS: tuple[tuple[str, str], ...] = (
-    # (message name, Estimate attribute); every one is followed by '<name>_std'.
-    ('bf_share', 'bf_share'),
-    ('bf_over_br', 'bf_over_br'),
-    ('alpha', 'alpha'),
-    ('beta', 'beta'),
-    ('gamma_deg', 'gamma_deg'),
-    ('h0_m', 'h0_m'),
-    ('hsf_100_m', 'hsf_100_m'),
-    ('anti_dive_pct', 'anti_dive_pct'),
-    ('pitch_pred_deg', 'pitch_pred_deg'),
-    ('braking_front_n', 'braking_front_n'),
-    ('braking_rear_n', 'braking_rear_n'),
-    ('front_driveline_torque_nm', 'front_driveline_torque_nm'),
-    ('pitch_moment_nm', 'pitch_moment_nm'),
-    ('feedforward_front_force_n', 'feedforward_front_force_n'),
-)
-"""Quantities of the numeric output with their standard deviations."""
+VALUE_FIELDS: tuple[str, ...] = (
+    'bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m', 'hsf_100_m',
+    'anti_dive_pct', 'pitch_pred_deg', 'braking_front_n', 'braking_rear_n',
+    'front_driveline_torque_nm', 'pitch_moment_nm', 'feedforward_front_force_n')
+"""Quantities of the numeric output (``Estimate`` attributes of the same names); each is
+followed by ``<name>_std``."""
 
 STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
 """Status entries: ``alpha_defined`` 1/0; ``regime`` +1 braking, -1 traction, 0 coasting."""
@@ -54,23 +43,22 @@ STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
 REGIME_CODES = {'braking': 1.0, 'traction': -1.0, 'coasting': 0.0}
 
 OUTPUT_NAMES: tuple[str, ...] = tuple(
-    name for field, _ in VALUE_FIELDS for name in (field, f'{field}_std')) + STATUS_FIELDS
+    name for field in VALUE_FIELDS for name in (field, f'{field}_std')) + STATUS_FIELDS
 """The ``name`` array of every numeric output message, in this fixed order."""
 
 
-def _number(value: Any) -> float:
-    """Convert to a float for the message; None (undefined) becomes NaN, signed inf stays."""
-    return math.nan if value is None else float(value)
+_VALUES = operator.attrgetter(*OUTPUT_NAMES[:-len(STATUS_FIELDS)])
 
 
 def estimate_values(estimate: Any) -> list[float]:
-    """Build the ``position`` array for :data:`OUTPUT_NAMES` from an ``Estimate``."""
-    values = []
-    for _, attribute in VALUE_FIELDS:
-        values.append(_number(getattr(estimate, attribute)))
-        values.append(_number(getattr(estimate, f'{attribute}_std')))
+    """Build the ``position`` array for :data:`OUTPUT_NAMES` from an ``Estimate``.
+
+    The estimate's quantities are floats, NaN where undefined (one C-level attribute fetch:
+    this runs at the IMU rate).
+    """
+    values = list(_VALUES(estimate))
     values.append(1.0 if estimate.alpha_defined else 0.0)
-    values.append(REGIME_CODES.get(str(estimate.regime), math.nan))
+    values.append(REGIME_CODES.get(estimate.regime, math.nan))
     return values
 
 
@@ -80,18 +68,27 @@ def stamp_from_seconds(stamp_s: float) -> Time:
     return Time(sec=total_ns // 1_000_000_000, nanosec=total_ns % 1_000_000_000)
 
 
-def numeric_output(estimate: Any, stamp: Time, frame_id: str) -> JointState:
-    """Build the controller output of one estimate, stamped with the input time."""
-    msg = JointState()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.name = list(OUTPUT_NAMES)
-    msg.position = estimate_values(estimate)
-    return msg
+class NumericOutput:
+    """Builder of the controller output: one message object, refilled for each estimate.
+
+    rclpy serialises a message when it is published, so reusing it is safe and spares
+    building the name array (36 strings) at the IMU rate.
+    """
+
+    def __init__(self, frame_id: str) -> None:
+        self.msg = JointState()
+        self.msg.header.frame_id = frame_id
+        self.msg.name = list(OUTPUT_NAMES)
+
+    def __call__(self, estimate: Any, stamp: Time) -> JointState:
+        """Fill the message with ``estimate``, stamped with the input time ``stamp``."""
+        self.msg.header.stamp = stamp
+        self.msg.position = estimate_values(estimate)
+        return self.msg
 
 
 def values_by_name(msg: JointState) -> dict[str, float]:
-    """Inverse of :func:`numeric_output`, for consumers: quantity name -> value."""
+    """Invert :class:`NumericOutput` for consumers: quantity name -> value."""
     return dict(zip(msg.name, msg.position))
 
 
