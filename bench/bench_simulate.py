@@ -1,4 +1,5 @@
-"""Faster-than-real-time ratio of ``tractor-pitch simulate`` with every sensor at 500 Hz.
+"""
+Faster-than-real-time ratio of ``tractor-pitch simulate`` with every sensor at 500 Hz.
 
 One paper braking run (4x4, brakes on the hubs, -0.5 g and -0.3 g), instrumented sensor set
 with every topic at 500 Hz, the whole pipeline in process: truth model integration, truth

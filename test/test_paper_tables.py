@@ -1,4 +1,5 @@
-"""The paper's Tables 2-4 reproduced from the shipped configuration of the paper tractor.
+"""
+The paper's Tables 2-4 reproduced from the shipped configuration of the paper tractor.
 
 Tolerances: the paper prints h_sf to 0.1 mm and pitch to 0.01 deg. Its h_sf values of Table 2
 (584.7/677.6 mm) come from the multibody force split, which is 0.1 % off the ideal brake ratio

@@ -17,7 +17,7 @@ PAPER = load_params()
 
 
 def q_history(t):
-    """A Fig. 5-like build-up of the pitch moment: ramp over 0.4 s, then constant."""
+    """Build up the moment like Fig. 5 of the pitch moment: ramp over 0.4 s, then constant."""
     return 3000.0 * np.clip((t - 0.2) / 0.4, 0.0, 1.0)
 
 

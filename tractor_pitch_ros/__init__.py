@@ -1,4 +1,5 @@
-"""Anti-dive line and pitch estimation for farm tractors with a suspended front axle.
+"""
+Anti-dive line and pitch estimation for farm tractors with a suspended front axle.
 
 Implements Gobbi, Mastinu, Previati, "Farm tractors with suspended front axle: Anti-dive and
 anti-lift characteristics", J. Terramechanics 56 (2014) 157-172. Layers, each importing only

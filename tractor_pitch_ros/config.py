@@ -1,4 +1,5 @@
-"""ROS 2 parameter YAML files: the shipped paper tractor and user configs.
+"""
+ROS 2 parameter YAML files: the shipped paper tractor and user configs.
 
 The same file serves the nodes (``--ros-args --params-file``) and the CLIs (``--config``).
 """
@@ -51,7 +52,8 @@ def shipped_config_path(name: str = PAPER_TRACTOR_YAML) -> Path:
 
 
 def load_params(path: str | Path | None = None) -> TractorParams:
-    """Vehicle parameters from a ROS parameter file; ``None`` means the shipped paper tractor.
+    """
+    Vehicle parameters from a ROS parameter file; ``None`` means the shipped paper tractor.
 
     Keys that are not vehicle parameters (filter settings, topic names) are left for their
     owners, so one file configures the estimator node and the CLIs alike.

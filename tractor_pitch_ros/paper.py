@@ -1,4 +1,5 @@
-"""The paper's printed results (Tables 2-4) and their comparison with the core's formulas.
+"""
+The paper's printed results (Tables 2-4) and their comparison with the core's formulas.
 
 Reference data for the tests and for ``make demo``. Table 3's multibody force split and alpha
 are not printed: :func:`table_3_forces` recovers them from the table itself (its h_sf for 100 %
@@ -64,7 +65,8 @@ def table_2_computed(params: TractorParams, row: Row) -> tuple[float, float, flo
 
 
 def implied_front_share(params: TractorParams, accel_g: float) -> float:
-    """B_f share implied by Table 3's analytic pitch rows at one deceleration.
+    """
+    B_f share implied by Table 3's analytic pitch rows at one deceleration.
 
     With the 100 % condition (Eq. 26) substituted, Eq. (25) gives
     phi = (B_f + B_r) s l (h_sf,100 - h_sf) / (l_sf k_f l^2), linear in the share s: least
@@ -80,7 +82,8 @@ def implied_front_share(params: TractorParams, accel_g: float) -> float:
 
 
 def table_3_forces(params: TractorParams, accel_g: float) -> tuple[AxleForces, float, float]:
-    """(forces, share, alpha) of a Table 3 deceleration: its h_sf,100 plus the implied share.
+    """
+    Return (forces, share, alpha) of a Table 3 deceleration: its h_sf,100 plus the implied share.
 
     h_0 = h_sf,100 - l_sf (h/l) / s (Eq. 28), then beta = h_0/(tau R_f) and alpha follow.
     """

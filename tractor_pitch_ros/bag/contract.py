@@ -1,4 +1,5 @@
-"""The input topic contract in one place: names, types, field meanings and decoding.
+"""
+The input topic contract in one place: names, types, field meanings and decoding.
 
 Shared by the simulator (which writes these topics), ``analyze`` (which reads them from a bag
 with rosbags) and the estimator node (which receives them over DDS). Decoding works on any
@@ -163,7 +164,7 @@ def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
 
 def decoder(role: str, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
             ) -> Callable[[Any], Sample]:
-    """The decoding function of an input role, with the joint names bound."""
+    """Return the decoding function of an input role, with the joint names bound."""
     if role == 'wheel_torque':
         return lambda msg: wheel_torque_sample(msg, joint_names)
     if role == 'brake_torque':

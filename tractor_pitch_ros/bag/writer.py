@@ -1,4 +1,5 @@
-"""Write simulated topics as a rosbag2 bag (rosbags, Jazzy typestore) and the truth CSV.
+"""
+Write simulated topics as a rosbag2 bag (rosbags, Jazzy typestore) and the truth CSV.
 
 The bag is what ``ros2 bag record`` of the tractor's sensor topics would leave: metadata
 version 9, the mcap storage plugin by default (sqlite3 on request), one connection per input
@@ -122,7 +123,8 @@ def _joint_template(names: tuple[str, ...], fields: tuple[str, ...]) -> _Templat
 
 
 def _imu_build(stamp: Any, v: Sequence[float]) -> Any:
-    """Build an Imu from 19 slots.
+    """
+    Build an Imu from 19 slots.
 
     Orientation xyzw (4), its covariance diagonal (3), angular velocity (3), its covariance
     diagonal (3), linear acceleration (3), its covariance diagonal (3).
@@ -211,7 +213,8 @@ def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
               joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
               topic_names: Mapping[str, str] | None = None,
               custom_data: Mapping[str, str] | None = None) -> int:
-    """Write every topic of ``data`` to a new bag folder ``path``; returns the message count.
+    """
+    Write every topic of ``data`` to a new bag folder ``path``; returns the message count.
 
     ``topic_names`` maps input roles to topic names (default: the roles themselves);
     ``custom_data`` goes to the metadata's ``custom_data`` map (string values).
@@ -268,7 +271,8 @@ _MCAP_CHUNK_BYTES = 2**20
 
 def _write_mcap_batch(writer: Writer, cids: list[int], stamps: list[int],
                       raws: list[bytes]) -> None:
-    """Append time-ordered messages to rosbags' mcap storage as its ``write`` does, in bulk.
+    """
+    Append time-ordered messages to rosbags' mcap storage as its ``write`` does, in bulk.
 
     rosbags' McapWriter.write builds each Message record (opcode 0x05: channel id, sequence
     0, log and publish time, data) in its own BytesIO, indexes it in the pending chunk and
@@ -321,7 +325,8 @@ def _write_mcap_batch(writer: Writer, cids: list[int], stamps: list[int],
 
 def _merged(ids: Sequence[int], stamps: Sequence[np.ndarray], raws: Sequence[list[bytes]]
             ) -> tuple[list[int], list[int], list[bytes]]:
-    """Merge all streams into receive-time order: connection ids, stamps, messages.
+    """
+    Merge all streams into receive-time order: connection ids, stamps, messages.
 
     Ties keep the stream order, so a bag is byte-for-byte reproducible.
     """

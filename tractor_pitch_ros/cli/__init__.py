@@ -1,4 +1,5 @@
-"""``tractor-pitch``: the suite's command line, one module per subcommand.
+"""
+``tractor-pitch``: the suite's command line, one module per subcommand.
 
 Each subcommand module exposes ``register(subparsers)`` (adds its parser and sets
 ``handler``). Errors the user can cause (:class:`TractorPitchError`, bad arguments) print
@@ -28,7 +29,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every available subcommand registered."""
+    """Build the top-level parser with every available subcommand registered."""
     parser = _Parser(prog='tractor-pitch', description=(
         'Anti-dive line and pitch of farm tractors with a suspended front axle '
         '(Gobbi, Mastinu, Previati, J. Terramechanics 56, 2014).'))

@@ -1,4 +1,5 @@
-"""``tractor-pitch line``: the 100 % anti-dive/anti-lift line and the pitch at one operating point.
+"""
+``tractor-pitch line``: the 100 % anti-dive/anti-lift line and the pitch at one operating point.
 
 For a 4x2 tractor the force split and alpha follow from the configuration (Section 3.1); for a
 4x4 they are not statically determined (Section 3.2) and must be given (``--bf-over-br``,
@@ -65,7 +66,7 @@ def register(subparsers: Any) -> None:
 
 def operating_forces(params: TractorParams, accel_g: float, bf_over_br: Optional[float],
                      alpha: Optional[float]) -> AxleForces:
-    """Forces of the operating point from the configuration and the given overrides."""
+    """Compute the forces of the operating point from the configuration and the overrides."""
     total = total_force_from_decel(params, accel_g)
     if bf_over_br is None and alpha is None and params.driveline == '4x2':
         return forces_4x2(params, total)

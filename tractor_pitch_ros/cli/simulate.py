@@ -1,4 +1,5 @@
-"""``tractor-pitch simulate``: a truth-model manoeuvre as a rosbag2 bag plus ``truth.csv``.
+"""
+``tractor-pitch simulate``: a truth-model manoeuvre as a rosbag2 bag plus ``truth.csv``.
 
 Writes ``DIR/bag`` (the sensor topics of the input contract, as ``ros2 bag record`` would)
 and ``DIR/truth.csv`` (the ground truth at every 4 ms integration step, the shared column

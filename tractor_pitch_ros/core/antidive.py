@@ -1,4 +1,5 @@
-"""The 100 % anti-dive (and anti-lift) line of the front suspension pole, every case of the paper.
+"""
+The 100 % anti-dive (and anti-lift) line of the front suspension pole, every case of the paper.
 
 Signs are the paper's: braking forces B_f, B_r at the front and rear contact patches are
 positive when they oppose the motion; traction is a negative braking force (T = -B, Section 5).
@@ -37,7 +38,8 @@ from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 
 @dataclass(frozen=True)
 class AxleForces:
-    """Longitudinal forces of one operating point, paper signs (braking positive).
+    """
+    Longitudinal forces of one operating point, paper signs (braking positive).
 
     ``braking_front_n`` is B_f and ``braking_rear_n`` B_r, N, at the contact patches;
     ``front_driveline_torque_nm`` is M_f', N m, the driveline torque at the front hub input.
@@ -86,7 +88,8 @@ def alpha_from_beta(beta: float) -> float:
 
 def forces_from_ratio(params: TractorParams, total_braking_n: float, bf_over_br: float,
                       alpha: float) -> AxleForces:
-    """Operating point from B_f + B_r, the ratio B_f/B_r (may be inf) and alpha (may be inf).
+    """
+    Operating point from B_f + B_r, the ratio B_f/B_r (may be inf) and alpha (may be inf).
 
     alpha = -1 means M_f' = -M_brk, hence tau M_f = 0 and B_f = 0 (Section 3.2); the ratio must
     then be 0. At that point M_f' is not fixed by alpha and the ratio alone, so it is set to
@@ -114,7 +117,8 @@ def forces_from_ratio(params: TractorParams, total_braking_n: float, bf_over_br:
 
 
 def forces_4x2(params: TractorParams, total_braking_n: float) -> AxleForces:
-    """Statically determined force split of a 4x2 tractor (Section 3.1).
+    """
+    Statically determined force split of a 4x2 tractor (Section 3.1).
 
     B_f/B_r follows the brake torque ratio (``front_to_rear_force_ratio_4x2``); brakes on the
     hubs give alpha = 0 (Eq. 10), brakes on the body alpha -> inf (Eq. 18), rear brakes only
@@ -134,7 +138,8 @@ def total_force_from_decel(params: TractorParams, accel_g: float) -> float:
 
 @dataclass(frozen=True)
 class AntiDiveLine:
-    """The 100 % line at one operating point, in homogeneous and slope/offset form.
+    """
+    The 100 % line at one operating point, in homogeneous and slope/offset form.
 
     The line is ``a h_sf + b l_sf + c = 0`` with ``a = B_f``, ``b = -(h/l)(B_f + B_r)`` and
     ``c = -M_f'`` (M_f' as it pitches the body). Derived quantities, evaluated at the
@@ -162,7 +167,7 @@ class AntiDiveLine:
 
     @property
     def coefficients(self) -> tuple[float, float, float]:
-        """(a, b, c) of ``a h_sf + b l_sf + c = 0``."""
+        """Return (a, b, c) of ``a h_sf + b l_sf + c = 0``."""
         b_total = self.braking_front_n + self.braking_rear_n
         return (self.braking_front_n, -self.cg_height_m / self.wheelbase_m * b_total,
                 -self.pitching_driveline_torque_nm)
@@ -191,7 +196,7 @@ class AntiDiveLine:
 
     @property
     def alpha(self) -> Optional[float]:
-        """alpha of Eq. (21) (M_f'/M_brk); inf without hub braking, -1 where B_f = 0."""
+        """Driveline torque ratio alpha = M_f'/M_brk of Eq. (21); inf without hub braking."""
         beta = self.beta
         return None if beta is None else alpha_from_beta(beta)
 
@@ -236,7 +241,8 @@ def _ratio(num: float, den: float) -> Optional[float]:
 
 def anti_dive_line(params: TractorParams, forces: AxleForces, *,
                    pole_height_m: Optional[float] = None) -> AntiDiveLine:
-    """The 100 % line of ``forces`` for the tractor ``params`` (Eqs. 10-11, 18-19, 26-28, 36-38).
+    """
+    Compute the 100 % line of ``forces`` for ``params`` (Eqs. 10-11, 18-19, 26-28, 36-38).
 
     ``pole_height_m`` overrides the configured actual pole height for ``anti_dive_pct``.
     """

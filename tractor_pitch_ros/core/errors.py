@@ -1,4 +1,5 @@
-"""The suite's exceptions, one hierarchy for every layer.
+"""
+The suite's exceptions, one hierarchy for every layer.
 
 Every error a user can cause derives from :class:`TractorPitchError` and from the builtin
 that fits, so callers may catch either. Messages name the input and the problem.

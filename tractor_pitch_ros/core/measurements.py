@@ -1,4 +1,5 @@
-"""Measurement samples as the core sees them: float seconds, SI units, no ROS types.
+"""
+Measurement samples as the core sees them: float seconds, SI units, no ROS types.
 
 One sample type per input topic of the contract (README, "Input topics"). Per-wheel arrays
 are in :data:`WHEEL_ORDER`; ``nan`` means "not measured" for that wheel. Torques keep the
@@ -52,7 +53,8 @@ class GroundSpeedSample:
 
 @dataclass(frozen=True)
 class ImuSample:
-    """``imu``: specific force along x (m/s^2), pitch rate about y (rad/s), pitch (rad or nan).
+    """
+    ``imu``: specific force along x (m/s^2), pitch rate about y (rad/s), pitch (rad or nan).
 
     ``pitch_rad`` follows REP-103 about +y, which is nose down positive, the paper's phi.
     """

@@ -1,4 +1,5 @@
-"""Vehicle parameters: one frozen, validated dataclass and its YAML form.
+"""
+Vehicle parameters: one frozen, validated dataclass and its YAML form.
 
 Symbols follow the paper's list of symbols (Section 2, Table 1). All values are SI. Every
 field carries its unit, description and allowed range in ``dataclasses.field(metadata=...)``
@@ -41,7 +42,8 @@ def _choice(default: str, doc: str, choices: tuple[str, ...]) -> Any:
 
 @dataclass(frozen=True)
 class RigidBody:
-    """Mass properties of the sprung body (tractor plus rigidly attached implement, Section 2).
+    """
+    Mass properties of the sprung body (tractor plus rigidly attached implement, Section 2).
 
     ``cg_to_front_axle_m`` is the paper's l_f, ``cg_to_rear_axle_m`` its l_r, with
     l_f + l_r = l.
@@ -56,7 +58,8 @@ class RigidBody:
 
 @dataclass(frozen=True)
 class TractorParams:
-    """Parameters of a farm tractor with a suspended front axle (paper Table 1 by default).
+    """
+    Parameters of a farm tractor with a suspended front axle (paper Table 1 by default).
 
     The defaults are the paper's tractor under the readings documented in
     ``config/paper_tractor.yaml``: the front suspension stiffness and damping of Table 1 are
@@ -144,8 +147,11 @@ class TractorParams:
         return self.wheelbase_m - self.cg_to_front_axle_m
 
     def body(self) -> RigidBody:
-        """Mass properties of tractor plus implement (Section 2: an implement rigidly attached
-        moves the centre of gravity and the pitch inertia; parallel-axis theorem).
+        """
+        Return the mass properties of tractor plus implement.
+
+        Section 2: an implement rigidly attached moves the centre of gravity and the pitch
+        inertia (parallel-axis theorem).
         """
         m0, mi = self.mass_kg, self.implement_mass_kg
         x0, z0 = self.cg_to_rear_axle_m, self.cg_height_m
@@ -161,7 +167,8 @@ class TractorParams:
 
     @property
     def front_to_rear_force_ratio_4x2(self) -> float:
-        """B_f/B_r set by the brake torque ratio when the axles are not coupled (Section 3.1).
+        """
+        B_f/B_r set by the brake torque ratio when the axles are not coupled (Section 3.1).
 
         The ratio of Table 1 is taken at the brakes, ahead of the hub reductions, so the force
         ratio is ratio * (tau_r / tau_f) * (R_r / R_f) (0.5265 for the paper's tractor). For
@@ -198,7 +205,7 @@ FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(TractorP
 
 
 def field_metadata(name: str) -> Mapping[str, Any]:
-    """Unit, description and range (or choices) of one field."""
+    """Return the unit, description and range (or choices) of one field."""
     for spec in dataclasses.fields(TractorParams):
         if spec.name == name:
             return spec.metadata

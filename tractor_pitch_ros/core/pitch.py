@@ -1,4 +1,5 @@
-"""Pitch of the body: the moment about the rear axle, steady state, transient and tyres.
+"""
+Pitch of the body: the moment about the rear axle, steady state, transient and tyres.
 
 With the front suspension spring-damper of Eq. (6) and the body rotating about the rear axle
 centre O (Eq. 1), Eqs. (9), (17), (25) and (35) are all one equation::
@@ -31,7 +32,8 @@ from tractor_pitch_ros.core.params import TractorParams
 
 def pitch_moment_nm(params: TractorParams, forces: AxleForces, *,
                     pole_height_m: Optional[float] = None) -> float:
-    """Pitch moment Q about the rear axle O driving Eq. (25), N m (positive nose down).
+    """
+    Pitch moment Q about the rear axle O driving Eq. (25), N m (positive nose down).
 
     ``pole_height_m`` overrides the configured actual pole height h_sf.
     """
@@ -68,7 +70,8 @@ def predicted_pitch_rad(params: TractorParams, forces: AxleForces) -> float:
 
 
 def cancelling_front_force_n(params: TractorParams, forces: AxleForces) -> float:
-    """Front suspension force that cancels Q: Q / l, N (positive lifts the body's front).
+    """
+    Front suspension force that cancels Q: Q / l, N (positive lifts the body's front).
 
     An actuator between the front wheel centre and the body acts with the arm l about O, as
     the spring-damper force F_f does in Eq. (2); this is the feedforward of an active
@@ -78,7 +81,8 @@ def cancelling_front_force_n(params: TractorParams, forces: AxleForces) -> float
 
 
 class PitchDynamics:
-    r"""Transient suspension pitch, exactly discretised (not Euler).
+    r"""
+    Transient suspension pitch, exactly discretised (not Euler).
 
     State x = [phi, phi'] of J phi'' + r_f l^2 phi' + k_f l^2 phi = Q (Eq. 25)::
 
@@ -121,8 +125,10 @@ class PitchDynamics:
 
     def reset(self, phi_rad: float = 0.0, phi_rate_rad_s: float = 0.0,
               q_nm: Optional[float] = None) -> None:
-        """Restart from ``phi_rad``, ``phi_rate_rad_s``; ``q_nm`` is the moment at that instant
-        (None: the first step holds its own moment constant).
+        """
+        Restart from ``phi_rad``, ``phi_rate_rad_s``.
+
+        ``q_nm`` is the moment at that instant (None: the first step holds its own moment).
         """
         self.state = np.array([phi_rad, phi_rate_rad_s])
         self._last_q = q_nm

@@ -1,4 +1,5 @@
-"""Validated frozen dataclasses of the simulator: field declaration and range checking.
+"""
+Validated frozen dataclasses of the simulator: field declaration and range checking.
 
 The simulator's own parameters (tyre coefficients, inertias, sensor errors) follow the
 pattern of :class:`~tractor_pitch_ros.core.params.TractorParams`: every float field carries

@@ -1,4 +1,5 @@
-"""Manoeuvres: brake and drive torque histories, the paper's runs and user YAML files.
+"""
+Manoeuvres: brake and drive torque histories, the paper's runs and user YAML files.
 
 A manoeuvre is piecewise linear in time (held constant outside its knots): the front brake
 torque (hub or body brakes, whichever the tractor has), the rear brake torque, both axle
@@ -117,7 +118,8 @@ def _check_number(name: str, value: Any, low: float, high: float, *, low_open: b
 
 def brake_torque_for(params: TractorParams, effective_mass_kg: float,
                      accel_g: float) -> tuple[float, float]:
-    """(front, rear) brake torque at the brakes giving ``accel_g`` (< 0) on rigid wheels, N m.
+    """
+    (front, rear) brake torque at the brakes giving ``accel_g`` (< 0) on rigid wheels, N m.
 
     The front/rear ratio is ``brake_ratio_front_rear`` (0 for rear brakes only).
     """

@@ -1,4 +1,5 @@
-"""Integrate the truth model over a manoeuvre and derive the ground truth at every step.
+"""
+Integrate the truth model over a manoeuvre and derive the ground truth at every step.
 
 Fixed-step classical Runge-Kutta (RK4) on the compact 13-entry state of
 :mod:`tractor_pitch_ros.sim.tractor`; torques are sampled at the stage instants. The default
@@ -67,7 +68,8 @@ def _actuators(model: TractorModel, torques: np.ndarray) -> np.ndarray:
 
 
 def initial_state(model: TractorModel, speed_m_s: float, u0: tuple[float, ...]) -> list[float]:
-    """Steady rolling at ``speed_m_s`` under the torques ``u0``: spin, forces, pitch, tyres.
+    """
+    Steady rolling at ``speed_m_s`` under the torques ``u0``: spin, forces, pitch, tyres.
 
     The derivatives of everything but position, speed and the wheel angles are driven to zero
     (with lead, the speed then decays only through the tyres' slip losses).
@@ -153,7 +155,8 @@ def _alpha(m_f_prime: float, m_brk: float) -> float:
 def line_truth(params: TractorParams, b_f: np.ndarray, b_r: np.ndarray,
                mf_prime: np.ndarray, m_brk: np.ndarray,
                braking: np.ndarray) -> dict[str, np.ndarray]:
-    """Compute the 100 % line and predicted pitch of the true forces with the core.
+    """
+    Compute the 100 % line and predicted pitch of the true forces with the core.
 
     alpha is its definition, Eq. (21), M_f'/M_brk of the true torques (inf where braking
     without front hub brakes); the core's alpha from the forces assumes massless wheels
@@ -258,7 +261,8 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre = 'brake',
                  accel_g: float | None = None, *, profile: str = 'standard',
                  sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                  step_s: float = DEFAULT_STEP_S) -> RunResult:
-    """Simulate one run end to end: draw the errors, integrate, derive truth and sensors.
+    """
+    Simulate one run end to end: draw the errors, integrate, derive truth and sensors.
 
     ``manoeuvre`` is ``'brake'`` (the paper's run, ``accel_g`` default -0.5), ``'traction'``
     (``accel_g`` default 0.2) or a :class:`Manoeuvre`.

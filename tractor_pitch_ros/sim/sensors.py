@@ -1,4 +1,5 @@
-"""Sensor models of every input topic, with the suite's error profiles, seeded.
+"""
+Sensor models of every input topic, with the suite's error profiles, seeded.
 
 The standard profile is the suite's reference (DESIGN-NOTES, "The standard sensor error
 profile"): constant errors are drawn once per run from the seed and are unknown to the
@@ -129,7 +130,8 @@ def draw_errors(profile: SensorProfile, rng: np.random.Generator) -> RunErrors:
 
 @dataclass(frozen=True)
 class JointStream:
-    """A JointState topic: stamps and per-wheel columns (WHEEL_ORDER); None = not carried.
+    """
+    A JointState topic: stamps and per-wheel columns (WHEEL_ORDER); None = not carried.
 
     ``*_present`` masks mark the messages that carry the field (a merged topic such as
     ``wheel_torque`` has speed-only, torque-only and combined messages).
@@ -199,7 +201,8 @@ def _noisy_torque(rng: np.random.Generator, true: np.ndarray, rel: float, abs_nm
 
 def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples: np.ndarray,
                    pulses: float, phase: float) -> np.ndarray:
-    """Mean speed over the last full pulse interval before each sample (edge timing).
+    """
+    Mean speed over the last full pulse interval before each sample (edge timing).
 
     Edge instants come from the wheel angle, interpolated linearly between truth rows
     (at 4 ms and 30 rad/s the timing error is below 1 us, the timer's resolution).
@@ -222,7 +225,8 @@ def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples
 def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles: np.ndarray,
                      profile: SensorProfile, errors: RunErrors, sensor_set: str,
                      rng: np.random.Generator) -> SensorData:
-    """Every topic from the truth columns (``run.TRUTH_COLUMNS``) and the wheel angles.
+    """
+    Every topic from the truth columns (``run.TRUTH_COLUMNS``) and the wheel angles.
 
     ``angles`` is (N, 2): front and rear wheel angle at the truth instants, rad.
     """

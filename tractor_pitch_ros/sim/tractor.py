@@ -1,4 +1,5 @@
-"""In-plane truth model of a farm tractor with a suspended front axle.
+"""
+In-plane truth model of a farm tractor with a suspended front axle.
 
 The paper's Section 2 model (body pitching about the rear axle O, front suspension spring-
 damper k_f, r_f of Eq. 6 acting between front wheel centre and body, virtual arm to the
@@ -206,7 +207,8 @@ class TractorModel:
 
     def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
                     m_drive: float) -> tuple[list[float], tuple[float, ...]]:
-        """State derivative and the auxiliary signals of :data:`AUX_NAMES`.
+        """
+        State derivative and the auxiliary signals of :data:`AUX_NAMES`.
 
         ``m_hub``, ``m_body``: front brake torque at the hub inputs or on the body; ``m_rear``:
         rear brake torque; ``m_drive``: drive torque at the rear hub inputs (all axle totals,

@@ -1,4 +1,5 @@
-"""Longitudinal tyre force: a Magic-Formula-type curve of slip and load, with relaxation.
+"""
+Longitudinal tyre force: a Magic-Formula-type curve of slip and load, with relaxation.
 
 Pure longitudinal slip after Pacejka's Magic Formula (Pacejka and Bakker 1991, the paper's
 ref. [21]; Pacejka, *Tyre and Vehicle Dynamics*, 2002, Sections 4.3.1-4.3.2)::
@@ -33,7 +34,8 @@ from tractor_pitch_ros.sim.fields import num, validate
 
 @dataclass(frozen=True)
 class TyreParams:
-    """Coefficients of one tyre's longitudinal Magic Formula (the same for all four tyres).
+    """
+    Coefficients of one tyre's longitudinal Magic Formula (the same for all four tyres).
 
     The nominal load F_z0 of ``df_z`` is each tyre's static load, set by the simulator.
     """
@@ -71,7 +73,8 @@ PRESETS = {'asphalt': ASPHALT, 'field-soil': FIELD_SOIL}
 
 def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_load_n: float,
                          stiffness_scale: float = 1.0) -> float:
-    """Steady-state F_x of one tyre (N, + propels) at slip ratio ``slip`` and load ``load_n``.
+    """
+    Steady-state F_x of one tyre (N, + propels) at slip ratio ``slip`` and load ``load_n``.
 
     ``stiffness_scale`` multiplies the slip stiffness (spatially varying soil). No load, no
     force: a tyre that lifts off carries nothing.
