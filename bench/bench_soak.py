@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.demo import BANDS, compare, read_csv, simulate, steady_phase
 from tractor_pitch_ros.nodes import processes
 from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES
@@ -53,6 +54,9 @@ def split_loops(rows: np.ndarray) -> list[np.ndarray]:
 
 def run(minutes: float, out: Path, cpu: int) -> int:
     bag = simulate(out / 'sim')
+    with open_bag(bag) as reader:
+        imu_count = next(t.count for name, t in reader.topics.items()
+                         if name.lstrip('/') == 'imu')
     truth = read_csv(out / 'sim' / 'truth.csv')
     start_s, end_s = steady_phase(truth)
     env = processes.ros_env()
@@ -93,6 +97,10 @@ def run(minutes: float, out: Path, cpu: int) -> int:
           f'{baseline_at:.0f} s, {final / 1024:.1f} MiB at the end: growth {growth:+.2f} % '
           f'after the first {"minute" if baseline_at == 60.0 else f"{baseline_at:.0f} s"} '
           f'(target < 5 %)')
+    per_loop = [len(lp) for lp in complete]
+    if per_loop:
+        print(f'  estimates per complete loop: min {min(per_loop)}, max {max(per_loop)} of '
+              f'{imu_count} IMU messages in the bag (best-effort inputs, as from live sensors)')
     within = {b.column: 0 for b in BANDS if b.band is not None}
     worst = {b.column: 0.0 for b in BANDS if b.band is not None}
     for loop in complete:
