@@ -6,9 +6,9 @@ reports each on /diagnostics, and recovers when good data returns.
 """
 
 import math
+import re
 import threading
 import time
-
 
 import numpy as np
 import pytest
@@ -18,6 +18,7 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
@@ -297,7 +298,6 @@ def test_an_invalid_parameter_change_says_why_and_changes_nothing(harness, name,
     result = harness.node.set_parameters([Parameter(name, value=value)])[0]
     assert not result.successful
     assert result.reason
-    import re
     assert re.search(why, result.reason + ' ' + harness.node._last_param_rejection), \
         result.reason
     assert harness.node.get_parameter(name).value == before
@@ -329,3 +329,61 @@ def test_renamed_joints_are_matched_by_the_new_names():
         assert status['rejected.unknown_joint_names'] == '5'
     finally:
         h.close()
+
+
+def test_on_simulated_time_future_stamps_are_judged_against_clock():
+    h = Harness([Parameter('use_sim_time', value=True),
+                 Parameter('diagnostics_period_s', value=0.2)])
+    try:
+        clock_pub = h.peer.create_publisher(Clock, '/clock', 10)
+        wait_for(lambda: clock_pub.get_subscription_count() > 0)
+        now = Clock()
+        now.clock.sec = int(h.stamp_s(0)) + 1
+        clock_pub.publish(now)
+        wait_for(lambda: h.node.get_clock().now().nanoseconds > 0)
+        h.publish_ticks(5)
+        late = h.good('ground_speed', h.tick)
+        late.header.stamp.sec = now.clock.sec + 5
+        h.pubs['ground_speed'].publish(late)
+        h.publish_ticks(5)
+        wait_for(lambda: h.estimate_count() >= 10)
+        status = h.fresh_status('input ground_speed')
+        assert status['rejected.future_stamp'] == '1'
+        assert status['received'] == '11'
+    finally:
+        h.close()
+
+
+def test_the_markers_put_the_pole_for_100_percent_on_the_drawn_line(harness):
+    harness.publish_ticks(20)
+    wait_for(lambda: harness.estimate_count() >= 20)
+    estimate = harness.node._last_estimate
+    params = harness.node._config.params
+    array = outputs.markers(params, estimate, outputs.stamp_from_seconds(1.0), 'base_link',
+                            20.0)
+    by_id = {m.id: m for m in array.markers}
+    line, pole_100 = by_id[outputs.LINE_ID], by_id[outputs.POLE_100_ID]
+    assert line.action == line.ADD and pole_100.action == pole_100.ADD
+    (x0, z0), (x1, z1) = [(p.x, p.z) for p in line.points]
+    x, z = pole_100.pose.position.x, pole_100.pose.position.z
+    cross = (x1 - x0) * (z - z0) - (z1 - z0) * (x - x0)
+    assert abs(cross) < 1e-9
+    np.testing.assert_allclose(x, params.wheelbase_m - params.pole_distance_m)
+    np.testing.assert_allclose(z, estimate.hsf_100_m - params.rear_wheel_radius_m)
+
+
+def test_a_nose_down_pitch_lowers_the_front_of_the_drawn_body(harness):
+    harness.publish_ticks(20)
+    wait_for(lambda: harness.estimate_count() >= 20)
+    estimate = harness.node._last_estimate
+    params = harness.node._config.params
+    array = outputs.markers(params, estimate, outputs.stamp_from_seconds(1.0), 'base_link',
+                            20.0)
+    by_id = {m.id: m for m in array.markers}
+    body, rest = by_id[outputs.BODY_ID], by_id[outputs.BODY_REST_ID]
+    front_drop = rest.points[1].z - body.points[1].z
+    assert estimate.pitch_pred_deg > 0.0
+    assert front_drop > 0.0
+    np.testing.assert_allclose(
+        front_drop, rest.points[1].x * math.sin(math.radians(estimate.pitch_pred_deg) * 20.0),
+        rtol=0.05)
