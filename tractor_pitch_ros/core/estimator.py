@@ -119,7 +119,7 @@ class EstimatorSettings:
     torque_balance_noise_nm: float = _num(30.0, 'N m', 'model error of the axle torque '
                                           'balance at the hub input (wheel inertia, losses)',
                                           0.01, 1e5)
-    pitch_model_error_rad: float = _num(5e-4, 'rad', 'prior of the error of the pitch '
+    pitch_model_error_rad: float = _num(1.5e-3, 'rad', 'prior of the error of the pitch '
                                         'model (Eqs. 25, 39) against the body pitch',
                                         1e-7, 1.0)
     pitch_model_drift_rad_s: float = _num(3e-5, 'rad/sqrt(s)', 'random walk of that error '

@@ -1,0 +1,106 @@
+"""Accuracy and consistency of the estimator against the simulator's truth (issue 4).
+
+The simulated paper manoeuvres (4x4, brakes on the hubs, -0.5 g and -0.3 g; a traction run;
+a 4x2 run) with the standard error profile go through a real bag and the contract decoders.
+Errors are the 95th percentile of |estimate - truth| over the steady braking phase. The
+bands are the issue's where they are reachable with this error budget, otherwise the
+reachable ones derived in ``docs/estimator.md`` ("Observability and the reachable bands").
+``bench/report_accuracy.py`` is the full-size version (50 seeds per case); it is imported
+here so that both measure the same way. Every test here simulates, so all are slow.
+"""
+
+import functools
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+import report_accuracy as report  # noqa: E402 - the bench script's evaluation
+
+# Reachable 95 % bands (docs/estimator.md): production, then instrumented. Alpha as
+# (absolute, relative to the truth), whichever is larger.
+REACHABLE = {
+    'production': {'bf_share': 0.07, 'alpha': (0.25, 0.25), 'hsf_100_m': 0.035,
+                   'pitch_pred_deg': 0.10},
+    'instrumented': {'bf_share': 0.01, 'alpha': (0.15, 0.15), 'hsf_100_m': 0.008,
+                     'pitch_pred_deg': 0.03},
+}
+
+
+@functools.lru_cache(maxsize=None)
+def case(sensors, manoeuvre, accel_g, seed, driveline='4x4'):
+    return report.run_case(sensors, manoeuvre, accel_g, seed, driveline)
+
+
+def e95(run, name):
+    return float(np.nanpercentile(np.abs(run.errors[name]), 95))
+
+
+def band(sensors, name, truth_mean):
+    value = REACHABLE[sensors][name]
+    if isinstance(value, tuple):
+        return max(value[0], value[1] * abs(truth_mean))
+    return value
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('sensors', ['production', 'instrumented'])
+@pytest.mark.parametrize('accel_g', [-0.5, -0.3])
+def test_steady_braking_estimates_lie_within_the_reachable_bands(sensors, accel_g):
+    run = case(sensors, 'brake', accel_g, 1)
+    for name, _ in report.QUANTITIES:
+        limit = band(sensors, name, run.truth_mean[name])
+        assert e95(run, name) <= limit, f'{name}: e95 {e95(run, name):.4f} > {limit}'
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('accel_g', [-0.5, -0.3])
+def test_hub_transducers_meet_the_issue_bands_of_split_line_and_pitch(accel_g):
+    run = case('instrumented', 'brake', accel_g, 2)
+    assert e95(run, 'bf_share') <= 0.01
+    assert e95(run, 'hsf_100_m') <= 0.008
+    assert e95(run, 'pitch_pred_deg') <= 0.03
+
+
+@pytest.mark.slow
+def test_the_4x4_split_moves_forward_with_the_deceleration_as_in_the_paper():
+    # Section 4.2: the front force exceeds the rear one, more so at -0.5 g; hence h_sf for
+    # 100 % is lower at -0.5 g (350 mm) than at -0.3 g (387.7 mm).
+    strong, mild = case('production', 'brake', -0.5, 1), case('production', 'brake', -0.3, 1)
+    strong_share, mild_share = (run.truth_mean['bf_share'] + float(np.nanmean(
+        run.errors['bf_share'])) for run in (strong, mild))
+    assert strong_share > mild_share > 0.5
+
+
+@pytest.mark.slow
+def test_traction_run_estimates_the_anti_lift_line():
+    run = case('production', 'traction', 0.2, 1)
+    assert run.truth_mean['bf_share'] == pytest.approx(0.49, abs=0.1)
+    assert e95(run, 'bf_share') <= 0.07
+    assert e95(run, 'hsf_100_m') <= 0.06
+    assert e95(run, 'pitch_pred_deg') <= 0.10
+    assert math.isnan(run.truth_mean['alpha'])      # no brake: alpha undefined
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('sensors', ['production', 'instrumented'])
+def test_4x2_run_has_alpha_zero_and_the_statically_determined_split(sensors):
+    run = case(sensors, 'brake', -0.5, 1, '4x2')
+    assert np.nanmax(np.abs(run.errors['alpha'])) == 0.0
+    assert e95(run, 'bf_share') <= (0.03 if sensors == 'production' else 0.015)
+    # The 4x2 line is 1.7 m per unit of share at this split: the brake gains set its band.
+    assert e95(run, 'hsf_100_m') <= (0.05 if sensors == 'production' else 0.025)
+
+
+@pytest.mark.slow
+def test_reported_std_covers_the_truth_over_seeded_runs():
+    runs = [case('production', 'brake', -0.5, seed) for seed in range(1, 5)]
+    summary = report.summarise('production', runs)
+    for name in ('bf_share', 'hsf_100_m', 'pitch_pred_deg'):
+        q = summary[name]
+        assert q['cover2'] >= 0.85, f'{name}: 2-std coverage {q["cover2"]:.2f}'
+        assert q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f} overconfident'
+    assert 0.02 < summary['nis']['per_dof'] < 2.0
