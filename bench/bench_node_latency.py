@@ -1,4 +1,5 @@
-"""Benchmark: pitch_estimator with every input topic at 500 Hz, node pinned to one core.
+"""
+Benchmark: pitch_estimator with every input topic at 500 Hz, node pinned to one core.
 
 A test publisher (this process) sends all five input topics at 500 Hz, every tick's four
 other inputs first and then the IMU sample that closes the tick; a test subscriber (this
@@ -55,7 +56,8 @@ def load_messages(bag: Path) -> dict[str, list[tuple[int, object]]]:
 
 def schedule(messages: dict[str, list[tuple[int, object]]], seconds: float, rate_hz: float
              ) -> list[tuple[int, list[tuple[str, object]]]]:
-    """Ticks at ``rate_hz``: (stamp_ns, [(role, msg), ...]) with the IMU last in each tick.
+    """
+    Ticks at ``rate_hz``: (stamp_ns, [(role, msg), ...]) with the IMU last in each tick.
 
     The bag is repeated back to back (shifted in time, so time never goes backwards) until
     ``seconds`` of input are scheduled.

@@ -1,4 +1,5 @@
-"""Benchmark: soak of pitch_estimator under a looping replay (time jumps back every loop).
+"""
+Benchmark: soak of pitch_estimator under a looping replay (time jumps back every loop).
 
 ``bag_replay --loop`` plays a simulated 4x4 -0.5 g braking run again and again into the node
 (separate processes, loopback DDS, node pinned to one core); this process records the output

@@ -1,4 +1,5 @@
-"""The estimator node in-process: real DDS, an executor in a thread, its own rclpy Context.
+"""
+The estimator node in-process: real DDS, an executor in a thread, its own rclpy Context.
 
 Bad input at the node (NaN, wrong joint names, mismatched array lengths, out-of-order and
 future stamps, a silent input, invalid parameter changes): the node keeps running, counts and
@@ -81,7 +82,7 @@ class Harness:
         return self.t0 + tick / RATE_HZ
 
     def good(self, role: str, tick: int):
-        """A consistent message of ``role`` for a steady -0.3 g braking run at ``tick``."""
+        """Build a consistent message of ``role`` for a steady -0.3 g braking run at ``tick``."""
         t = tick / RATE_HZ
         speed = max(10.0 - DECEL * t, 3.0)
         return make_message(role, self.stamp_s(tick), speed)
@@ -118,7 +119,7 @@ class Harness:
         return values
 
     def fresh_status(self, name_suffix: str) -> dict[str, str]:
-        """A diagnostics status published after this call."""
+        """Return a diagnostics status published after this call."""
         with self.lock:
             after = len(self.diagnostics)
         wait_for(lambda: len(self.diagnostics) > after, timeout=5.0)

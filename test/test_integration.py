@@ -1,4 +1,5 @@
-"""End to end with real processes over loopback DDS: bag_replay -> pitch_estimator -> us.
+"""
+End to end with real processes over loopback DDS: bag_replay -> pitch_estimator -> us.
 
 On a simulated braking bag, every input message is consumed by the node and the estimates it
 publishes equal ``tractor-pitch analyze`` on the same bag within float tolerance.

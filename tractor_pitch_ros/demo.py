@@ -1,4 +1,5 @@
-"""``make demo``: the suite's main job on the built-in paper tractor.
+"""
+``make demo``: the suite's main job on the built-in paper tractor.
 
 Part 1 prints the paper's Tables 2-4 side by side with what the core computes from the shipped
 configuration. Part 2 runs the whole suite end to end: it simulates the paper's 4x4 -0.5 g
@@ -68,7 +69,8 @@ BANDS = (
 
 
 def steady_phase(truth: Mapping[str, np.ndarray]) -> tuple[float, float]:
-    """Steady braking phase of a truth table, s.
+    """
+    Steady braking phase of a truth table, s.
 
     From 0.5 s after the total brake torque reaches 90 % of its final value until the speed
     falls below 3 m/s (the estimator's accuracy window).
@@ -86,7 +88,8 @@ def steady_phase(truth: Mapping[str, np.ndarray]) -> tuple[float, float]:
 
 def compare(estimates: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray]
             ) -> list[dict[str, float | str | bool]]:
-    """Estimated against true quantities over the steady phase (truth at the estimate times).
+    """
+    Estimated against true quantities over the steady phase (truth at the estimate times).
 
     Each row: label, unit, true mean, estimated mean, largest |error|, band (nan: none) and
     whether every estimate of the phase lies within it.
@@ -152,7 +155,8 @@ def simulate(out: Path) -> Path:
 
 
 def record_run(bag: Path, out: Path) -> tuple[list, dict[str, dict[str, str]]]:
-    """Replay ``bag`` through the estimator node; return its estimates and last diagnostics.
+    """
+    Replay ``bag`` through the estimator node; return its estimates and last diagnostics.
 
     Both nodes run as separate processes; the estimator on the bag's time (``use_sim_time``
     with the replay's ``/clock``), as a node beside a replayed recording should. The inputs

@@ -1,4 +1,5 @@
-"""``pitch_estimator``: the online anti-dive line and pitch estimator as a ROS 2 node.
+"""
+``pitch_estimator``: the online anti-dive line and pitch estimator as a ROS 2 node.
 
 A thin wrapper: each input message goes through the decoders of
 :mod:`tractor_pitch_ros.bag.contract` (the same code ``tractor-pitch analyze`` uses), the
@@ -315,7 +316,8 @@ class EstimatorNode(Node):
             self._publish(estimate, stamp)
 
     def _feed(self, role: str, sample: Any) -> list[Any]:
-        """Pass a sample to the estimator (holding the first non-IMU ones, see below).
+        """
+        Pass a sample to the estimator (holding the first non-IMU ones, see below).
 
         When the filter (re)starts, the first messages may wait in the queues together, and
         the executor serves the IMU subscription last; the estimator would then tick on a
@@ -343,7 +345,8 @@ class EstimatorNode(Node):
         return estimates
 
     def _clock_now_ns(self, monotonic_ns: int) -> int:
-        """Node clock (ROS or simulated time), read at most every 10 ms of wall time.
+        """
+        Node clock (ROS or simulated time), read at most every 10 ms of wall time.
 
         Reading the clock costs more than the rest of the stamp check; against a future-stamp
         tolerance of half a second (default) a reading up to 10 ms old is as good.
@@ -359,7 +362,8 @@ class EstimatorNode(Node):
                                   throttle_duration_sec=5.0)
 
     def _check_time_jump(self, stamp_s: float) -> None:
-        """Say once why the filter restarted when the IMU time jumped (e.g. a looping bag).
+        """
+        Say once why the filter restarted when the IMU time jumped (e.g. a looping bag).
 
         The estimator resets itself when a tick is older than the last one or follows a gap
         longer than ``max_step_s``; only then is its (costly) health record consulted.

@@ -1,4 +1,5 @@
-"""Message builders of the estimator node: numeric output, RViz markers, diagnostics values.
+"""
+Message builders of the estimator node: numeric output, RViz markers, diagnostics values.
 
 The numeric output is a ``sensor_msgs/JointState`` used as the stamped, name-indexed array of
 common_interfaces (as the input contract uses it for slip): ``name[i]`` names a quantity,
@@ -34,7 +35,8 @@ VALUE_FIELDS: tuple[str, ...] = (
     'bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m', 'hsf_100_m',
     'anti_dive_pct', 'pitch_pred_deg', 'braking_front_n', 'braking_rear_n',
     'front_driveline_torque_nm', 'pitch_moment_nm', 'feedforward_front_force_n')
-"""Quantities of the numeric output (``Estimate`` attributes of the same names); each is
+"""
+Quantities of the numeric output (``Estimate`` attributes of the same names); each is
 followed by ``<name>_std``."""
 
 STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
@@ -51,7 +53,8 @@ _VALUES = operator.attrgetter(*OUTPUT_NAMES[:-len(STATUS_FIELDS)])
 
 
 def estimate_values(estimate: Any) -> list[float]:
-    """Build the ``position`` array for :data:`OUTPUT_NAMES` from an ``Estimate``.
+    """
+    Build the ``position`` array for :data:`OUTPUT_NAMES` from an ``Estimate``.
 
     The estimate's quantities are floats, NaN where undefined (one C-level attribute fetch:
     this runs at the IMU rate).
@@ -69,7 +72,8 @@ def stamp_from_seconds(stamp_s: float) -> Time:
 
 
 class NumericOutput:
-    """Builder of the controller output: one message object, refilled for each estimate.
+    """
+    Builder of the controller output: one message object, refilled for each estimate.
 
     rclpy serialises a message when it is published, so reusing it is safe and spares
     building the name array (36 strings) at the IMU rate.
@@ -140,7 +144,8 @@ def _body_outline(params: TractorParams) -> list[tuple[float, float]]:
 
 def markers(params: TractorParams, estimate: Any, stamp: Time, frame_id: str,
             pitch_scale: float) -> MarkerArray:
-    """Draw the 100 % line, the actual pole and the predicted body attitude, side view.
+    """
+    Draw the 100 % line, the actual pole and the predicted body attitude, side view.
 
     ``frame_id`` is the vehicle frame with its origin at the rear axle centre O (the paper's
     pitch pole, Fig. 1), x forward, z up: the ground is at z = -R_r, the front wheel centre at

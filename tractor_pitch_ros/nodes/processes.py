@@ -1,4 +1,5 @@
-"""Run the suite's nodes as separate processes over loopback DDS, and record their output.
+"""
+Run the suite's nodes as separate processes over loopback DDS, and record their output.
 
 One place for what the demo, the integration test and the benchmarks share: the child
 environment (DDS never leaves loopback, an own ``ROS_DOMAIN_ID``), starting the estimator and
@@ -33,7 +34,8 @@ def own_domain_id() -> int:
 
 
 def ros_env(domain_id: Optional[int] = None) -> dict[str, str]:
-    """Environment for a child that touches DDS: loopback only, its own domain.
+    """
+    Environment for a child that touches DDS: loopback only, its own domain.
 
     Also applied to this process (before rclpy is initialised here) so that an in-process
     recorder sits in the same domain as the children.
@@ -50,7 +52,8 @@ def ros_env(domain_id: Optional[int] = None) -> dict[str, str]:
 def start_estimator(env: dict[str, str], *, params_file: Optional[Path] = None,
                     parameters: Sequence[str] = (), cpu: Optional[int] = None,
                     log: Optional[Path] = None) -> subprocess.Popen:
-    """Start ``pitch_estimator`` with the shipped (or given) parameter file.
+    """
+    Start ``pitch_estimator`` with the shipped (or given) parameter file.
 
     ``parameters`` are extra ``name:=value`` pairs; ``cpu`` pins the process to one core.
     """
@@ -62,7 +65,8 @@ def start_estimator(env: dict[str, str], *, params_file: Optional[Path] = None,
 
 
 def reliable_inputs_overrides(path: Path, depth: int = 1000) -> Path:
-    """Write a ``bag_replay`` QoS override file that replays the input topics reliably.
+    """
+    Write a ``bag_replay`` QoS override file that replays the input topics reliably.
 
     Best effort (the sensor-data QoS of live sensors) drops messages when a process is
     starved of CPU; a lossless replay needs a reliable publisher and subscriber (the
@@ -116,7 +120,8 @@ def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int:
 
 
 class Recorder:
-    """An rclpy node in this process recording ``pitch_estimate`` and ``/diagnostics``.
+    """
+    An rclpy node in this process recording ``pitch_estimate`` and ``/diagnostics``.
 
     Each output message (or what ``keep`` makes of it, to save memory on long runs) is kept
     with its receive time (``time.perf_counter_ns``) so benchmarks can measure latency.

@@ -1,4 +1,5 @@
-"""ROS parameters declared from the core's dataclass field metadata.
+"""
+ROS parameters declared from the core's dataclass field metadata.
 
 ``TractorParams`` and ``EstimatorSettings`` carry a unit, a description and an allowed range
 (or a set of choices) in each field's metadata. This module turns that into
@@ -73,7 +74,8 @@ def _default(spec: dataclasses.Field) -> Any:
 
 
 def declare_fields(node: Node, cls: type) -> tuple[str, ...]:
-    """Declare every field of dataclass ``cls`` on ``node``; return the declared names.
+    """
+    Declare every field of dataclass ``cls`` on ``node``; return the declared names.
 
     Values given with ``--ros-args --params-file`` override the defaults. A value of the wrong
     type or outside the declared range becomes a :class:`ParameterError` naming the field.
