@@ -32,7 +32,10 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 
+from tractor_pitch_ros.bag import contract
 from tractor_pitch_ros.bag.contract import INPUT_TOPICS
+from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.estimator import PitchEstimator
 from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.demo import simulate
 from tractor_pitch_ros.nodes import processes
@@ -93,9 +96,27 @@ def schedule(messages: dict[str, list[tuple[int, object]]], seconds: float, rate
     return ticks
 
 
+def filter_cost_us(ticks: list) -> np.ndarray:
+    """
+    Decode plus ``PitchEstimator.process`` per tick without DDS, us (this process, 1 core).
+
+    What the node cannot go below: the rest of its latency is rclpy and DDS.
+    """
+    decoders = {role: contract.decoder(role) for role in INPUT_TOPICS}
+    estimator = PitchEstimator(load_params())
+    cost = []
+    for _, tick in ticks:
+        start = time.perf_counter_ns()
+        for role, msg in tick:
+            estimator.process(decoders[role](msg))
+        cost.append((time.perf_counter_ns() - start) * 1e-3)
+    return np.array(cost)
+
+
 def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
     bag = simulate(out / 'sim')
     ticks = schedule(load_messages(bag), seconds, rate_hz)
+    cost = filter_cost_us(ticks)
     env = processes.ros_env()
     cpus = sorted(os.sched_getaffinity(0))
     others = set(cpus) - {cpu_node} or set(cpus)
@@ -159,6 +180,9 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
     print(f'  inputs sent     {sent}')
     print(f'  inputs received {received}  (dropped: {dropped})')
     print(f'  outputs received {len(recorder.estimates)} of {sent["imu"]} IMU ticks')
+    print(f'  decode + estimator per tick without DDS: median {np.median(cost):.0f} us, '
+          f'p99 {np.percentile(cost, 99):.0f} us (the tick budget at {rate_hz:.0f} Hz is '
+          f'{1e6 / rate_hz:.0f} us)')
     if lat.size:
         print(f'  input -> output latency: median {np.median(lat):.3f} ms, '
               f'p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms '
