@@ -28,7 +28,7 @@ TARGET_US = 50.0
 
 
 def decoded_run(sensor_set: str, folder: Path) -> list:
-    """Samples of one simulated braking bag, decoded as analyze and the node decode them."""
+    """Simulate one braking bag and decode its samples as analyze and the node do."""
     result = run_scenario(load_params(), 'brake', -0.5, sensor_set=sensor_set, seed=0)
     write_bag(folder / sensor_set, result.sensors)
     return list(bag_samples(folder / sensor_set))

@@ -18,7 +18,6 @@ Usage: ``python bench/report_accuracy.py [SEEDS]`` (default 50; the test suite u
 
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -55,7 +54,7 @@ class RunResult:
 
 
 def steady_window(truth: dict[str, np.ndarray], manoeuvre: str) -> tuple[float, float]:
-    """The steady phase of the issue: from 0.5 s after 90 % brake torque to 3 m/s."""
+    """Return the steady phase of the issue: 0.5 s after 90 % brake torque to 3 m/s."""
     t = truth['time_s']
     if manoeuvre == 'traction':
         drive = truth['drive_nm']
@@ -98,7 +97,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
 
 
 def band_of(sensors: str, name: str, truth_mean: float) -> float:
-    """The issue's band of a quantity (alpha: 0.15 or 15 %, whichever is larger, ...)."""
+    """Return the issue's band of a quantity (alpha: 0.15 or 15 %, whichever is larger)."""
     band = BANDS[sensors][name]
     if isinstance(band, tuple):
         return max(band[0], band[1] * abs(truth_mean))

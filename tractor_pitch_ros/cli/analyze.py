@@ -147,7 +147,7 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
                 bad: Optional[dict[str, int]] = None, progress: bool = False
                 ) -> Iterator[Sample]:
-    """Decoded samples of a bag's input topics in the bag's order (contract decoders).
+    """Decode the samples of a bag's input topics, in the bag's order (contract decoders).
 
     Messages the contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by
     role and skipped, as the node does.

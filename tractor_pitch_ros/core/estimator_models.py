@@ -166,8 +166,9 @@ class VehicleModel:
         return dataclasses.replace(self, radius_shrink_front=front, radius_shrink_rear=rear)
 
     def front_wheel_torque_row(self) -> np.ndarray:
-        """Row r with M_f = r . x (kN m): torque of the axle on the front wheels (Eq. 20),
-        M_f = R_f B_f - I_f w_f' (the wheels' spin inertia takes its share).
+        """Row r with M_f = r . x (kN m), the axle's torque on the front wheels (Eq. 20).
+
+        M_f = R_f B_f - I_f w_f': the wheels' spin inertia takes its share.
         """
         row = np.zeros(N_STATES)
         row[BF] = self.front_radius_m
@@ -204,9 +205,10 @@ class VehicleModel:
         return self.tau_r_front_m / self.front_radius_m
 
     def pitch_moment_row(self) -> np.ndarray:
-        """Row r with Q = r . x (kN m): Q of Eq. (25) with B_r = F - B_f, plus the reaction
-        of the wheels' spin inertia, -I_r w_r' + (l/l_sf - 1) I_f w_f' (it acts on the body
-        through the rear hub and the front arm).
+        """Row r with Q = r . x (kN m): Q of Eq. (25) with B_r = F - B_f and wheel inertia.
+
+        The reaction of the wheels' spin inertia, -I_r w_r' + (l/l_sf - 1) I_f w_f', acts on
+        the body through the rear hub and the front arm.
         """
         row = self.q_driveline * self.driveline_torque_row()
         row[F] += self.q_rear_m
