@@ -267,12 +267,16 @@ def test_time_jumping_back_resets_the_filter_once_and_estimates_continue(harness
     assert status['estimates_published'] == '60'
 
 
-def test_a_silent_input_is_reported_stale_and_recovers(harness):
+def test_a_silent_input_is_reported_stale_degrades_the_filter_and_recovers(harness):
     harness.publish_ticks(10)
     harness.publish_ticks(60, skip=('brake_torque',))
     status = harness.fresh_status('input brake_torque')
     assert status['_level'] == 1
     assert 'silent' in status['_message']
+    filter_status = harness.latest_status('filter')
+    assert filter_status['health.inputs.brake_torque.stale'] == 'True'
+    assert filter_status['_level'] == 1
+    assert 'degraded' in filter_status['_message'] and 'alpha' in filter_status['_message']
     harness.publish_ticks(20)
     status = harness.fresh_status('input brake_torque')
     assert status['_level'] == 0
