@@ -467,7 +467,11 @@ class EstimatorNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of the ``pitch_estimator`` console script (Jazzy node life cycle)."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as err:  # rclpy's RCLError: malformed --ros-args, bad params file
+        print(f'{NODE_NAME}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
+        return 2
     node = None
     try:
         node = EstimatorNode()
