@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 from typing import Any, Optional
 
+from tractor_pitch_ros.cli.arguments import finite, finite_or_inf
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.antidive import (
     AxleForces, anti_dive_line, forces_4x2, forces_from_ratio, total_force_from_decel)
@@ -21,25 +22,6 @@ from tractor_pitch_ros.core.errors import OperatingPointError
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.core.pitch import (
     cancelling_front_force_n, pitch_moment_nm, steady_pitch_rad, tyre_pitch_rad)
-
-
-def finite_or_inf(text: str) -> float:
-    """Parse a number that may be ``inf``; NaN is refused."""
-    try:
-        value = float(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from err
-    if math.isnan(value):
-        raise argparse.ArgumentTypeError('NaN is not an operating point')
-    return value
-
-
-def finite(text: str) -> float:
-    """Parse a finite number."""
-    value = finite_or_inf(text)
-    if math.isinf(value):
-        raise argparse.ArgumentTypeError(f'must be finite: {text!r}')
-    return value
 
 
 def register(subparsers: Any) -> None:

@@ -12,38 +12,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any
 
 from tractor_pitch_ros.bag.writer import STORAGES, write_bag, write_truth_csv
+from tractor_pitch_ros.cli.arguments import finite, non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
 from tractor_pitch_ros.core.params import BRAKE_LOCATIONS, DRIVELINES
 from tractor_pitch_ros.sim.manoeuvres import load_manoeuvre
 from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, SENSOR_SETS
-
-
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from err
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'must be finite: {text!r}')
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from err
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0: {text!r}')
-    return value
 
 
 def register(subparsers: Any) -> None:
@@ -56,7 +36,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--manoeuvre', default='brake', metavar='brake|traction|FILE.yaml',
                         help='the paper\'s braking run, a traction run, or a YAML torque '
                         'profile (default: brake)')
-    parser.add_argument('--decel-g', type=_finite, default=None, metavar='A',
+    parser.add_argument('--decel-g', type=finite, default=None, metavar='A',
                         help='longitudinal acceleration in g: negative for brake (default '
                         '-0.5), positive for traction (default 0.2)')
     parser.add_argument('--driveline', choices=DRIVELINES, default=None,
@@ -74,7 +54,7 @@ def register(subparsers: Any) -> None:
                         help='output directory: DIR/bag and DIR/truth.csv')
     parser.add_argument('--storage', choices=tuple(STORAGES), default='mcap',
                         help='rosbag2 storage plugin (default mcap)')
-    parser.add_argument('--seed', type=_seed, default=0, metavar='N',
+    parser.add_argument('--seed', type=non_negative_int, default=0, metavar='N',
                         help='seed of the sensor errors and surface (default 0)')
     parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
                         help='also plot the truth like the paper\'s Figs. 8-10')
