@@ -33,13 +33,17 @@ from tractor_pitch_ros.core.estimator import PitchEstimator
 from tractor_pitch_ros.sim.run import run_scenario
 
 QUANTITIES = (('bf_share', 'bf_share'), ('alpha', 'alpha'), ('hsf_100_m', 'hsf_100_m'),
-              ('pitch_pred_deg', 'pitch_deg'))
-"""(estimate column, truth column): the predicted pitch is compared with the true pitch."""
+              ('pitch_deg', 'pitch_deg'), ('pitch_pred_deg', 'pitch_deg'))
+"""(estimate column, truth column). Both pitch estimates are compared with the true pitch:
+``pitch_deg`` (the filter's body pitch) and ``pitch_pred_deg`` (the steady suspension plus
+tyre pitch of the estimated forces, Table 4's prediction)."""
 
 BANDS = {'production': {'bf_share': 0.03, 'alpha': (0.15, 0.15), 'hsf_100_m': 0.020,
                         'pitch_pred_deg': 0.05},
          'instrumented': {'bf_share': 0.01, 'alpha': (0.08, 0.08), 'hsf_100_m': 0.008,
                           'pitch_pred_deg': 0.02}}
+for _bands in BANDS.values():
+    _bands['pitch_deg'] = _bands['pitch_pred_deg']
 """The issue's bands; alpha's is (absolute, relative), whichever is larger."""
 
 

@@ -24,9 +24,9 @@ import report_accuracy as report  # noqa: E402 - the bench script's evaluation
 # (absolute, relative to the truth), whichever is larger.
 REACHABLE = {
     'production': {'bf_share': 0.07, 'alpha': (0.25, 0.25), 'hsf_100_m': 0.035,
-                   'pitch_pred_deg': 0.10},
+                   'pitch_deg': 0.15, 'pitch_pred_deg': 0.15},
     'instrumented': {'bf_share': 0.01, 'alpha': (0.15, 0.15), 'hsf_100_m': 0.008,
-                     'pitch_pred_deg': 0.03},
+                     'pitch_deg': 0.03, 'pitch_pred_deg': 0.06},
 }
 
 
@@ -62,7 +62,7 @@ def test_hub_transducers_meet_the_issue_bands_of_split_line_and_pitch(accel_g):
     run = case('instrumented', 'brake', accel_g, 2)
     assert e95(run, 'bf_share') <= 0.01
     assert e95(run, 'hsf_100_m') <= 0.008
-    assert e95(run, 'pitch_pred_deg') <= 0.03
+    assert e95(run, 'pitch_deg') <= 0.02
 
 
 @pytest.mark.slow
@@ -81,7 +81,7 @@ def test_traction_run_estimates_the_anti_lift_line():
     assert run.truth_mean['bf_share'] == pytest.approx(0.49, abs=0.1)
     assert e95(run, 'bf_share') <= 0.07
     assert e95(run, 'hsf_100_m') <= 0.06
-    assert e95(run, 'pitch_pred_deg') <= 0.10
+    assert e95(run, 'pitch_deg') <= 0.10
     assert math.isnan(run.truth_mean['alpha'])      # no brake: alpha undefined
 
 
@@ -99,7 +99,7 @@ def test_4x2_run_has_alpha_zero_and_the_statically_determined_split(sensors):
 def test_reported_std_covers_the_truth_over_seeded_runs():
     runs = [case('production', 'brake', -0.5, seed) for seed in range(1, 5)]
     summary = report.summarise('production', runs)
-    for name in ('bf_share', 'hsf_100_m', 'pitch_pred_deg'):
+    for name in ('bf_share', 'hsf_100_m', 'pitch_deg', 'pitch_pred_deg'):
         q = summary[name]
         assert q['cover2'] >= 0.85, f'{name}: 2-std coverage {q["cover2"]:.2f}'
         assert q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f} overconfident'

@@ -40,7 +40,8 @@ from tractor_pitch_ros.core.measurements import (
     BrakeTorqueSample, GroundSpeedSample, ImuSample, Sample, WheelSlipSample,
     WheelTorqueSample)
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
-from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm
+from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm, \
+    predicted_pitch_rad
 
 JACOBIAN_TICKS = 10
 """The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
@@ -60,7 +61,7 @@ CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m',
                'anti_dive_pct', 'pitch_pred_deg')
 """Shared CSV columns (DESIGN-NOTES section 5); each but ``time_s`` also has ``_std``."""
 
-EXTRA_COLUMNS = {'B_f_n': 'braking_front_n', 'B_r_n': 'braking_rear_n',
+EXTRA_COLUMNS = {'pitch_deg': 'pitch_deg', 'B_f_n': 'braking_front_n', 'B_r_n': 'braking_rear_n',
                  'mf_prime_nm': 'front_driveline_torque_nm', 'beta': 'beta',
                  'pitch_moment_nm': 'pitch_moment_nm',
                  'feedforward_front_force_n': 'feedforward_front_force_n'}
@@ -119,7 +120,7 @@ class EstimatorSettings:
     torque_balance_noise_nm: float = _num(30.0, 'N m', 'model error of the axle torque '
                                           'balance at the hub input (wheel inertia, losses)',
                                           0.01, 1e5)
-    pitch_model_error_rad: float = _num(1.5e-3, 'rad', 'prior of the error of the pitch '
+    pitch_model_error_rad: float = _num(1.2e-3, 'rad', 'prior of the error of the pitch '
                                         'model (Eqs. 25, 39) against the body pitch',
                                         1e-7, 1.0)
     pitch_model_drift_rad_s: float = _num(3e-5, 'rad/sqrt(s)', 'random walk of that error '
@@ -326,6 +327,8 @@ class Estimate:
     anti_dive_pct_std: float
     pitch_pred_deg: float
     pitch_pred_deg_std: float
+    pitch_deg: float
+    pitch_deg_std: float
     pitch_moment_nm: float
     pitch_moment_nm_std: float
     feedforward_front_force_n: float
@@ -429,6 +432,7 @@ class PitchEstimator:
         unit = [AxleForces(1.0, 0.0, 0.0), AxleForces(0.0, 1.0, 0.0), AxleForces(0.0, 0.0, 1.0)]
         self._q_coef = np.array([pitch_moment_nm(params, f) for f in unit])
         self._ff_coef = np.array([cancelling_front_force_n(params, f) for f in unit])
+        self._pred_coef = np.array([predicted_pitch_rad(params, f) for f in unit])
         self._gate = float(chi2.ppf(s.gate_probability, 1))
         self._prior_var = self._prior_variances()
         self._inputs = {role: _Input() for role in ROLE_ORDER}
@@ -1022,11 +1026,15 @@ class PitchEstimator:
         for name in undefined:
             out[name] = math.nan
             out_std[name] = math.nan
-        # Pitch: suspension state plus the tyre pitch of the total force (Eq. 39).
-        # The body pitch (suspension plus tyres, Eqs. 25 and 39) fused with the strapdown
-        # gyro pitch.
+
+        # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
+        # strapdown gyro pitch; named as the true pitch of truth.csv.
         pitch = float(x[em.TH]) * em.MRAD
         pitch_sd = math.sqrt(max(float(p[em.TH, em.TH]), 0.0)) * em.MRAD
+        # Predicted pitch: steady suspension pitch plus tyres of the estimated forces (Eqs.
+        # 25, 39, Table 4), linear in (B_f, B_r, M_f').
+        pred = float(self._pred_coef @ mean)
+        pred_sd = math.sqrt(max(float(self._pred_coef @ cov @ self._pred_coef), 0.0))
         q_nm = float(self._q_coef @ mean)
         q_sd = math.sqrt(max(float(self._q_coef @ cov @ self._q_coef), 0.0))
         ff = float(self._ff_coef @ mean)
@@ -1045,7 +1053,8 @@ class PitchEstimator:
             h0_m=out['h0_m'], h0_m_std=out_std['h0_m'],
             hsf_100_m=out['hsf_100_m'], hsf_100_m_std=out_std['hsf_100_m'],
             anti_dive_pct=out['anti_dive_pct'], anti_dive_pct_std=out_std['anti_dive_pct'],
-            pitch_pred_deg=math.degrees(pitch), pitch_pred_deg_std=math.degrees(pitch_sd),
+            pitch_pred_deg=math.degrees(pred), pitch_pred_deg_std=math.degrees(pred_sd),
+            pitch_deg=math.degrees(pitch), pitch_deg_std=math.degrees(pitch_sd),
             pitch_moment_nm=q_nm, pitch_moment_nm_std=q_sd,
             feedforward_front_force_n=ff, feedforward_front_force_n_std=ff_sd,
         )
