@@ -47,7 +47,7 @@ JACOBIAN_TICKS = 10
 """The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
 
 _FORCE_IDX = np.array([em.F, em.BF, em.MBF])
-_E_MBF = np.array([0.0, 0.0, 1.0])
+_FORCE_IDX_LIST = [em.F, em.BF, em.MBF]
 _RADAR_IDX = np.array([em.V, em.SR, em.F])
 
 ROLE_ORDER = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
@@ -352,6 +352,11 @@ _LINE_OUTPUTS = ('bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m',
                  'anti_dive_pct')
 
 
+_UNDEFINED_COASTING = ('bf_share', 'bf_over_br', 'gamma_deg', 'h0_m', 'hsf_100_m',
+                       'anti_dive_pct')
+"""Outputs without meaning while no longitudinal force acts (paper Fig. 10)."""
+
+
 def _line_values(line: AntiDiveLine) -> list[float]:
     values = (line.front_share, line.bf_over_br, line.alpha, line.beta, line.gamma_deg,
               line.h0_m, line.hsf_100_m, line.anti_dive_pct)
@@ -425,14 +430,14 @@ class PitchEstimator:
         self._line_constants = tuple(getattr(line0, f.name) for f in
                                      dataclasses.fields(line0))[3:]
         # (B_f, B_r, M_f') = force_map @ (F, Bf, Mbf), in N, N, N m.
-        self._force_map = em.KN * np.array([
-            [0.0, 1.0, 0.0], [1.0, -1.0, 0.0], self._mf_row[_FORCE_IDX]])
+        self._force_rows = (em.KN * np.array([
+            [0.0, 1.0, 0.0], [1.0, -1.0, 0.0], self._mf_row[_FORCE_IDX]])).tolist()
         # Pitch moment about O and the feedforward force are linear in (B_f, B_r, M_f'):
         # their coefficients come from the core's functions once (Eq. 25; Q / l).
         unit = [AxleForces(1.0, 0.0, 0.0), AxleForces(0.0, 1.0, 0.0), AxleForces(0.0, 0.0, 1.0)]
-        self._q_coef = np.array([pitch_moment_nm(params, f) for f in unit])
-        self._ff_coef = np.array([cancelling_front_force_n(params, f) for f in unit])
-        self._pred_coef = np.array([predicted_pitch_rad(params, f) for f in unit])
+        self._q_coef = [pitch_moment_nm(params, f) for f in unit]
+        self._ff_coef = [cancelling_front_force_n(params, f) for f in unit]
+        self._pred_coef = [predicted_pitch_rad(params, f) for f in unit]
         self._gate = float(chi2.ppf(s.gate_probability, 1))
         self._prior_var = self._prior_variances()
         self._inputs = {role: _Input() for role in ROLE_ORDER}
@@ -944,13 +949,13 @@ class PitchEstimator:
         return None if ok else 'innovation gate'
 
     # ----------------------------------------------------------------- outputs
-    def _line(self, forces: np.ndarray) -> AntiDiveLine:
+    def _line(self, forces: list[float]) -> AntiDiveLine:
         """Build the core's line object at (B_f, B_r, M_f') without re-reading the params."""
-        m_f = 0.0 if self._rigid_axle else float(forces[2])
-        return AntiDiveLine(float(forces[0]), float(forces[1]), m_f, *self._line_constants)
+        m_f = 0.0 if self._rigid_axle else forces[2]
+        return AntiDiveLine(forces[0], forces[1], m_f, *self._line_constants)
 
-    def _line_jacobian(self, mean: np.ndarray, cov: np.ndarray,
-                       values: list[float]) -> np.ndarray:
+    def _line_jacobian(self, mean: list[float], cov: list[list[float]],
+                       values: list[float]) -> list[list[float]]:
         """d(line outputs)/d(B_f, B_r, M_f') by forward differences of the core's functions.
 
         The outputs are smooth rational functions of the forces, so the Jacobian is reused
@@ -960,29 +965,34 @@ class PitchEstimator:
         if self._jac is not None and self._jac_age < JACOBIAN_TICKS:
             self._jac_age += 1
             return self._jac
-        steps = np.sqrt(np.maximum(np.diag(cov), 1e-6)) * 1e-3
-        base = np.array(values)
-        jac = np.zeros((len(values), 3))
+        columns = []
         for j in range(3):
-            hi = mean.copy()
-            hi[j] += steps[j]
-            with np.errstate(invalid='ignore'):
-                jac[:, j] = (np.array(_line_values(self._line(hi))) - base) / steps[j]
-        self._jac = jac
+            step = math.sqrt(max(cov[j][j], 1e-6)) * 1e-3
+            hi = list(mean)
+            hi[j] += step
+            columns.append([(a - b) / step if math.isfinite(a - b) else math.nan
+                            for a, b in zip(_line_values(self._line(hi)), values)])
+        self._jac = [list(row) for row in zip(*columns)]
         self._jac_age = 1
-        return jac
+        return self._jac
 
     def _estimate(self, t: float) -> Estimate:
+        """Form the outputs; plain floats (the 3x3 algebra is cheaper than numpy calls)."""
         s = self.settings
         m = self.model
         x, p = self.x, self.P
-        # (B_f, B_r, M_f') in N, N, N m are linear in (F, Bf, Mbf).
-        sub = p[_FORCE_IDX][:, _FORCE_IDX]
-        mean = self._force_map @ x[_FORCE_IDX]
-        cov = self._force_map @ sub @ self._force_map.T
-        b_f, b_r, m_f = float(mean[0]), float(mean[1]), float(mean[2])
+        # (B_f, B_r, M_f') in N, N, N m are linear in z = (F, Bf, Mbf): mean A z, cov A S A'.
+        zi = _FORCE_IDX_LIST
+        z = [x.item(i) for i in zi]
+        sub = [[p.item(i, j) for j in zi] for i in zi]
+        amat = self._force_rows
+        mean = [sum(a * b for a, b in zip(row, z)) for row in amat]
+        asub = [[sum(row[k] * sub[k][j] for k in range(3)) for j in range(3)] for row in amat]
+        cov = [[sum(asub[i][k] * amat[j][k] for k in range(3)) for j in range(3)]
+               for i in range(3)]
+        b_f, b_r, m_f = mean
         total = b_f + b_r
-        total_sd = math.sqrt(max(sub[0, 0], 0.0)) * em.KN
+        total_sd = math.sqrt(max(sub[0][0], 0.0)) * em.KN
         threshold = s.braking_threshold_g * m.mass_kg * GRAVITY_M_S2
         if abs(total) <= max(threshold, 3.0 * total_sd):
             regime = 'coasting'
@@ -991,24 +1001,21 @@ class PitchEstimator:
         if regime != self._regime:
             self._jac = None
             self._regime = regime
-        line = self._line(mean)
-        values = _line_values(line)
+        values = _line_values(self._line(mean))
         jac = self._line_jacobian(mean, cov, values)
-        with np.errstate(invalid='ignore'):
-            var = ((jac @ cov) * jac).sum(axis=1)
-        stds = np.sqrt(np.maximum(var, 0.0))
         out = dict(zip(_LINE_OUTPUTS, values))
-        out_std = dict(zip(_LINE_OUTPUTS, (float(v) for v in stds)))
+        out_std = {name: _quad_sd(row, cov) for name, row in zip(_LINE_OUTPUTS, jac)}
         # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
         # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f').
-        brake_front = float(x[em.MBF]) * em.KN if m.hub_brakes else 0.0
+        brake_front = z[2] * em.KN if m.hub_brakes else 0.0
         alpha_defined = (regime == 'braking' and self._brake_seen and (
             not m.hub_brakes or (self._brake_front_nm > s.brake_on_nm
                                  and brake_front > s.brake_on_nm)))
         if alpha_defined and m.hub_brakes and m.four_by_four:
             alpha = m_f / brake_front
-            grad = (self._force_map[2] - alpha * em.KN * _E_MBF) / brake_front
-            alpha_sd = math.sqrt(max(float(grad @ sub @ grad), 0.0))
+            grad = [(a - (alpha * em.KN if k == 2 else 0.0)) / brake_front
+                    for k, a in enumerate(amat[2])]
+            alpha_sd = _quad_sd(grad, sub)
             out['alpha'], out_std['alpha'] = alpha, alpha_sd
             out['beta'] = beta_from_alpha(alpha)
             out_std['beta'] = alpha_sd / (1.0 + alpha) ** 2 if alpha != -1.0 else math.inf
@@ -1018,33 +1025,28 @@ class PitchEstimator:
             alpha = 0.0 if m.hub_brakes else math.inf
             out['alpha'], out_std['alpha'] = alpha, 0.0
             out['beta'], out_std['beta'] = beta_from_alpha(alpha), 0.0
-        undefined = list(_LINE_OUTPUTS[:1] + _LINE_OUTPUTS[1:2] + _LINE_OUTPUTS[4:]) \
-            if regime == 'coasting' else []
+        undefined = list(_UNDEFINED_COASTING) if regime == 'coasting' else []
         # Before the brakes act (and in traction) alpha is undefined (Fig. 10).
         if not alpha_defined:
             undefined += ['alpha', 'beta']
         for name in undefined:
             out[name] = math.nan
             out_std[name] = math.nan
-
         # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
         # strapdown gyro pitch; named as the true pitch of truth.csv.
-        pitch = float(x[em.TH]) * em.MRAD
-        pitch_sd = math.sqrt(max(float(p[em.TH, em.TH]), 0.0)) * em.MRAD
-        # Predicted pitch: steady suspension pitch plus tyres of the estimated forces (Eqs.
-        # 25, 39, Table 4), linear in (B_f, B_r, M_f').
-        pred = float(self._pred_coef @ mean)
-        pred_sd = math.sqrt(max(float(self._pred_coef @ cov @ self._pred_coef), 0.0))
-        q_nm = float(self._q_coef @ mean)
-        q_sd = math.sqrt(max(float(self._q_coef @ cov @ self._q_coef), 0.0))
-        ff = float(self._ff_coef @ mean)
-        ff_sd = math.sqrt(max(float(self._ff_coef @ cov @ self._ff_coef), 0.0))
-        sd3 = np.sqrt(np.maximum(cov.diagonal(), 0.0))
+        pitch = x.item(em.TH) * em.MRAD
+        pitch_sd = math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD
+        # Predicted pitch (steady suspension plus tyres of the estimated forces, Eqs. 25, 39,
+        # Table 4), the pitch moment and the feedforward force: linear in (B_f, B_r, M_f').
+        pred = _dot(self._pred_coef, mean)
+        q_nm = _dot(self._q_coef, mean)
+        ff = _dot(self._ff_coef, mean)
         return Estimate(
             stamp_s=t, regime=regime, alpha_defined=bool(alpha_defined),
-            braking_front_n=b_f, braking_front_n_std=float(sd3[0]),
-            braking_rear_n=b_r, braking_rear_n_std=float(sd3[1]),
-            front_driveline_torque_nm=m_f, front_driveline_torque_nm_std=float(sd3[2]),
+            braking_front_n=b_f, braking_front_n_std=math.sqrt(max(cov[0][0], 0.0)),
+            braking_rear_n=b_r, braking_rear_n_std=math.sqrt(max(cov[1][1], 0.0)),
+            front_driveline_torque_nm=m_f,
+            front_driveline_torque_nm_std=math.sqrt(max(cov[2][2], 0.0)),
             bf_share=out['bf_share'], bf_share_std=out_std['bf_share'],
             bf_over_br=out['bf_over_br'], bf_over_br_std=out_std['bf_over_br'],
             alpha=out['alpha'], alpha_std=out_std['alpha'],
@@ -1053,8 +1055,24 @@ class PitchEstimator:
             h0_m=out['h0_m'], h0_m_std=out_std['h0_m'],
             hsf_100_m=out['hsf_100_m'], hsf_100_m_std=out_std['hsf_100_m'],
             anti_dive_pct=out['anti_dive_pct'], anti_dive_pct_std=out_std['anti_dive_pct'],
-            pitch_pred_deg=math.degrees(pred), pitch_pred_deg_std=math.degrees(pred_sd),
+            pitch_pred_deg=math.degrees(pred),
+            pitch_pred_deg_std=math.degrees(_quad_sd(self._pred_coef, cov)),
             pitch_deg=math.degrees(pitch), pitch_deg_std=math.degrees(pitch_sd),
-            pitch_moment_nm=q_nm, pitch_moment_nm_std=q_sd,
-            feedforward_front_force_n=ff, feedforward_front_force_n_std=ff_sd,
+            pitch_moment_nm=q_nm, pitch_moment_nm_std=_quad_sd(self._q_coef, cov),
+            feedforward_front_force_n=ff,
+            feedforward_front_force_n_std=_quad_sd(self._ff_coef, cov),
         )
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _quad_sd(g: list[float], cov: list[list[float]]) -> float:
+    """sqrt(g' C g) for a 3-vector g and a 3x3 covariance C (nan if g has a nan)."""
+    var = 0.0
+    for i in range(3):
+        gi = g[i]
+        row = cov[i]
+        var += gi * (row[0] * g[0] + row[1] * g[1] + row[2] * g[2])
+    return math.sqrt(var) if var > 0.0 else (0.0 if var == 0.0 else math.nan)
