@@ -63,7 +63,9 @@ BANDS = (
     Band('h0_m', 'h0_m', 'h_0 (Eq. 27)', 1000.0, 'mm', None),
     Band('hsf_100_m', 'hsf_100_m', 'h_sf for 100 % (Eq. 28)', 1000.0, 'mm', lambda _: 0.020),
     Band('anti_dive_pct', 'anti_dive_pct', 'anti-dive of the pole', 1.0, '%', None),
-    Band('pitch_pred_deg', 'pitch_deg', 'pitch (vs true pitch)', 1.0, 'deg', lambda _: 0.05),
+    Band('pitch_pred_deg', 'pitch_pred_deg', 'pitch, steady + tyres', 1.0, 'deg',
+         lambda _: 0.05),
+    Band('pitch_deg', 'pitch_deg', 'body pitch (filter)', 1.0, 'deg', lambda _: 0.05),
 )
 """Quantities of the summary; bands are the production-sensor targets of the estimator."""
 
@@ -221,10 +223,6 @@ def end_to_end(out: Path) -> None:
     start, end = steady_phase(truth)
     print()
     print(format_comparison(compare(columns, truth), start, end))
-    # The plot's force panel names the forces as truth.csv does.
-    columns = {**columns, 'B_f_n': columns['braking_front_n'],
-               'B_f_n_std': columns['braking_front_n_std'],
-               'B_r_n': columns['braking_rear_n'], 'B_r_n_std': columns['braking_rear_n_std']}
     png = plots.plot_run(truth, columns, out / 'demo_run.png',
                          title='make demo: 4x4 -0.5 g braking, pitch_estimator over DDS '
                                '(dashed, +-1 std) against the truth (solid)',

@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from tractor_pitch_ros.core.estimator import CSV_COLUMNS, EXTRA_COLUMNS
 from tractor_pitch_ros.core.params import TractorParams
 
 OUTPUT_TOPIC = 'pitch_estimate'
@@ -31,13 +32,11 @@ MARKER_TOPIC = 'pitch_markers'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 """Diagnostics, absolute as the diagnostics aggregator expects."""
 
-VALUE_FIELDS: tuple[str, ...] = (
-    'bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m', 'hsf_100_m',
-    'anti_dive_pct', 'pitch_pred_deg', 'braking_front_n', 'braking_rear_n',
-    'front_driveline_torque_nm', 'pitch_moment_nm', 'feedforward_front_force_n')
-"""
-Quantities of the numeric output (``Estimate`` attributes of the same names); each is
-followed by ``<name>_std``."""
+VALUE_FIELDS: tuple[tuple[str, str], ...] = (
+    tuple((column, column) for column in CSV_COLUMNS[1:]) + tuple(EXTRA_COLUMNS.items()))
+"""(message name, ``Estimate`` attribute) of each quantity: the names are the CSV columns of
+``tractor-pitch analyze`` (the shared columns, then the estimator's extra ones, forces named
+as in ``truth.csv``); each is followed by ``<name>_std``."""
 
 STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
 """Status entries: ``alpha_defined`` 1/0; ``regime`` +1 braking, -1 traction, 0 coasting."""
@@ -45,11 +44,12 @@ STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
 REGIME_CODES = {'braking': 1.0, 'traction': -1.0, 'coasting': 0.0}
 
 OUTPUT_NAMES: tuple[str, ...] = tuple(
-    name for field in VALUE_FIELDS for name in (field, f'{field}_std')) + STATUS_FIELDS
+    n for name, _ in VALUE_FIELDS for n in (name, f'{name}_std')) + STATUS_FIELDS
 """The ``name`` array of every numeric output message, in this fixed order."""
 
 
-_VALUES = operator.attrgetter(*OUTPUT_NAMES[:-len(STATUS_FIELDS)])
+_VALUES = operator.attrgetter(*(a for _, attribute in VALUE_FIELDS
+                                 for a in (attribute, f'{attribute}_std')))
 
 
 def estimate_values(estimate: Any) -> list[float]:
