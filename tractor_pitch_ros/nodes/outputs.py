@@ -48,8 +48,8 @@ OUTPUT_NAMES: tuple[str, ...] = tuple(
 """The ``name`` array of every numeric output message, in this fixed order."""
 
 
-_VALUES = operator.attrgetter(*(a for _, attribute in VALUE_FIELDS
-                                 for a in (attribute, f'{attribute}_std')))
+_ATTRIBUTES = tuple(a for _, attribute in VALUE_FIELDS for a in (attribute, f'{attribute}_std'))
+_VALUES = operator.attrgetter(*_ATTRIBUTES)
 
 
 def estimate_values(estimate: Any) -> list[float]:
