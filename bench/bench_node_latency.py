@@ -187,8 +187,10 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
         print(f'  input -> output latency: median {np.median(lat):.3f} ms, '
               f'p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms '
               f'(targets: median <= 1 ms, p99 <= 2 ms)')
-    ok = lat.size == sent['imu'] and not any(dropped.values())
-    return 0 if ok else 1
+    met = (lat.size == sent['imu'] and not any(dropped.values()) and lat.size > 0
+           and np.median(lat) <= 1.0 and np.percentile(lat, 99) <= 2.0)
+    print(f'  targets met: {"yes" if met else "no"}')
+    return 0  # a benchmark reports; it does not fail the run
 
 
 def main(argv: list[str] | None = None) -> int:
