@@ -213,3 +213,20 @@ def test_a_late_sample_is_assimilated_at_the_next_tick_and_counted():
     assert health.inputs['ground_speed'].late == 1
     run(estimator, [GroundSpeedSample(0.1, 15.0)])
     assert estimator.health().inputs['ground_speed'].rejected['stale'] == 1
+
+
+def test_hub_transducers_without_an_imu_tick_and_report_the_pitch_unobservable():
+    estimator = PitchEstimator(PARAMS)
+    samples = []
+    for k in range(1, 501):
+        t = k * 0.002
+        samples.append(WheelTorqueSample(t, np.array([-100.0, -100.0, 150.0, 150.0]),
+                                         np.array([34.0, 34.0, 22.7, 22.7])))
+        if k % 5 == 0:
+            samples.append(GroundSpeedSample(t, 15.0))
+    estimates = run(estimator, samples)
+    assert len(estimates) == 500
+    health = estimator.health()
+    assert 'pitch' in health.unobservable
+    assert health.sensor_set.startswith('hub transducers')
+    assert estimates[-1].pitch_deg_std > estimates[10].pitch_deg_std * 0.99

@@ -589,17 +589,16 @@ class PitchEstimator:
         active = self._active(t)
         hub = 'wheel_torque' in active and self._hub_torque_recent
         out = []
-        if 'imu' not in active and not hub:
-            out += ['total force', 'front share', 'pitch']
-        elif not hub and 'imu' not in active:
-            out.append('front share')
+        if 'imu' not in active:
+            # Without the IMU nothing measures the pitch (the gyro) or its gravity leak.
+            out += ['pitch', 'accelerometer bias']
+            if not hub:
+                out += ['total force', 'front share']
         if self.model.hub_brakes and 'brake_torque' not in active:
             out.append('alpha (no brake torque)')
         if not ({'ground_speed', 'wheel_slip'} & active) and not (
                 'wheel_torque' in active and self._wheel_speed_recent):
             out.append('ground speed')
-        if 'imu' not in active:
-            out.append('accelerometer bias')
         return tuple(out)
 
     # ----------------------------------------------------------------- filter core
