@@ -1,4 +1,5 @@
-"""``tractor-pitch analyze`` speed against real time (issue 4 target: at least 30x).
+"""
+``tractor-pitch analyze`` speed against real time (issue 4 target: at least 30x).
 
 A simulated 4x4 -0.5 g braking bag at the standard profile's rates (IMU 500 Hz, brake torque
 and wheel speeds 200 Hz, radar and wheel slip 50 Hz; production sensors, and the

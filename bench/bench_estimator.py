@@ -1,4 +1,5 @@
-"""Median time of one estimator step (issue 4 target: <= 50 us).
+"""
+Median time of one estimator step (issue 4 target: <= 50 us).
 
 A step is everything the filter does for one IMU tick: assimilating the samples buffered
 since the previous tick (brake torque, wheel speeds, radar), predicting, the IMU update, the

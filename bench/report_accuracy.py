@@ -1,4 +1,5 @@
-"""Accuracy and consistency of the estimator over seeded simulated runs (issue 4 report).
+"""
+Accuracy and consistency of the estimator over seeded simulated runs (issue 4 report).
 
 For each case (sensor set x manoeuvre) and each seed: simulate the run (standard error
 profile, the seed draws the constant errors), write it as a bag, run the estimator over the

@@ -1,4 +1,5 @@
-"""Accuracy and consistency of the estimator against the simulator's truth (issue 4).
+"""
+Accuracy and consistency of the estimator against the simulator's truth (issue 4).
 
 The simulated paper manoeuvres (4x4, brakes on the hubs, -0.5 g and -0.3 g; a traction run;
 a 4x2 run) with the standard error profile go through a real bag and the contract decoders.

@@ -1,5 +1,8 @@
-"""``tractor-pitch analyze`` end to end: real bags from the simulator, the CSV contract, the
-plot with the truth overlaid, topic remapping, and one-line errors for unusable bags.
+"""
+``tractor-pitch analyze`` end to end on real bags from the simulator.
+
+The CSV contract, the plot with the truth overlaid, topic remapping, and one-line errors
+for unusable bags.
 """
 
 import numpy as np
@@ -22,7 +25,7 @@ SHORT = Manoeuvre(name='short stop', initial_speed_m_s=12.0, duration_s=2.0,
 
 @pytest.fixture(scope='module')
 def short_run(tmp_path_factory):
-    """A 2 s braking run written as ``DIR/bag`` (default names) and ``DIR/truth.csv``."""
+    """Write a 2 s braking run as ``DIR/bag`` (default names) and ``DIR/truth.csv``."""
     result = run_scenario(load_params(), SHORT, seed=4)
     folder = tmp_path_factory.mktemp('run')
     write_bag(folder / 'bag', result.sensors)

@@ -1,5 +1,8 @@
-"""Fast unit tests of the estimator: settings, bad data, time resets, gating, covariance,
-undefined alpha before braking, observability fallback, staleness and determinism.
+"""
+Fast unit tests of the estimator.
+
+Settings, bad data, time resets, gating, covariance, undefined alpha before braking,
+observability fallback, staleness and determinism.
 
 The inputs are synthetic (a tractor rolling at constant speed, then braking at a constant
 rate) so that these tests need neither the simulator nor a bag.
@@ -23,7 +26,7 @@ PARAMS = load_params()
 
 def synthetic(duration_s=3.0, brake_from_s=1.0, decel_g=0.3, seed=0, radar=True,
               brakes=True, wheels=True):
-    """Samples of a straight run: 15 m/s, braking from ``brake_from_s`` (noisy, seeded)."""
+    """Build the samples of a straight run: 15 m/s, braking from ``brake_from_s`` (seeded)."""
     rng = np.random.default_rng(seed)
     out = []
     v = 15.0

@@ -1,4 +1,5 @@
-"""``tractor-pitch analyze``: run the online estimator over a rosbag2 bag, without DDS.
+"""
+``tractor-pitch analyze``: run the online estimator over a rosbag2 bag, without DDS.
 
 Reads the input topics of the contract from the bag (sqlite3 or mcap, folder or single
 file), decodes them with the same code the ``pitch_estimator`` node uses
@@ -84,7 +85,8 @@ def _normalise(name: str) -> str:
 
 def select_topics(bag_topics: dict[str, Any], remaps: Sequence[tuple[str, str]]
                   ) -> dict[str, str]:
-    """Map each bag topic to use onto its role; BagError on wrong types or no topic at all.
+    """
+    Map each bag topic to use onto its role; BagError on wrong types or no topic at all.
 
     A remapped role must be in the bag; default names are optional (a bag may carry any
     sensor set the estimator can use).
@@ -147,7 +149,8 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
                 bad: Optional[dict[str, int]] = None, progress: bool = False
                 ) -> Iterator[Sample]:
-    """Decode the samples of a bag's input topics, in the bag's order (contract decoders).
+    """
+    Decode the samples of a bag's input topics, in the bag's order (contract decoders).
 
     Messages the contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by
     role and skipped, as the node does.

@@ -1,6 +1,7 @@
-"""Online estimator of the force split B_f/B_r, alpha and the 100 % anti-dive line.
+"""
+Online estimator of the force split B_f/B_r, alpha and the 100 % anti-dive line.
 
-An extended Kalman filter (filterpy's Van Loan discretisation, sequential scalar updates)
+An extended Kalman filter (filterpy's Van Loan discretisation, one gated vector update a tick)
 over the state of :mod:`tractor_pitch_ros.core.estimator_models`. It fuses whatever arrives:
 
 - ``imu``: specific force (total force, with the gravity component of the pitch) and pitch
@@ -75,7 +76,8 @@ def _num(default: float, unit: str, doc: str, low: float, high: float) -> Any:
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    """Filter tuning, gating, staleness and priors; every field has a unit, doc and range.
+    """
+    Filter tuning, gating, staleness and priors; every field has a unit, doc and range.
 
     The white-noise and prior values default to the standard sensor error profile
     (DESIGN-NOTES section 7); the process noises are the filter's model of how fast the
@@ -287,13 +289,14 @@ class FilterHealth:
 
     @property
     def ok(self) -> bool:
-        """True while the IMU (or the hub transducers) tick and nothing is unobservable."""
+        """Tell whether the filter ticks and nothing is unobservable."""
         return self.ticks > 0 and not self.unobservable
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """One output of the estimator at ``stamp_s`` (paper signs, SI units).
+    """
+    One output of the estimator at ``stamp_s`` (paper signs, SI units).
 
     Quantities that are undefined in the current regime are ``nan`` (with ``nan`` std):
     before braking begins (coasting) the force split, alpha, gamma, h_0 and h_sf,100 are
@@ -388,7 +391,8 @@ class _Input:
 
 
 class PitchEstimator:
-    """Extended Kalman filter of the force split, alpha and the 100 % anti-dive line.
+    """
+    Extended Kalman filter of the force split, alpha and the 100 % anti-dive line.
 
     ``process(sample)`` consumes one decoded sample and returns an :class:`Estimate` for
     every tick (IMU sample, 500 Hz in the standard profile), otherwise ``None``. It never
@@ -539,7 +543,8 @@ class PitchEstimator:
 
     @property
     def last_nis(self) -> tuple[float, int]:
-        """Normalised innovation squared of the last tick's update and its degrees of freedom.
+        """
+        Normalised innovation squared of the last tick's update and its degrees of freedom.
 
         Pseudo-measurements are included; a consistent filter averages NIS/dof near 1.
         """
@@ -654,7 +659,8 @@ class PitchEstimator:
         return True
 
     def _flush(self) -> None:
-        """One EKF update with every row of the tick, each gated on its own innovation.
+        """
+        One EKF update with every row of the tick, each gated on its own innovation.
 
         All rows are linearised at the same prior (the state predicted to the tick), so one
         vector update equals the sequential scalar ones up to second-order terms and costs a
@@ -756,7 +762,8 @@ class PitchEstimator:
         return self._estimate(t)
 
     def _pseudo_measurements(self, imu_ok: bool) -> None:
-        """Apply the model relations as zero-valued pseudo-measurements, once per tick.
+        """
+        Apply the model relations as zero-valued pseudo-measurements, once per tick.
 
         The pitch model against the strapdown pitch and the axle torque balance; their model
         errors are correlated over ``model_error_time_s``, so the variance per tick is the
@@ -955,7 +962,8 @@ class PitchEstimator:
 
     def _line_jacobian(self, mean: list[float], cov: list[list[float]],
                        values: list[float]) -> list[list[float]]:
-        """d(line outputs)/d(B_f, B_r, M_f') by forward differences of the core's functions.
+        """
+        d(line outputs)/d(B_f, B_r, M_f') by forward differences of the core's functions.
 
         The outputs are smooth rational functions of the forces, so the Jacobian is reused
         for ``JACOBIAN_TICKS`` ticks (the forces change little in 20 ms); values are always

@@ -1,4 +1,5 @@
-"""Process and measurement models of the pitch estimator (see ``docs/estimator.md``).
+"""
+Process and measurement models of the pitch estimator (see ``docs/estimator.md``).
 
 The filter state, in internal units chosen so that the covariance stays well conditioned
 (forces in kN, torques in kN m, pitch in mrad)::
@@ -62,7 +63,8 @@ MRAD = 1.0e-3
 
 @dataclass(frozen=True)
 class VehicleModel:
-    """Constants of the models, derived once from :class:`TractorParams`.
+    """
+    Constants of the models, derived once from :class:`TractorParams`.
 
     The pitch moment Q about O is linear in (B_f, B_r, M_f'); its coefficients are taken from
     :func:`tractor_pitch_ros.core.pitch.pitch_moment_nm` with unit forces (Eq. 25), and the
@@ -166,7 +168,8 @@ class VehicleModel:
         return dataclasses.replace(self, radius_shrink_front=front, radius_shrink_rear=rear)
 
     def front_wheel_torque_row(self) -> np.ndarray:
-        """Row r with M_f = r . x (kN m), the axle's torque on the front wheels (Eq. 20).
+        """
+        Row r with M_f = r . x (kN m), the axle's torque on the front wheels (Eq. 20).
 
         M_f = R_f B_f - I_f w_f': the wheels' spin inertia takes its share.
         """
@@ -183,7 +186,8 @@ class VehicleModel:
         return row
 
     def driveline_torque_row(self) -> np.ndarray:
-        """Row r with M_f' = r . x (kN m), the driveline torque at the front hub input.
+        """
+        Row r with M_f' = r . x (kN m), the driveline torque at the front hub input.
 
         4x4: M_f' = tau M_f - M_brk (Eq. 20 with M_f the wheel torque): with the front brakes
         on the hubs M_brk is the front brake torque; with body brakes (or none) the whole
@@ -205,7 +209,8 @@ class VehicleModel:
         return self.tau_r_front_m / self.front_radius_m
 
     def pitch_moment_row(self) -> np.ndarray:
-        """Row r with Q = r . x (kN m): Q of Eq. (25) with B_r = F - B_f and wheel inertia.
+        """
+        Row r with Q = r . x (kN m): Q of Eq. (25) with B_r = F - B_f and wheel inertia.
 
         The reaction of the wheels' spin inertia, -I_r w_r' + (l/l_sf - 1) I_f w_f', acts on
         the body through the rear hub and the front arm.
@@ -219,7 +224,8 @@ class VehicleModel:
         return row
 
     def continuous(self) -> np.ndarray:
-        """Return A of x' = A x + w (w white noise of the filter's PSDs).
+        """
+        Return A of x' = A x + w (w white noise of the filter's PSDs).
 
         v' = -F/m; F'' = white jerk; B_f' = share_0 F' + white (the front force follows the
         total at the nominal brake split plus a random walk); pitch: J phi'' + r_f l^2 phi' +
@@ -240,7 +246,8 @@ class VehicleModel:
 
 
 class Discretiser:
-    """Van Loan discretisation of the linear process model, cached per time step.
+    """
+    Van Loan discretisation of the linear process model, cached per time step.
 
     Van Loan's Q_d is linear in the noise intensities, so the noise of the ``switched``
     states is kept apart, per unit PSD: ``Q_d = base + sum_j psd_j unit_j`` lets the filter
@@ -276,7 +283,8 @@ class Discretiser:
 
 
 def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
-    """Front and rear vertical axle loads with the longitudinal load transfer, N.
+    """
+    Front and rear vertical axle loads with the longitudinal load transfer, N.
 
     The transfer is (F h + I_f |w_f'| + I_r |w_r'|) / l: the braking force at the centre of
     gravity height plus the reaction of the wheels' spin deceleration.
@@ -287,7 +295,8 @@ def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
 
 
 def accel_model(model: VehicleModel, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
+    """
+    Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
 
     Returns (h(x), indices, Jacobian entries). Nose down positive tilts the x axis
     downwards, so gravity adds -g sin theta to the specific force; the heave acceleration is
@@ -306,7 +315,8 @@ RADAR_IDX = np.array([V, SR])
 
 
 def pitch_consistency_row(model: VehicleModel) -> np.ndarray:
-    """Row r with r . x = th - phi - phi_tyres - pe (mrad), a pseudo-measurement.
+    """
+    Row r with r . x = th - phi - phi_tyres - pe (mrad), a pseudo-measurement.
 
     The strapdown pitch equals the suspension pitch of Eq. (25) plus the tyre pitch of
     Eq. (39) up to the model error pe, a slowly varying state: a constant model error then
@@ -321,7 +331,8 @@ def pitch_consistency_row(model: VehicleModel) -> np.ndarray:
 
 
 def torque_balance_rows(model: VehicleModel) -> list[np.ndarray]:
-    """Rows r with r . x = 0: the quasi-static torque balance of the axles (kN m).
+    """
+    Rows r with r . x = 0: the quasi-static torque balance of the axles (kN m).
 
     4x4 (one rigid shaft, no centre differential, Section 3.2): per axle
     tau_f M_f = M_f' + M_brk,f and tau_r M_r = M_brk,r + M_d - G M_f' (the front hub
@@ -344,7 +355,8 @@ def torque_balance_rows(model: VehicleModel) -> list[np.ndarray]:
 
 def slip_model(model: VehicleModel, x: np.ndarray, front: bool
                ) -> tuple[float, np.ndarray, np.ndarray]:
-    """Mean measured slip of one axle: kappa_m = -c B / F_z + e - s.
+    """
+    Mean measured slip of one axle: kappa_m = -c B / F_z + e - s.
 
     Slip-force relation B = C F_z (-kappa) with the compliance c = 1/C, the load F_z with the
     longitudinal transfer F h/l; a rolling radius error e adds e, a radar scale error s
