@@ -8,7 +8,8 @@ PitchEstimator` in the bag's order and writes one CSV row per estimate (one per 
 the shared columns ``time_s, bf_share, bf_over_br, alpha, gamma_deg, h0_m, hsf_100_m,
 anti_dive_pct, pitch_pred_deg`` with ``<column>_std``, then the filter's body pitch
 ``pitch_deg`` and the axle forces ``B_f_n, B_r_n``, ``mf_prime_nm`` (named as in
-``truth.csv``), beta, the pitch moment and the feedforward force. Undefined values (alpha before braking) are empty cells.
+``truth.csv``), beta, the pitch moment and the feedforward force. Undefined values (alpha
+before braking) are empty cells.
 
 Topic names are remappable: ``--topic imu:=/tractor/imu`` (role ``:=`` name; the roles are
 wheel_torque, brake_torque, wheel_slip, ground_speed and imu); a name without a leading
