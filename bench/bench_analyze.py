@@ -48,7 +48,8 @@ def main() -> int:
             total = time.perf_counter() - start
             print(f'{sensors:12s}: {duration:.2f} s of bag, {count} messages, analyzed in '
                   f'{total:.2f} s = {duration / total:5.1f}x real time (target >= '
-                  f'{TARGET:.0f}x); reading + decoding alone {duration / read:5.1f}x '
+                  f'{TARGET:.0f}x: {"met" if duration / total >= TARGET else "NOT met"}); '
+                  f'reading + decoding alone {duration / read:5.1f}x '
                   f'({read / count * 1e6:.1f} us/message), estimator alone '
                   f'{duration / filt:5.1f}x')
     return 0

@@ -68,7 +68,8 @@ def main() -> int:
                       f'p90 {sorted(best)[int(0.9 * len(best))] * 1e6:6.1f} us, '
                       f'{sum(best) / duration * 1e3:6.1f} ms CPU per s of bag '
                       f'({len(best)} ticks, {len(samples)} samples; target median '
-                      f'<= {TARGET_US:.0f} us)')
+                      f'<= {TARGET_US:.0f} us: '
+                      f'{"met" if median_us <= TARGET_US else "NOT met"})')
     return 0
 
 
