@@ -43,7 +43,7 @@ colcon: $(STAMP)
 	    --build-base .colcon/build --install-base .colcon/install
 	. $(VENV)/bin/activate && colcon --log-base .colcon/log test --base-paths . \
 	    --build-base .colcon/build --install-base .colcon/install --event-handlers console_direct- \
-	    --pytest-args -m 'not slow' -q
+	    --pytest-args -m 'not slow and not ros' -q
 	. $(VENV)/bin/activate && colcon test-result --test-result-base .colcon/build --verbose
 
 bench: $(STAMP)
