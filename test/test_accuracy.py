@@ -97,11 +97,14 @@ def test_4x2_run_has_alpha_zero_and_the_statically_determined_split(sensors):
 
 
 @pytest.mark.slow
-def test_reported_std_covers_the_truth_over_seeded_runs():
+def test_reported_std_are_consistent_with_the_errors_over_seeded_runs():
+    # Four runs are four independent samples (a run's errors are strongly correlated): the
+    # mean NEES must lie in the chi-square band of four runs; coverage is checked loosely
+    # here and reported over 50 runs by bench/report_accuracy.py (docs/estimator.md).
     runs = [case('production', 'brake', -0.5, seed) for seed in range(1, 5)]
     summary = report.summarise('production', runs)
     for name in ('bf_share', 'hsf_100_m', 'pitch_deg', 'pitch_pred_deg'):
         q = summary[name]
-        assert q['cover2'] >= 0.85, f'{name}: 2-std coverage {q["cover2"]:.2f}'
-        assert q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f} overconfident'
+        assert q['nees_low'] <= q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f}'
+        assert q['cover2'] >= 0.75, f'{name}: 2-std coverage {q["cover2"]:.2f}'
     assert 0.02 < summary['nis']['per_dof'] < 2.0

@@ -102,7 +102,7 @@ def test_non_finite_samples_are_rejected_and_counted_never_raised(bad):
 def test_out_of_range_values_are_rejected():
     estimator = PitchEstimator(PARAMS)
     extra = [ImuSample(0.5, 500.0, 0.0, math.nan), GroundSpeedSample(0.5, 400.0),
-             ImuSample(0.502, 0.0, 0.0, math.nan)]
+             ImuSample(0.502, 0.0, 0.0, math.nan), ImuSample(0.504, 0.0, 0.0, math.nan)]
     run(estimator, synthetic(duration_s=0.2) + extra)
     health = estimator.health()
     assert health.inputs['imu'].rejected['out of range'] == 1
@@ -210,7 +210,8 @@ def test_estimates_do_not_depend_on_the_arrival_order_within_a_tick():
 def test_a_late_sample_is_assimilated_at_the_next_tick_and_counted():
     estimator = PitchEstimator(PARAMS)
     samples = synthetic(duration_s=0.5)
-    late = [GroundSpeedSample(0.49, 15.0), ImuSample(0.502, 0.0, 0.0, math.nan)]
+    late = [GroundSpeedSample(0.49, 15.0), ImuSample(0.502, 0.0, 0.0, math.nan),
+            ImuSample(0.504, 0.0, 0.0, math.nan)]
     run(estimator, samples + late)
     health = estimator.health()
     assert health.inputs['ground_speed'].late == 1

@@ -188,6 +188,9 @@ class EstimatorSettings:
     force_prior_g: float = _num(0.6, 'g', 'prior of the total and front force, in units of '
                                 'the weight', 1e-3, 5.0)
     # Gating, validity and staleness.
+    covariance_ticks: int = _num(2, '1', 'the covariance is propagated and updated every '
+                                 'this many IMU ticks (their samples together); the mean and '
+                                 'the estimate at every tick', 1, 50)
     gate_probability: float = _num(0.99999, '1', 'innovation gate: a measurement whose NIS '
                                    'exceeds this chi-square quantile is rejected',
                                    0.5, 1.0 - 1e-12)
@@ -495,6 +498,12 @@ class PitchEstimator:
         self._active_until = -math.inf
         self._accel_nis = 1.0
         self._gyro_prev = math.nan
+        self._pending: list[ImuSample] = []
+        self._cov_updates = 0
+        self._std_cache: Optional[tuple[Any, ...]] = None
+        self._t_cov: Optional[float] = None
+        self._fd_sum = 0.0
+        self._tick_period = 0.002
         self._rows: list[tuple[str, np.ndarray, np.ndarray, float, float, str]] = []
         self._lag = 0.0
         self._gyro_rate = 0.0
@@ -607,11 +616,29 @@ class PitchEstimator:
         return tuple(out)
 
     # ----------------------------------------------------------------- filter core
-    def _predict(self, t: float) -> None:
+    def _predict_mean(self, t: float) -> None:
+        """Propagate the mean to ``t`` (every tick); the gyro rate drives the body pitch."""
         if self._t is None:
-            self._t = t
+            self._t = self._t_cov = t
             return
         dt = t - self._t
+        if dt <= 0.0:
+            return
+        phi = self._disc(dt)[0]
+        self._fd_sum += abs(self.x[em.FD]) * dt
+        self.x = phi @ self.x
+        # Strapdown: the gyro rate of this tick interval drives the body pitch.
+        self.x[em.TH] += self._gyro_rate * dt
+        self._t = t
+
+    def _predict_cov(self) -> None:
+        """Propagate the covariance from its last update to the mean's time.
+
+        The process model is linear and time invariant, so one step over the whole interval
+        equals the steps of the mean (Phi(a) Phi(b) = Phi(a + b)); the state-dependent
+        noise terms use the interval's mean |F'|.
+        """
+        dt = self._t - self._t_cov
         if dt <= 0.0:
             return
         s = self.settings
@@ -619,19 +646,17 @@ class PitchEstimator:
         # Manoeuvre detection: the total force may change fast only while the brake torque
         # or the accelerometer says it does; at steady state a quiet force model lets the
         # gyro bias and the pitch be told apart from a tyre pitch rate.
-        jerk = s.force_jerk_psd if t <= self._active_until else s.force_jerk_quiet_psd
+        jerk = s.force_jerk_psd if self._t <= self._active_until else s.force_jerk_quiet_psd
         braking = self._brake_front_nm + self.x[em.MBR] * em.KN > s.brake_on_nm
         drive = s.drive_torque_braking_psd if braking else s.drive_torque_psd
-        fd = self.x[em.FD]
-        self.x = phi @ self.x
-        # Strapdown: the gyro rate of this tick interval drives the body pitch.
-        self.x[em.TH] += self._gyro_rate * dt
+        fd = self._fd_sum / dt
+        self._fd_sum = 0.0
         p = phi @ self.P @ phi.T
         p += q
         p += jerk * unit_fd
         if drive:
             p += drive * unit_md
-        p[em.TH, em.TH] += (s.gyro_noise_rad_s / em.MRAD * dt) ** 2
+        p[em.TH, em.TH] += (s.gyro_noise_rad_s / em.MRAD) ** 2 * dt * self._tick_period
         # Front and rear compliances drift together (one tyre family, one surface).
         common = max(s.compliance_psd - 0.5 * s.compliance_difference_psd, 0.0) * dt
         p[em.CF, em.CR] += common
@@ -650,7 +675,7 @@ class PitchEstimator:
             scale = np.ones(em.N_STATES)
             scale[over] = np.sqrt(self._prior_var[over] / diag[over])
             self.P *= np.outer(scale, scale)
-        self._t = t
+        self._t_cov = self._t
 
     def _update(self, role: str, idx: np.ndarray, jac: np.ndarray, resid: float,
                 var: float, detect: str = '') -> bool:
@@ -724,7 +749,7 @@ class PitchEstimator:
         self._nis_sum = 0.0
         self._nis_count = 0
         if self._t is not None:
-            self._tick_dt = t - self._t
+            self._tick_period = t - self._t
         imu_ok = False
         if role == 'imu':
             reason = self._imu_valid(sample)
@@ -739,10 +764,24 @@ class PitchEstimator:
                 self._inputs['imu'].reject(reason)
         else:
             self._gyro_rate = 0.0
-        self._predict(t)
+        self._predict_mean(t)
+        if role == 'imu' and self._ticks % self.settings.covariance_ticks:
+            # A light tick: the mean moves on; its IMU sample (and what is buffered) waits
+            # for the next covariance update.
+            if imu_ok:
+                self._pending.append(sample)
+            self._ticks += 1
+            return self._estimate(t)
+        self._tick_dt = t - self._t_cov
+        self._predict_cov()
+        self._cov_updates += 1
+        for pending in self._pending:
+            self._lag = t - pending.stamp_s
+            self._assimilate('imu', pending)
+        self._pending = []
         if self._buffer:
             # Every buffered sample older than the tick, in stamp order (ties: ROLE_ORDER),
-            # linearised at the tick; the speed models account for the sample's age.
+            # linearised at the tick; the models account for the sample's age.
             due = sorted((b for b in self._buffer if b[0] < t), key=lambda b: (b[0], b[1]))
             self._buffer = [b for b in self._buffer if b[0] >= t]
             for stamp, _, buffered in due:
@@ -807,7 +846,7 @@ class PitchEstimator:
         """Accelerometer update; the gyro was the input of the prediction to this tick."""
         s = self.settings
         acc = sample.accel_x_m_s2
-        value, idx, jac = em.accel_model(self.model, self.x)
+        value, idx, jac = em.accel_model(self.model, self.x, self._lag, self._gyro_rate)
         ok = self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2, 'accel')
         return None if ok else 'innovation gate'
 
@@ -991,12 +1030,19 @@ class PitchEstimator:
         # (B_f, B_r, M_f') in N, N, N m are linear in z = (F, Bf, Mbf): mean A z, cov A S A'.
         zi = _FORCE_IDX_LIST
         z = [x.item(i) for i in zi]
-        sub = [[p.item(i, j) for j in zi] for i in zi]
         amat = self._force_rows
         mean = [sum(a * b for a, b in zip(row, z)) for row in amat]
-        asub = [[sum(row[k] * sub[k][j] for k in range(3)) for j in range(3)] for row in amat]
-        cov = [[sum(asub[i][k] * amat[j][k] for k in range(3)) for j in range(3)]
-               for i in range(3)]
+        # The covariance changes at covariance updates only: its derived std are reused on
+        # the light ticks in between (the values are always fresh).
+        fresh = self._std_cache is None or self._std_cache[0] != self._cov_updates
+        if fresh:
+            sub = [[p.item(i, j) for j in zi] for i in zi]
+            asub = [[sum(row[k] * sub[k][j] for k in range(3)) for j in range(3)]
+                    for row in amat]
+            cov = [[sum(asub[i][k] * amat[j][k] for k in range(3)) for j in range(3)]
+                   for i in range(3)]
+        else:
+            sub, cov = self._std_cache[1], self._std_cache[2]
         b_f, b_r, m_f = mean
         total = b_f + b_r
         total_sd = math.sqrt(max(sub[0][0], 0.0)) * em.KN
@@ -1009,9 +1055,18 @@ class PitchEstimator:
             self._jac = None
             self._regime = regime
         values = _line_values(self._line(mean))
-        jac = self._line_jacobian(mean, cov, values)
         out = dict(zip(_LINE_OUTPUTS, values))
-        out_std = {name: _quad_sd(row, cov) for name, row in zip(_LINE_OUTPUTS, jac)}
+        if fresh or self._jac is None:
+            jac = self._line_jacobian(mean, cov, values)
+            line_std = {name: _quad_sd(row, cov) for name, row in zip(_LINE_OUTPUTS, jac)}
+            others = (math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
+                      math.sqrt(max(cov[2][2], 0.0)),
+                      math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD,
+                      _quad_sd(self._pred_coef, cov), _quad_sd(self._q_coef, cov),
+                      _quad_sd(self._ff_coef, cov))
+            self._std_cache = (self._cov_updates, sub, cov, line_std, others)
+        line_std, others = self._std_cache[3], self._std_cache[4]
+        out_std = dict(line_std)
         # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
         # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f').
         brake_front = z[2] * em.KN if m.hub_brakes else 0.0
@@ -1042,7 +1097,7 @@ class PitchEstimator:
         # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
         # strapdown gyro pitch; named as the true pitch of truth.csv.
         pitch = x.item(em.TH) * em.MRAD
-        pitch_sd = math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD
+        bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd, ff_sd = others
         # Predicted pitch (steady suspension plus tyres of the estimated forces, Eqs. 25, 39,
         # Table 4), the pitch moment and the feedforward force: linear in (B_f, B_r, M_f').
         pred = _dot(self._pred_coef, mean)
@@ -1050,10 +1105,9 @@ class PitchEstimator:
         ff = _dot(self._ff_coef, mean)
         return Estimate(
             stamp_s=t, regime=regime, alpha_defined=bool(alpha_defined),
-            braking_front_n=b_f, braking_front_n_std=math.sqrt(max(cov[0][0], 0.0)),
-            braking_rear_n=b_r, braking_rear_n_std=math.sqrt(max(cov[1][1], 0.0)),
-            front_driveline_torque_nm=m_f,
-            front_driveline_torque_nm_std=math.sqrt(max(cov[2][2], 0.0)),
+            braking_front_n=b_f, braking_front_n_std=bf_sd,
+            braking_rear_n=b_r, braking_rear_n_std=br_sd,
+            front_driveline_torque_nm=m_f, front_driveline_torque_nm_std=mf_sd,
             bf_share=out['bf_share'], bf_share_std=out_std['bf_share'],
             bf_over_br=out['bf_over_br'], bf_over_br_std=out_std['bf_over_br'],
             alpha=out['alpha'], alpha_std=out_std['alpha'],
@@ -1062,12 +1116,10 @@ class PitchEstimator:
             h0_m=out['h0_m'], h0_m_std=out_std['h0_m'],
             hsf_100_m=out['hsf_100_m'], hsf_100_m_std=out_std['hsf_100_m'],
             anti_dive_pct=out['anti_dive_pct'], anti_dive_pct_std=out_std['anti_dive_pct'],
-            pitch_pred_deg=math.degrees(pred),
-            pitch_pred_deg_std=math.degrees(_quad_sd(self._pred_coef, cov)),
+            pitch_pred_deg=math.degrees(pred), pitch_pred_deg_std=math.degrees(pred_sd),
             pitch_deg=math.degrees(pitch), pitch_deg_std=math.degrees(pitch_sd),
-            pitch_moment_nm=q_nm, pitch_moment_nm_std=_quad_sd(self._q_coef, cov),
-            feedforward_front_force_n=ff,
-            feedforward_front_force_n_std=_quad_sd(self._ff_coef, cov),
+            pitch_moment_nm=q_nm, pitch_moment_nm_std=q_sd,
+            feedforward_front_force_n=ff, feedforward_front_force_n_std=ff_sd,
         )
 
 

@@ -294,23 +294,26 @@ def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
             max(model.static_load_rear_n - transfer, 0.05 * model.static_load_rear_n))
 
 
-def accel_model(model: VehicleModel, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """
-    Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
+def accel_model(model: VehicleModel, x: np.ndarray, lag_s: float = 0.0,
+                rate_mrad_s: float = 0.0) -> tuple[float, np.ndarray, np.ndarray]:
+    """Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
 
-    Returns (h(x), indices, Jacobian entries). Nose down positive tilts the x axis
-    downwards, so gravity adds -g sin theta to the specific force; the heave acceleration is
-    neglected (it is small against g).
+    Returns (h(x), indices, Jacobian entries) for a sample ``lag_s`` older than the state
+    (F and theta moved back along F' and the gyro rate). Nose down positive tilts the x
+    axis downwards, so gravity adds -g sin theta to the specific force; the heave
+    acceleration is neglected (it is small against g).
     """
-    theta = x[TH] * MRAD
-    accel = -x[F] * KN / model.mass_kg
+    theta = (x[TH] - rate_mrad_s * lag_s) * MRAD
+    force = x[F] - x[FD] * lag_s
+    accel = -force * KN / model.mass_kg
     c, s = math.cos(theta), math.sin(theta)
     value = accel * c - GRAVITY_M_S2 * s + x[BA]
-    jac = np.array([-KN / model.mass_kg * c, (-accel * s - GRAVITY_M_S2 * c) * MRAD, 1.0])
+    d_force = -KN / model.mass_kg * c
+    jac = np.array([d_force, (-accel * s - GRAVITY_M_S2 * c) * MRAD, 1.0, -lag_s * d_force])
     return value, ACCEL_IDX, jac
 
 
-ACCEL_IDX = np.array([F, TH, BA])
+ACCEL_IDX = np.array([F, TH, BA, FD])
 RADAR_IDX = np.array([V, SR])
 
 
