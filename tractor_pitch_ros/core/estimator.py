@@ -632,7 +632,8 @@ class PitchEstimator:
         self._t = t
 
     def _predict_cov(self) -> None:
-        """Propagate the covariance from its last update to the mean's time.
+        """
+        Propagate the covariance from its last update to the mean's time.
 
         The process model is linear and time invariant, so one step over the whole interval
         equals the steps of the mean (Phi(a) Phi(b) = Phi(a + b)); the state-dependent

@@ -296,7 +296,8 @@ def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
 
 def accel_model(model: VehicleModel, x: np.ndarray, lag_s: float = 0.0,
                 rate_mrad_s: float = 0.0) -> tuple[float, np.ndarray, np.ndarray]:
-    """Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
+    """
+    Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
 
     Returns (h(x), indices, Jacobian entries) for a sample ``lag_s`` older than the state
     (F and theta moved back along F' and the gyro rate). Nose down positive tilts the x
