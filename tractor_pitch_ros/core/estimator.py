@@ -1063,7 +1063,11 @@ class PitchEstimator:
             others = (math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
                       math.sqrt(max(cov[2][2], 0.0)),
                       math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD,
-                      _quad_sd(self._pred_coef, cov), _quad_sd(self._q_coef, cov),
+                      # The prediction's error against the body pitch: its forces' and the
+                      # pitch model's own (the state p_e).
+                      math.hypot(_quad_sd(self._pred_coef, cov),
+                                 math.sqrt(max(p.item(em.PE, em.PE), 0.0)) * em.MRAD),
+                      _quad_sd(self._q_coef, cov),
                       _quad_sd(self._ff_coef, cov))
             self._std_cache = (self._cov_updates, sub, cov, line_std, others)
         line_std, others = self._std_cache[3], self._std_cache[4]
