@@ -1,4 +1,5 @@
-"""The suite's plots (matplotlib, Agg): a run like the paper's Figs. 8-10.
+"""
+The suite's plots (matplotlib, Agg): a run like the paper's Figs. 8-10.
 
 :func:`plot_run` draws a run against time from CSV-style columns (``truth.csv`` of
 ``tractor-pitch simulate``, the rows of ``tractor-pitch analyze``): axle forces, the 100 %
@@ -43,7 +44,8 @@ _COLOURS = ('tab:blue', 'tab:red', 'tab:green', 'tab:purple')
 
 
 def _limits(values: Sequence[np.ndarray], robust: bool) -> Optional[tuple[float, float]]:
-    """Y limits from the curves (not the std bands, which may start out huge).
+    """
+    Y limits from the curves (not the std bands, which may start out huge).
 
     ``robust`` ignores the transient spikes of a ratio (3rd to 97th percentile); single
     values (reference lines) always stay in view.
@@ -62,7 +64,8 @@ def _limits(values: Sequence[np.ndarray], robust: bool) -> Optional[tuple[float,
 
 def plot_run(truth: Optional[Columns], estimate: Optional[Columns], path: str | Path, *,
              title: Optional[str] = None, pole_height_m: Optional[float] = None) -> Path:
-    """Plot a run (truth and/or estimate columns with ``time_s``) to the PNG ``path``.
+    """
+    Plot a run (truth and/or estimate columns with ``time_s``) to the PNG ``path``.
 
     ``pole_height_m`` (the actual pole) is drawn on the h_sf panel when given.
     """
