@@ -1,12 +1,13 @@
 """
 Median time of one estimator step (issue 4 target: <= 50 us).
 
-A step is everything the filter does for one IMU tick: assimilating the samples buffered
-since the previous tick (brake torque, wheel speeds, radar), predicting, the IMU update, the
-pseudo-measurements and forming the :class:`~tractor_pitch_ros.core.estimator.Estimate` with
-its propagated standard deviations. The samples come from a simulated 4x4 -0.5 g braking
-bag (standard error profile, production and instrumented sensor sets), decoded beforehand
-with the contract's decoders, so only the estimator is timed. Also printed: the step without
+A step is everything the filter does for one IMU tick: propagating the mean, forming the
+:class:`~tractor_pitch_ros.core.estimator.Estimate` with its standard deviations and, every
+``covariance_ticks``-th tick, the covariance update with the samples since the last one
+(IMU, brake torque, wheel speeds, radar, the pseudo-measurements). CPU time per tick. The
+samples come from a simulated 4x4 -0.5 g braking bag (standard error profile, production
+and instrumented sensor sets), decoded beforehand with the contract's decoders, so only the
+estimator is timed. Also printed: the step without
 forming the estimate (the filter alone) and the CPU time per second of bag.
 """
 
@@ -35,23 +36,29 @@ def decoded_run(sensor_set: str, folder: Path) -> list:
     return list(bag_samples(folder / sensor_set))
 
 
-def step_times(samples: list, with_estimate: bool) -> list[float]:
-    """Wall time of each tick group (the samples up to and including an IMU sample), s."""
+def step_times(samples: list, with_estimate: bool) -> tuple[list[float], list[bool]]:
+    """
+    CPU time of each tick group (the samples up to and including an IMU sample), s.
+
+    Also whether the tick updated the covariance (every ``covariance_ticks``-th tick does;
+    the others propagate the mean and form the estimate).
+    """
     estimator = PitchEstimator(load_params())
     if not with_estimate:
         estimator._estimate = lambda t: None          # time the filter alone
-    times = []
-    clock = time.perf_counter
+    times, heavy = [], []
+    clock = time.process_time
     start = clock()
+    updates = estimator._cov_updates
     for sample in samples:
         estimator.process(sample)
         if isinstance(sample, ImuSample):
             end = clock()
             times.append(end - start)
+            heavy.append(estimator._cov_updates != updates)
+            updates = estimator._cov_updates
             start = end
-        else:
-            start = start if times else clock()
-    return times
+    return times, heavy
 
 
 def main() -> int:
@@ -61,15 +68,17 @@ def main() -> int:
             duration = samples[-1].stamp_s - samples[0].stamp_s
             for with_estimate in (True, False):
                 runs = [step_times(samples, with_estimate) for _ in range(3)]
-                best = min(runs, key=sum)
-                median_us = statistics.median(best) * 1e6
+                times, heavy = min(runs, key=lambda r: sum(r[0]))
+                median_us = statistics.median(times) * 1e6
+                mean_us = statistics.fmean(times) * 1e6
+                full = statistics.median([t for t, h in zip(times, heavy) if h]) * 1e6
+                light = statistics.median([t for t, h in zip(times, heavy) if not h]) * 1e6
                 label = 'step with estimate' if with_estimate else 'filter step only  '
-                print(f'{sensor_set:12s} {label}: median {median_us:6.1f} us, '
-                      f'p90 {sorted(best)[int(0.9 * len(best))] * 1e6:6.1f} us, '
-                      f'{sum(best) / duration * 1e3:6.1f} ms CPU per s of bag '
-                      f'({len(best)} ticks, {len(samples)} samples; target median '
-                      f'<= {TARGET_US:.0f} us: '
-                      f'{"met" if median_us <= TARGET_US else "NOT met"})')
+                print(f'{sensor_set:12s} {label}: median {median_us:6.1f} us, mean '
+                      f'{mean_us:6.1f} us (ticks with the covariance update {full:6.1f} us, '
+                      f'the others {light:6.1f} us), {sum(times) / duration * 1e3:6.1f} ms '
+                      f'CPU per s of bag ({len(times)} ticks; target median <= '
+                      f'{TARGET_US:.0f} us: {"met" if median_us <= TARGET_US else "NOT met"})')
     return 0
 
 
