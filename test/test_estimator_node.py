@@ -269,7 +269,10 @@ def test_time_jumping_back_resets_the_filter_once_and_estimates_continue(harness
 
 def test_a_silent_input_is_reported_stale_degrades_the_filter_and_recovers(harness):
     harness.publish_ticks(10)
-    harness.publish_ticks(60, skip=('brake_torque',))
+    # The other inputs go on for longer than input_timeout_s (0.3 s of wall time).
+    started = time.monotonic()
+    while time.monotonic() - started < 0.45:
+        harness.publish_ticks(10, skip=('brake_torque',))
     status = harness.fresh_status('input brake_torque')
     assert status['_level'] == 1
     assert 'silent' in status['_message']

@@ -313,9 +313,11 @@ class Player:
         """Return a consistent snapshot of the playback state."""
         with self._cond:
             bag = self.clock.bag_ns()
+            duration = max(0, self.window_end_ns - self.window_start_ns)
+            # The clock runs on past the last message until the player notices the end.
             return Progress(
-                bag_ns=bag, elapsed_ns=max(0, bag - self.window_start_ns),
-                duration_ns=max(0, self.window_end_ns - self.window_start_ns),
+                bag_ns=bag, elapsed_ns=min(max(0, bag - self.window_start_ns), duration),
+                duration_ns=duration,
                 rate=self.clock.rate, paused=self.clock.paused, published=self.published,
                 loops=self.loops, finished=self.finished)
 
