@@ -2,7 +2,7 @@
 Vehicle parameters: one frozen, validated dataclass and its YAML form.
 
 Symbols follow the paper's list of symbols (Section 2, Table 1). All values are SI. Every
-field carries its unit, description and allowed range in ``dataclasses.field(metadata=...)``
+field carries its unit, description and allowed range in its metadata (``core.fields``)
 so that the ROS node declares its parameters from the same source (descriptors and ranges)
 and the YAML loader (``tractor_pitch_ros.config``) validates the same way.
 
@@ -13,11 +13,11 @@ dive), rotation about the rear axle centre O (Eq. 1).
 from __future__ import annotations
 
 import dataclasses
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 from tractor_pitch_ros.core.errors import ParameterError
+from tractor_pitch_ros.core.fields import check, choice, num
 
 GRAVITY_M_S2 = 9.80665
 """Standard gravity, m/s^2 (decelerations given in g use this)."""
@@ -25,19 +25,6 @@ GRAVITY_M_S2 = 9.80665
 DRIVELINES = ('4x4', '4x2')
 BRAKE_LOCATIONS = ('hub', 'body', 'rear')
 SUSPENSION_TYPES = ('independent', 'rigid_axle')
-
-
-def _num(default: float, unit: str, doc: str, low: float, high: float,
-         *, low_open: bool = False, high_open: bool = False) -> Any:
-    """Declare a float field with its unit, description and closed/open range."""
-    return field(default=default, metadata={
-        'unit': unit, 'doc': doc, 'range': (low, high),
-        'low_open': low_open, 'high_open': high_open})
-
-
-def _choice(default: str, doc: str, choices: tuple[str, ...]) -> Any:
-    """Declare a string field restricted to ``choices``."""
-    return field(default=default, metadata={'unit': '', 'doc': doc, 'choices': choices})
 
 
 @dataclass(frozen=True)
@@ -67,63 +54,63 @@ class TractorParams:
     front/rear brake ratio 0.5 is the torque at the brakes, ahead of the hub reductions.
     """
 
-    mass_kg: float = _num(2500.0, 'kg', 'tractor body mass m (Table 1)', 0.0, 1.0e6,
-                          low_open=True)
-    pitch_inertia_kg_m2: float = _num(2000.0, 'kg m^2', 'body pitch moment of inertia J '
-                                      '(Table 1)', 0.0, 1.0e8, low_open=True)
-    wheelbase_m: float = _num(2.08, 'm', 'wheelbase l (Table 1)', 0.0, 20.0, low_open=True)
-    cg_height_m: float = _num(0.84, 'm', 'height h of the centre of gravity above ground '
-                              '(Table 1)', 0.0, 10.0, low_open=True)
-    cg_to_front_axle_m: float = _num(1.1345, 'm', 'longitudinal distance l_f of the centre of '
-                                     'gravity behind the front axle (not in Table 1)',
-                                     0.0, 20.0, low_open=True, high_open=True)
-    front_wheel_radius_m: float = _num(0.45, 'm', 'front wheel radius R_f (Table 1)',
-                                       0.0, 5.0, low_open=True)
-    rear_wheel_radius_m: float = _num(0.66, 'm', 'rear wheel radius R_r = h_sr (Table 1)',
+    mass_kg: float = num(2500.0, 'kg', 'tractor body mass m (Table 1)', 0.0, 1.0e6,
+                         low_open=True)
+    pitch_inertia_kg_m2: float = num(2000.0, 'kg m^2', 'body pitch moment of inertia J '
+                                     '(Table 1)', 0.0, 1.0e8, low_open=True)
+    wheelbase_m: float = num(2.08, 'm', 'wheelbase l (Table 1)', 0.0, 20.0, low_open=True)
+    cg_height_m: float = num(0.84, 'm', 'height h of the centre of gravity above ground '
+                             '(Table 1)', 0.0, 10.0, low_open=True)
+    cg_to_front_axle_m: float = num(1.1345, 'm', 'longitudinal distance l_f of the centre of '
+                                    'gravity behind the front axle (not in Table 1)',
+                                    0.0, 20.0, low_open=True, high_open=True)
+    front_wheel_radius_m: float = num(0.45, 'm', 'front wheel radius R_f (Table 1)',
                                       0.0, 5.0, low_open=True)
-    front_suspension_stiffness_n_m: float = _num(
+    rear_wheel_radius_m: float = num(0.66, 'm', 'rear wheel radius R_r = h_sr (Table 1)',
+                                     0.0, 5.0, low_open=True)
+    front_suspension_stiffness_n_m: float = num(
         100000.0, 'N/m', 'front axle suspension stiffness k_f of Eq. (6), both wheel stations '
         'together', 0.0, 1.0e9, low_open=True)
-    front_suspension_damping_n_s_m: float = _num(
+    front_suspension_damping_n_s_m: float = num(
         20000.0, 'N s/m', 'front axle suspension damping r_f of Eq. (6), both wheel stations '
         'together', 0.0, 1.0e9)
-    pole_distance_m: float = _num(0.5, 'm', 'distance l_sf of the front suspension '
-                                  'longitudinal pole A behind the front wheel centre',
-                                  0.0, 20.0, low_open=True)
-    pole_height_m: float = _num(0.45, 'm', 'height h_sf of the actual pole A above ground',
-                                -20.0, 20.0)
-    suspension_type: str = _choice('independent', 'front suspension: independent wheels '
-                                   '(driveline reaction pitches the body) or a suspended '
-                                   'rigid axle (h_0 = 0, end of Section 5)', SUSPENSION_TYPES)
-    front_hub_ratio: float = _num(13.0 / 63.0, '1', 'front planetary hub ratio tau '
-                                  '(output/input speed, Table 1)', 0.0, 1.0, low_open=True)
-    rear_hub_ratio: float = _num(12.0 / 81.0, '1', 'rear planetary hub ratio (output/input '
-                                 'speed, Table 1)', 0.0, 1.0, low_open=True)
-    front_rear_gear_ratio: float = _num(1.0624, '1', 'front axle to rear axle gear ratio of '
-                                        'the 4x4 driveline (Table 1)', 0.0, 10.0,
-                                        low_open=True)
-    front_wheel_lead: float = _num(1.009, '1', 'kinematic ratio of front to rear wheel '
-                                   'peripheral speed in 4x4 (Table 1)', 0.5, 2.0)
-    driveline: str = _choice('4x4', 'driveline: 4x4 (axles rigidly coupled, no centre '
-                             'differential) or 4x2 (rear wheel drive)', DRIVELINES)
-    brake_location: str = _choice('hub', 'front service brakes on the front hubs ahead of '
-                                  'the planetary reduction, on the body, or rear brakes only',
-                                  BRAKE_LOCATIONS)
-    brake_ratio_front_rear: float = _num(0.5, '1', 'front/rear service brake torque ratio, '
-                                         'measured at the brakes (Section 4)', 0.0, 100.0)
-    front_tyre_stiffness_n_m: float = _num(250000.0, 'N/m', 'radial stiffness k_tf of one '
-                                           'front tyre (Table 4)', 0.0, 1.0e10, low_open=True)
-    rear_tyre_stiffness_n_m: float = _num(300000.0, 'N/m', 'radial stiffness k_tr of one '
-                                          'rear tyre (Table 4)', 0.0, 1.0e10, low_open=True)
-    implement_mass_kg: float = _num(0.0, 'kg', 'mass of a rigidly attached implement '
-                                    '(Section 2); 0 for none', 0.0, 1.0e6)
-    implement_x_m: float = _num(-1.0, 'm', 'implement centre of gravity, forward of the rear '
-                                'axle (negative behind it)', -50.0, 50.0)
-    implement_height_m: float = _num(0.8, 'm', 'implement centre of gravity height above '
-                                     'ground', -5.0, 20.0)
-    implement_pitch_inertia_kg_m2: float = _num(0.0, 'kg m^2', 'implement pitch moment of '
-                                                'inertia about its own centre of gravity',
-                                                0.0, 1.0e8)
+    pole_distance_m: float = num(0.5, 'm', 'distance l_sf of the front suspension '
+                                 'longitudinal pole A behind the front wheel centre',
+                                 0.0, 20.0, low_open=True)
+    pole_height_m: float = num(0.45, 'm', 'height h_sf of the actual pole A above ground',
+                               -20.0, 20.0)
+    suspension_type: str = choice('independent', 'front suspension: independent wheels '
+                                  '(driveline reaction pitches the body) or a suspended '
+                                  'rigid axle (h_0 = 0, end of Section 5)', SUSPENSION_TYPES)
+    front_hub_ratio: float = num(13.0 / 63.0, '1', 'front planetary hub ratio tau '
+                                 '(output/input speed, Table 1)', 0.0, 1.0, low_open=True)
+    rear_hub_ratio: float = num(12.0 / 81.0, '1', 'rear planetary hub ratio (output/input '
+                                'speed, Table 1)', 0.0, 1.0, low_open=True)
+    front_rear_gear_ratio: float = num(1.0624, '1', 'front axle to rear axle gear ratio of '
+                                       'the 4x4 driveline (Table 1)', 0.0, 10.0,
+                                       low_open=True)
+    front_wheel_lead: float = num(1.009, '1', 'kinematic ratio of front to rear wheel '
+                                  'peripheral speed in 4x4 (Table 1)', 0.5, 2.0)
+    driveline: str = choice('4x4', 'driveline: 4x4 (axles rigidly coupled, no centre '
+                            'differential) or 4x2 (rear wheel drive)', DRIVELINES)
+    brake_location: str = choice('hub', 'front service brakes on the front hubs ahead of '
+                                 'the planetary reduction, on the body, or rear brakes only',
+                                 BRAKE_LOCATIONS)
+    brake_ratio_front_rear: float = num(0.5, '1', 'front/rear service brake torque ratio, '
+                                        'measured at the brakes (Section 4)', 0.0, 100.0)
+    front_tyre_stiffness_n_m: float = num(250000.0, 'N/m', 'radial stiffness k_tf of one '
+                                          'front tyre (Table 4)', 0.0, 1.0e10, low_open=True)
+    rear_tyre_stiffness_n_m: float = num(300000.0, 'N/m', 'radial stiffness k_tr of one '
+                                         'rear tyre (Table 4)', 0.0, 1.0e10, low_open=True)
+    implement_mass_kg: float = num(0.0, 'kg', 'mass of a rigidly attached implement '
+                                   '(Section 2); 0 for none', 0.0, 1.0e6)
+    implement_x_m: float = num(-1.0, 'm', 'implement centre of gravity, forward of the rear '
+                               'axle (negative behind it)', -50.0, 50.0)
+    implement_height_m: float = num(0.8, 'm', 'implement centre of gravity height above '
+                                    'ground', -5.0, 20.0)
+    implement_pitch_inertia_kg_m2: float = num(0.0, 'kg m^2', 'implement pitch moment of '
+                                               'inertia about its own centre of gravity',
+                                               0.0, 1.0e8)
 
     def __post_init__(self) -> None:
         """Validate every field and the combinations (e.g. the CG inside the wheelbase)."""
@@ -227,28 +214,4 @@ def coerce_field(name: str, value: Any) -> Any:
 
 def validate_field(name: str, value: Any) -> None:
     """Raise :class:`ParameterError` naming the field, value and allowed range."""
-    meta = field_metadata(name)
-    if 'choices' in meta:
-        if value not in meta['choices']:
-            raise ParameterError(f'{name} = {value!r} is not allowed: choose one of '
-                                 f'{", ".join(meta["choices"])}')
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f'{name} must be a number, got {value!r}')
-    low, high = meta['range']
-    unit = f' {meta["unit"]}' if meta['unit'] not in ('', '1') else ''
-    too_low = value <= low if meta['low_open'] else value < low
-    too_high = value >= high if meta['high_open'] else value > high
-    if not math.isfinite(value) or too_low or too_high:
-        raise ParameterError(f'{name} = {value}{unit} is out of range: allowed '
-                             f'{range_text(name)}')
-
-
-def range_text(name: str) -> str:
-    """Human-readable allowed range of a numeric field, e.g. ``(0, 20] m``."""
-    meta = field_metadata(name)
-    low, high = meta['range']
-    left = '(' if meta['low_open'] else '['
-    right = ')' if meta['high_open'] else ']'
-    unit = f' {meta["unit"]}' if meta['unit'] not in ('', '1') else ''
-    return f'{left}{low:g}, {high:g}{right}{unit}'
+    check(name, value, field_metadata(name))

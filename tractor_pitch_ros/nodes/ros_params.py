@@ -21,14 +21,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from tractor_pitch_ros.core.errors import ParameterError
-
-
-def _range_text(meta: Mapping[str, Any], unit: str) -> str:
-    low, high = meta['range']
-    left = '(' if meta.get('low_open') else '['
-    right = ')' if meta.get('high_open') else ']'
-    suffix = f' {unit}' if unit not in ('', '1') else ''
-    return f'{left}{low:g}, {high:g}{right}{suffix}'
+from tractor_pitch_ros.core.fields import range_text
 
 
 def descriptor(spec: dataclasses.Field, *, read_only: bool = False) -> ParameterDescriptor:
@@ -49,14 +42,14 @@ def descriptor(spec: dataclasses.Field, *, read_only: bool = False) -> Parameter
         result.type = ParameterType.PARAMETER_INTEGER
         if 'range' in meta:
             low, high = meta['range']
-            result.additional_constraints = f'allowed {_range_text(meta, unit)}'
+            result.additional_constraints = f'allowed {range_text(meta)}'
             result.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
                                                  step=1)]
     elif isinstance(default, float):
         result.type = ParameterType.PARAMETER_DOUBLE
         if 'range' in meta:
             low, high = (float(v) for v in meta['range'])
-            result.additional_constraints = f'allowed {_range_text(meta, unit)}'
+            result.additional_constraints = f'allowed {range_text(meta)}'
             if math.isfinite(low) and math.isfinite(high):
                 result.floating_point_range = [FloatingPointRange(
                     from_value=low, to_value=high, step=0.0)]

@@ -43,7 +43,7 @@ from typing import Optional
 import numpy as np
 
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
-from tractor_pitch_ros.sim.fields import num, validate
+from tractor_pitch_ros.core.fields import num, validate
 
 SENSOR_SETS = ('production', 'instrumented')
 """Production tractor sensors, or those plus hub torque transducers and an orientation."""
@@ -86,7 +86,7 @@ class SensorProfile:
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming it)."""
-        validate(self)
+        validate(self, qualify=True)
 
 
 STANDARD = SensorProfile()

@@ -69,7 +69,7 @@ from typing import Sequence
 
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
-from tractor_pitch_ros.sim.fields import num, validate
+from tractor_pitch_ros.core.fields import num, validate
 from tractor_pitch_ros.sim.tyres import ASPHALT, TyreParams
 
 STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
@@ -122,7 +122,7 @@ class SimParams:
 
     def __post_init__(self) -> None:
         """Validate the numeric fields; compliant tyres need some damping at the front node."""
-        validate(self)
+        validate(self, qualify=True)
         if len(self.variation_phases_rad) != 3:
             raise ParameterError('SimParams.variation_phases_rad must hold 3 phases')
 

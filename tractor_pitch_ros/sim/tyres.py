@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from tractor_pitch_ros.sim.fields import num, validate
+from tractor_pitch_ros.core.fields import num, validate
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ class TyreParams:
 
     def __post_init__(self) -> None:
         """Validate every coefficient against its range (ParameterError naming it)."""
-        validate(self)
+        validate(self, qualify=True)
 
 
 ASPHALT = TyreParams()
