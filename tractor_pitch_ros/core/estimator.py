@@ -359,7 +359,30 @@ def _line_values(line: AntiDiveLine) -> list[float]:
     return [math.nan if v is None else float(v) for v in values]
 
 
-def _mean2(pair: np.ndarray) -> float:
+_SAMPLE_RATE_HZ = {'wheel_torque': 200.0, 'wheel_slip': 50.0}
+"""Nominal sample rates of the inputs with correlated model errors (:meth:`_per_sample`)."""
+
+
+def _four(values: Any) -> Optional[list[float]]:
+    """Return the four wheel values as floats, or None unless there are exactly four."""
+    arr = np.asarray(values, dtype=float)
+    return arr.tolist() if arr.shape == (4,) else None
+
+
+def _any_inf(values: list[float]) -> bool:
+    return any(map(math.isinf, values))
+
+
+def _any_above(values: list[float], limit: float) -> bool:
+    """Whether a finite value exceeds ``limit`` in magnitude (nan compares false)."""
+    return any(abs(v) > limit for v in values)
+
+
+def _both_nan(pair: list[float]) -> bool:
+    return pair[0] != pair[0] and pair[1] != pair[1]
+
+
+def _mean2(pair: list[float]) -> float:
     """Mean of the finite entries of a wheel pair (one may be nan, not both)."""
     a, b = float(pair[0]), float(pair[1])
     if a != a:
@@ -852,15 +875,15 @@ class PitchEstimator:
 
     def _meas_brake_torque(self, sample: BrakeTorqueSample) -> Optional[str]:
         s = self.settings
-        tq = np.asarray(sample.torque_nm, dtype=float)
-        if tq.shape != (4,) or np.isinf(tq).any():
+        tq = _four(sample.torque_nm)
+        if tq is None or _any_inf(tq):
             return 'not finite'
-        if (np.abs(tq[np.isfinite(tq)]) > s.max_torque_nm).any() or (tq < 0).any():
+        if _any_above(tq, s.max_torque_nm) or any(v < 0.0 for v in tq):
             return 'out of range'
         accepted = False
         for axle, (gain, state) in enumerate(((em.GF, em.MBF), (em.GR, em.MBR))):
             pair = tq[2 * axle:2 * axle + 2]
-            if np.isnan(pair).all():
+            if _both_nan(pair):
                 continue
             # One wheel missing: the brake circuit gives both wheels of an axle equal torque.
             total = 2.0 * _mean2(pair) / em.KN
@@ -879,22 +902,20 @@ class PitchEstimator:
 
     def _meas_wheel_torque(self, sample: WheelTorqueSample) -> Optional[str]:
         s = self.settings
-        eff = np.asarray(sample.effort_nm, dtype=float)
-        vel = np.asarray(sample.velocity_rad_s, dtype=float)
-        if eff.shape != (4,) or vel.shape != (4,) or np.isinf(eff).any() or \
-                np.isinf(vel).any():
+        eff = _four(sample.effort_nm)
+        vel = _four(sample.velocity_rad_s)
+        if eff is None or vel is None or _any_inf(eff) or _any_inf(vel):
             return 'not finite'
-        if (np.abs(eff[np.isfinite(eff)]) > s.max_torque_nm).any() or \
-                (np.abs(vel[np.isfinite(vel)]) > s.max_speed_m_s / 0.1).any():
+        if _any_above(eff, s.max_torque_nm) or _any_above(vel, s.max_speed_m_s / 0.1):
             return 'out of range'
         used = False
         m = self.model
         fd = abs(self.x[em.FD])
         per_sample = s.model_error_time_s * 500.0
-        self._hub_torque_recent = not np.isnan(eff).all()
+        self._hub_torque_recent = not _both_nan(eff[:2]) or not _both_nan(eff[2:])
         for axle, (row_idx, row, gain) in enumerate(self._wheel_rows):
             pair = eff[2 * axle:2 * axle + 2]
-            if np.isnan(pair).all():
+            if _both_nan(pair):
                 continue
             # Transducers give the torque the axle applies to the wheel (+ drives): -M_f.
             total = 2.0 * _mean2(pair) / em.KN
@@ -909,14 +930,14 @@ class PitchEstimator:
             model = (s.hub_model_error_nm + s.transient_wheel_torque_s * fd) / em.KN
             used |= self._update('wheel_torque', idx, jac, total + one_g * torque,
                                  (sd / em.KN) ** 2 + model * model * per_sample)
-        self._wheel_speed_recent = not np.isnan(vel).all()
+        self._wheel_speed_recent = not _both_nan(vel[:2]) or not _both_nan(vel[2:])
         if self._wheel_speed_recent and self.x[em.V] > s.min_slip_speed_m_s:
             for axle, front in ((0, True), (1, False)):
                 pair = vel[2 * axle:2 * axle + 2]
-                if np.isnan(pair).all():
+                if _both_nan(pair):
                     continue
                 value, idx, jac = em.wheel_speed_model(m, self.x, front)
-                n = int(np.isfinite(pair).sum())
+                n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
                 radius = m.front_radius_m if front else m.rear_radius_m
                 model = self._slip_model_var(front) * (self.x[em.V] / radius) ** 2
                 used |= self._update('wheel_torque', idx, jac, _mean2(pair) - value,
@@ -936,15 +957,14 @@ class PitchEstimator:
 
     def _per_sample(self, role: str) -> float:
         """Correlation factor of a model error for one sample of ``role``."""
-        rate = {'wheel_torque': 200.0, 'wheel_slip': 50.0}[role]
-        return self.settings.model_error_time_s * rate
+        return self.settings.model_error_time_s * _SAMPLE_RATE_HZ[role]
 
     def _meas_wheel_slip(self, sample: WheelSlipSample) -> Optional[str]:
         s = self.settings
-        slip = np.asarray(sample.slip, dtype=float)
-        if slip.shape != (4,) or np.isinf(slip).any() or np.isnan(slip).all():
+        slip = _four(sample.slip)
+        if slip is None or _any_inf(slip) or (_both_nan(slip[:2]) and _both_nan(slip[2:])):
             return 'not finite'
-        if (np.abs(slip[np.isfinite(slip)]) > s.max_slip).any():
+        if _any_above(slip, s.max_slip):
             return 'out of range'
         if self.x[em.V] < s.min_slip_speed_m_s:
             return 'below minimum speed'
@@ -956,10 +976,10 @@ class PitchEstimator:
         used = False
         for axle, front in ((0, True), (1, False)):
             pair = slip[2 * axle:2 * axle + 2]
-            if np.isnan(pair).all():
+            if _both_nan(pair):
                 continue
             value, idx, jac = em.slip_model(self.model, self.x, front)
-            n = int(np.isfinite(pair).sum())
+            n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
             used |= self._update('wheel_slip', idx, jac, _mean2(pair) - value,
                                  s.slip_noise ** 2 / n
                                  + self._slip_model_var(front) * self._per_sample('wheel_slip'))
@@ -1022,16 +1042,18 @@ class PitchEstimator:
         zi = _FORCE_IDX_LIST
         z = [x.item(i) for i in zi]
         amat = self._force_rows
-        mean = [sum(a * b for a, b in zip(row, z)) for row in amat]
+        # Written out (left to right, as sum() adds): generator sums cost more than the maths.
+        z0, z1, z2 = z
+        mean = [row[0] * z0 + row[1] * z1 + row[2] * z2 for row in amat]
         # The covariance changes at covariance updates only: its derived std are reused on
         # the light ticks in between (the values are always fresh).
         fresh = self._std_cache is None or self._std_cache[0] != self._cov_updates
         if fresh:
             sub = [[p.item(i, j) for j in zi] for i in zi]
-            asub = [[sum(row[k] * sub[k][j] for k in range(3)) for j in range(3)]
-                    for row in amat]
-            cov = [[sum(asub[i][k] * amat[j][k] for k in range(3)) for j in range(3)]
-                   for i in range(3)]
+            s0, s1, s2 = sub
+            asub = [[a0 * s0[j] + a1 * s1[j] + a2 * s2[j] for j in range(3)]
+                    for a0, a1, a2 in amat]
+            cov = [[_dot(arow, brow) for brow in amat] for arow in asub]
         else:
             sub, cov = self._std_cache[1], self._std_cache[2]
         b_f, b_r, m_f = mean

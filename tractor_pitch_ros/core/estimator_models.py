@@ -366,22 +366,29 @@ def slip_model(model: VehicleModel, x: np.ndarray, front: bool
     longitudinal transfer F h/l; a rolling radius error e adds e, a radar scale error s
     subtracts s (kappa_m = omega R_cfg / v_m - 1).
     """
+    value, idx, jac = _slip(model, x, front)
+    return value, idx, np.array(jac)
+
+
+def _slip(model: VehicleModel, x: np.ndarray, front: bool
+          ) -> tuple[float, np.ndarray, list[float]]:
+    """:func:`slip_model` with the Jacobian as a list (plain floats are cheaper here)."""
     load_f, load_r = axle_loads_n(model, x[F])
     if front:
         force, comp, load, sign = x[BF], x[CF], load_f, 1.0
         idx = SLIP_FRONT_IDX
-        d_force = np.array([0.0, -comp * KN / load])
+        d_force = (0.0, -comp * KN / load)
     else:
         force, comp, load, sign = x[F] - x[BF], x[CR], load_r, -1.0
         idx = SLIP_REAR_IDX
-        d_force = np.array([-comp * KN / load, comp * KN / load])
+        d_force = (-comp * KN / load, comp * KN / load)
     # The loaded tyre rolls on a smaller effective radius (a share of its extra deflection,
     # Pacejka 2002, Section 8.2): the load transfer slows the front wheels, speeds the rear.
     shrink = model.radius_shrink_front if front else model.radius_shrink_rear
     value = (-comp * force * KN / load + x[EF if front else ER] - x[SR] + shrink * x[F])
     # d/dF through the load: -c B (-1/F_z^2) dF_z/dF, dF_z/dF = +-h/l * KN.
     d_load = comp * force * KN / load ** 2 * sign * model.load_transfer * KN
-    jac = np.array([d_force[0] + d_load + shrink, d_force[1], -force * KN / load, 1.0, -1.0])
+    jac = [d_force[0] + d_load + shrink, d_force[1], -force * KN / load, 1.0, -1.0]
     return value, idx, jac
 
 
@@ -393,8 +400,14 @@ def wheel_speed_model(model: VehicleModel, x: np.ndarray, front: bool
                       ) -> tuple[float, np.ndarray, np.ndarray]:
     """Mean wheel spin of one axle, rad/s: omega = v (1 + kappa + e) / R_cfg."""
     radius = model.front_radius_m if front else model.rear_radius_m
-    kappa, idx, jac_k = slip_model(model, x, front)
+    kappa, _, jac_k = _slip(model, x, front)
     rel = 1.0 + kappa + x[SR]           # the slip model's -s belongs to the radar only
     value = x[V] * rel / radius
-    jac = np.concatenate(([rel / radius], x[V] / radius * jac_k[:4]))
-    return value, np.concatenate(([V], idx[:4])), jac
+    scale = x[V] / radius
+    jac = np.array([rel / radius, scale * jac_k[0], scale * jac_k[1], scale * jac_k[2],
+                    scale * jac_k[3]])
+    return value, WHEEL_FRONT_IDX if front else WHEEL_REAR_IDX, jac
+
+
+WHEEL_FRONT_IDX = np.array([V, F, BF, CF, EF])
+WHEEL_REAR_IDX = np.array([V, F, BF, CR, ER])
