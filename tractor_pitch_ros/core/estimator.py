@@ -348,6 +348,8 @@ _LINE_OUTPUTS = ('bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m',
                  'anti_dive_pct')
 
 
+_NAN_LINE = [math.nan] * len(_LINE_OUTPUTS)
+
 _UNDEFINED_COASTING = ('bf_share', 'bf_over_br', 'gamma_deg', 'h0_m', 'hsf_100_m',
                        'anti_dive_pct')
 """Outputs without meaning while no longitudinal force acts (paper Fig. 10)."""
@@ -505,7 +507,7 @@ class PitchEstimator:
         self._brake_front_nm = 0.0
         self._nis_sum = 0.0
         self._nis_count = 0
-        self._jac: Optional[np.ndarray] = None
+        self._jac: Optional[list[list[float]]] = None
         self._jac_age = 0
         self._regime = ''
         self._active_until = -math.inf
@@ -722,11 +724,11 @@ class PitchEstimator:
         pht = self.P @ h.T
         smat = h @ pht
         smat.flat[::n_rows + 1] += r
-        nis = y * y / smat.diagonal()
-        keep = np.ones(n_rows, dtype=bool)
+        nis = (y * y / smat.diagonal()).tolist()
+        keep = [True] * n_rows
         s = self.settings
         for i, (role, _, _, _, _, detect) in enumerate(rows):
-            value = float(nis[i])
+            value = nis[i]
             if detect == 'accel':
                 self._accel_nis += 0.2 * (min(value, 100.0) - self._accel_nis)
                 if self._accel_nis > s.manoeuvre_nis:
@@ -746,12 +748,13 @@ class PitchEstimator:
                     inp.reject('innovation gate')
             else:
                 inp.gated_run = 0
-        if not keep.all():
-            if not keep.any():
+        if not all(keep):
+            if not any(keep):
                 return
-            pht = pht[:, keep]
-            smat = smat[keep][:, keep]
-            y = y[keep]
+            mask = np.array(keep)
+            pht = pht[:, mask]
+            smat = smat[mask][:, mask]
+            y = y[mask]
         z = np.linalg.solve(smat, np.hstack((pht.T, y[:, None])))
         self.x += pht @ z[:, -1]
         self.P -= pht @ z[:, :-1]
@@ -808,7 +811,7 @@ class PitchEstimator:
         self._flush()
         self.P = 0.5 * (self.P + self.P.T)
         diag = self.P.diagonal()
-        if not np.all(np.isfinite(self.x)) or not np.all(diag > 0.0):
+        if not np.isfinite(self.x).all() or not (diag > 0.0).all():
             self.reset('covariance lost positive definiteness')
             return None
         self._ticks += 1
@@ -1019,7 +1022,7 @@ class PitchEstimator:
         for ``JACOBIAN_TICKS`` ticks (the forces change little in 20 ms); values are always
         evaluated afresh.
         """
-        if self._jac is not None and self._jac_age < JACOBIAN_TICKS:
+        if self._jac and self._jac_age < JACOBIAN_TICKS:
             self._jac_age += 1
             return self._jac
         columns = []
@@ -1067,11 +1070,22 @@ class PitchEstimator:
         if regime != self._regime:
             self._jac = None
             self._regime = regime
-        values = _line_values(self._line(mean))
+        coasting = regime == 'coasting'
+        if coasting:
+            # Every line output is undefined while coasting (set to nan below): the line
+            # and its Jacobian are not evaluated.
+            values = _NAN_LINE
+        else:
+            values = _line_values(self._line(mean))
         out = dict(zip(_LINE_OUTPUTS, values))
         if fresh or self._jac is None:
-            jac = self._line_jacobian(mean, cov, values)
-            line_std = {name: _quad_sd(row, cov) for name, row in zip(_LINE_OUTPUTS, jac)}
+            if coasting:
+                self._jac = []        # not None: the stds below are reused until a change
+                line_std = dict(zip(_LINE_OUTPUTS, _NAN_LINE))
+            else:
+                jac = self._line_jacobian(mean, cov, values)
+                line_std = {name: _quad_sd(row, cov)
+                            for name, row in zip(_LINE_OUTPUTS, jac)}
             others = (math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
                       math.sqrt(max(cov[2][2], 0.0)),
                       math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD,
