@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
+from scipy.linalg.lapack import dgesv as _gesv
 from scipy.stats import chi2
 
 from tractor_pitch_ros.core import estimator_models as em
@@ -755,7 +756,11 @@ class PitchEstimator:
             pht = pht[:, mask]
             smat = smat[mask][:, mask]
             y = y[mask]
-        z = np.linalg.solve(smat, np.hstack((pht.T, y[:, None])))
+        # LAPACK's gesv directly, as np.linalg.solve calls it, without its wrapper's
+        # checks and dispatch (three times the factorisation's cost at these sizes).
+        z, info = _gesv(smat, np.concatenate((pht.T, y[:, None]), axis=1))[2:]
+        if info:
+            raise np.linalg.LinAlgError('Singular matrix')
         self.x += pht @ z[:, -1]
         self.P -= pht @ z[:, :-1]
         self._nis_sum = float(y @ z[:, -1])
