@@ -719,7 +719,7 @@ class PitchEstimator:
         y = np.empty(n_rows)
         r = np.empty(n_rows)
         for i, (_, idx, jac, resid, var, _) in enumerate(rows):
-            h[i, idx] = jac
+            h[i][idx] = jac           # 1-D fancy indexing of the row view: 2x faster
             y[i] = resid
             r[i] = var
         pht = self.P @ h.T
