@@ -524,6 +524,7 @@ class PitchEstimator:
         self._lag = 0.0
         self._gyro_rate = 0.0
         self._tick_dt = 0.002
+        self._xl: list[float] = self.x.tolist()
 
     def reset(self, reason: str) -> None:
         """Forget the state (back to the priors) and the buffered samples; count the reset."""
@@ -797,6 +798,9 @@ class PitchEstimator:
         self._tick_dt = t - self._t_cov
         self._predict_cov()
         self._cov_updates += 1
+        # The rows are all linearised at this prior (x changes only in _flush): the models
+        # read it as plain floats, cheaper to index and to compute with than numpy scalars.
+        self._xl = self.x.tolist()
         for pending in self._pending:
             self._lag = t - pending.stamp_s
             self._assimilate('imu', pending)
@@ -868,7 +872,7 @@ class PitchEstimator:
         """Accelerometer update; the gyro was the input of the prediction to this tick."""
         s = self.settings
         acc = sample.accel_x_m_s2
-        value, idx, jac = em.accel_model(self.model, self.x, self._lag, self._gyro_rate)
+        value, idx, jac = em.accel_model(self.model, self._xl, self._lag, self._gyro_rate)
         ok = self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2, 'accel')
         return None if ok else 'innovation gate'
 
@@ -897,8 +901,8 @@ class PitchEstimator:
             total = 2.0 * _mean2(pair) / em.KN
             sd = math.sqrt(2.0) * (s.brake_noise_rel * total * em.KN / 2 + s.brake_noise_nm)
             idx = np.array([state, gain])
-            jac = np.array([1.0 + self.x[gain], self.x[state]])
-            resid = total - (1.0 + self.x[gain]) * self.x[state]
+            jac = np.array([1.0 + self._xl[gain], self._xl[state]])
+            resid = total - (1.0 + self._xl[gain]) * self._xl[state]
             accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2,
                                      'brake')
             if axle == 0:
@@ -918,7 +922,7 @@ class PitchEstimator:
             return 'out of range'
         used = False
         m = self.model
-        fd = abs(self.x[em.FD])
+        fd = abs(self._xl[em.FD])
         per_sample = s.model_error_time_s * 500.0
         self._hub_torque_recent = not _both_nan(eff[:2]) or not _both_nan(eff[2:])
         for axle, (row_idx, row, gain) in enumerate(self._wheel_rows):
@@ -930,7 +934,7 @@ class PitchEstimator:
             sd = math.sqrt(2.0) * (s.hub_torque_noise_rel * abs(total) * em.KN / 2
                                    + s.hub_torque_noise_nm)
             torque = float(row @ self.x[row_idx])
-            one_g = 1.0 + self.x[gain]
+            one_g = 1.0 + self._xl[gain]
             idx = np.append(row_idx, gain)
             jac = np.append(-one_g * row, -torque)
             # Model error: the wheels' spin acceleration is taken as v'/R, which the slip
@@ -939,15 +943,15 @@ class PitchEstimator:
             used |= self._update('wheel_torque', idx, jac, total + one_g * torque,
                                  (sd / em.KN) ** 2 + model * model * per_sample)
         self._wheel_speed_recent = not _both_nan(vel[:2]) or not _both_nan(vel[2:])
-        if self._wheel_speed_recent and self.x[em.V] > s.min_slip_speed_m_s:
+        if self._wheel_speed_recent and self._xl[em.V] > s.min_slip_speed_m_s:
             for axle, front in ((0, True), (1, False)):
                 pair = vel[2 * axle:2 * axle + 2]
                 if _both_nan(pair):
                     continue
-                value, idx, jac = em.wheel_speed_model(m, self.x, front)
+                value, idx, jac = em.wheel_speed_model(m, self._xl, front)
                 n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
                 radius = m.front_radius_m if front else m.rear_radius_m
-                model = self._slip_model_var(front) * (self.x[em.V] / radius) ** 2
+                model = self._slip_model_var(front) * (self._xl[em.V] / radius) ** 2
                 used |= self._update('wheel_torque', idx, jac, _mean2(pair) - value,
                                      s.wheel_speed_noise_rad_s ** 2 / n
                                      + model * self._per_sample('wheel_torque'))
@@ -956,11 +960,11 @@ class PitchEstimator:
     def _slip_model_var(self, front: bool) -> float:
         """Variance of the slip-force relation's error (nonlinear tyre, load sensitivity)."""
         s = self.settings
-        load_f, load_r = em.axle_loads_n(self.model, self.x[em.F])
+        load_f, load_r = em.axle_loads_n(self.model, self._xl[em.F])
         if front:
-            kappa = self.x[em.CF] * self.x[em.BF] * em.KN / load_f
+            kappa = self._xl[em.CF] * self._xl[em.BF] * em.KN / load_f
         else:
-            kappa = self.x[em.CR] * (self.x[em.F] - self.x[em.BF]) * em.KN / load_r
+            kappa = self._xl[em.CR] * (self._xl[em.F] - self._xl[em.BF]) * em.KN / load_r
         return (s.slip_model_error_rel * abs(kappa) + s.slip_model_error) ** 2
 
     def _per_sample(self, role: str) -> float:
@@ -974,7 +978,7 @@ class PitchEstimator:
             return 'not finite'
         if _any_above(slip, s.max_slip):
             return 'out of range'
-        if self.x[em.V] < s.min_slip_speed_m_s:
+        if self._xl[em.V] < s.min_slip_speed_m_s:
             return 'below minimum speed'
         if self._wheel_speed_recent and self._t is not None and not self._stale(
                 'wheel_torque', self._t):
@@ -986,7 +990,7 @@ class PitchEstimator:
             pair = slip[2 * axle:2 * axle + 2]
             if _both_nan(pair):
                 continue
-            value, idx, jac = em.slip_model(self.model, self.x, front)
+            value, idx, jac = em.slip_model(self.model, self._xl, front)
             n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
             used |= self._update('wheel_slip', idx, jac, _mean2(pair) - value,
                                  s.slip_noise ** 2 / n
@@ -1002,8 +1006,8 @@ class PitchEstimator:
             return 'out of range'
         # The state is at the tick, the sample self._lag earlier: v(t_s) = v + F/m lag.
         back = em.KN / self.model.mass_kg * self._lag
-        speed = self.x[em.V] + back * self.x[em.F]
-        one_s = 1.0 + self.x[em.SR]
+        speed = self._xl[em.V] + back * self._xl[em.F]
+        one_s = 1.0 + self._xl[em.SR]
         jac = np.array([one_s, speed, one_s * back])
         pred = one_s * speed
         if self._ticks == 0 or self.P[em.V, em.V] > 4.0:

@@ -37,6 +37,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from filterpy.common import van_loan_discretization
@@ -294,7 +295,7 @@ def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
             max(model.static_load_rear_n - transfer, 0.05 * model.static_load_rear_n))
 
 
-def accel_model(model: VehicleModel, x: np.ndarray, lag_s: float = 0.0,
+def accel_model(model: VehicleModel, x: Sequence[float], lag_s: float = 0.0,
                 rate_mrad_s: float = 0.0) -> tuple[float, np.ndarray, np.ndarray]:
     """
     Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
@@ -357,7 +358,7 @@ def torque_balance_rows(model: VehicleModel) -> list[np.ndarray]:
     return [front, rear]
 
 
-def slip_model(model: VehicleModel, x: np.ndarray, front: bool
+def slip_model(model: VehicleModel, x: Sequence[float], front: bool
                ) -> tuple[float, np.ndarray, np.ndarray]:
     """
     Mean measured slip of one axle: kappa_m = -c B / F_z + e - s.
@@ -370,7 +371,7 @@ def slip_model(model: VehicleModel, x: np.ndarray, front: bool
     return value, idx, np.array(jac)
 
 
-def _slip(model: VehicleModel, x: np.ndarray, front: bool
+def _slip(model: VehicleModel, x: Sequence[float], front: bool
           ) -> tuple[float, np.ndarray, list[float]]:
     """:func:`slip_model` with the Jacobian as a list (plain floats are cheaper here)."""
     load_f, load_r = axle_loads_n(model, x[F])
@@ -396,7 +397,7 @@ SLIP_FRONT_IDX = np.array([F, BF, CF, EF, SR])
 SLIP_REAR_IDX = np.array([F, BF, CR, ER, SR])
 
 
-def wheel_speed_model(model: VehicleModel, x: np.ndarray, front: bool
+def wheel_speed_model(model: VehicleModel, x: Sequence[float], front: bool
                       ) -> tuple[float, np.ndarray, np.ndarray]:
     """Mean wheel spin of one axle, rad/s: omega = v (1 + kappa + e) / R_cfg."""
     radius = model.front_radius_m if front else model.rear_radius_m
