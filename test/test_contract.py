@@ -56,25 +56,27 @@ def test_an_empty_field_is_not_carried_and_a_missing_wheel_is_not_measured():
     assert np.isnan(sample.velocity_rad_s[3])
 
 
-@pytest.mark.parametrize('msg, decode, message', [
+@pytest.mark.parametrize('msg, decode, message, reason', [
     (rosbags_joint_state(NAMES, effort=[1.0, 2.0, 3.0]), brake_torque_sample,
-     'brake_torque: JointState.effort has 3 entries for 4 names'),
+     'brake_torque: JointState.effort has 3 entries for 4 names', 'length_mismatch'),
     (rosbags_joint_state(['a', 'b'], effort=[1.0, 2.0]), brake_torque_sample,
-     'brake_torque: none of the configured joints'),
+     'brake_torque: none of the configured joints', 'unknown_joint_names'),
     (rosbags_joint_state([NAMES[0], NAMES[0]], effort=[1.0, 2.0]), brake_torque_sample,
-     'duplicate joint names'),
+     'duplicate joint names', 'duplicate_names'),
     (rosbags_joint_state(NAMES, effort=[1.0, -2.0, 3.0, 4.0]), brake_torque_sample,
-     'brake torque must be >= 0'),
+     'brake torque must be >= 0', 'negative_brake_torque'),
     (rosbags_joint_state(NAMES, position=[0.0, math.inf, 0.0, 0.0]), wheel_slip_sample,
-     'wheel_slip: JointState.position contains an infinite value'),
+     'wheel_slip: JointState.position contains an infinite value', 'infinite_value'),
     (rosbags_joint_state(NAMES, position=[0.0] * 4, sec=0, nanosec=0), wheel_slip_sample,
-     'wheel_slip: header.stamp is zero'),
+     'wheel_slip: header.stamp is zero', 'bad_stamp'),
     (rosbags_joint_state(NAMES), wheel_torque_sample,
-     'wheel_torque: neither effort nor velocity carries a value'),
+     'wheel_torque: neither effort nor velocity carries a value', 'no_value'),
 ])
-def test_bad_messages_raise_an_error_naming_the_input(msg, decode, message):
-    with pytest.raises(InputError, match=message):
+def test_bad_messages_raise_an_error_naming_the_input_and_the_reason(msg, decode, message,
+                                                                     reason):
+    with pytest.raises(InputError, match=message) as caught:
         decode(msg)
+    assert caught.value.reason == reason
 
 
 def imu(pitch_rad=None):

@@ -76,7 +76,7 @@ def _check_stamp(role: str, msg: Any) -> float:
     ns = stamp_ns(msg)
     if ns <= 0:
         raise InputError(f'{role}: header.stamp is zero or negative ({ns} ns); the contract '
-                         f'needs stamped messages')
+                         f'needs stamped messages', reason='bad_stamp')
     return ns * 1e-9
 
 
@@ -88,19 +88,20 @@ def _joint_field(role: str, msg: Any, field: str, joint_names: Sequence[str],
     if values.size == 0:
         if required:
             raise InputError(f'{role}: JointState.{field} is empty; it must carry one value '
-                             f'per name')
+                             f'per name', reason='empty_field')
         return np.full(len(joint_names), np.nan)
     if values.size != len(names):
         raise InputError(f'{role}: JointState.{field} has {values.size} entries for '
-                         f'{len(names)} names')
+                         f'{len(names)} names', reason='length_mismatch')
     if len(set(names)) != len(names):
-        raise InputError(f'{role}: duplicate joint names {names}')
+        raise InputError(f'{role}: duplicate joint names {names}', reason='duplicate_names')
     if np.isinf(values).any():
-        raise InputError(f'{role}: JointState.{field} contains an infinite value')
+        raise InputError(f'{role}: JointState.{field} contains an infinite value',
+                         reason='infinite_value')
     index = {name: i for i, name in enumerate(names)}
     if not any(name in index for name in joint_names):
         raise InputError(f'{role}: none of the configured joints {list(joint_names)} is in '
-                         f'the message names {names}')
+                         f'the message names {names}', reason='unknown_joint_names')
     return np.array([values[index[n]] if n in index else np.nan for n in joint_names])
 
 
@@ -111,7 +112,8 @@ def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     effort = _joint_field(role, msg, 'effort', joint_names, required=False)
     velocity = _joint_field(role, msg, 'velocity', joint_names, required=False)
     if np.isnan(effort).all() and np.isnan(velocity).all():
-        raise InputError(f'{role}: neither effort nor velocity carries a value')
+        raise InputError(f'{role}: neither effort nor velocity carries a value',
+                         reason='no_value')
     return WheelTorqueSample(stamp, effort, velocity)
 
 
@@ -121,7 +123,8 @@ def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     stamp = _check_stamp(role, msg)
     torque = _joint_field(role, msg, 'effort', joint_names, required=True)
     if (torque < 0.0).any():
-        raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}')
+        raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}',
+                         reason='negative_brake_torque')
     return BrakeTorqueSample(stamp, torque)
 
 
@@ -138,7 +141,7 @@ def ground_speed_sample(msg: Any, role: str = 'ground_speed') -> GroundSpeedSamp
     stamp = _check_stamp(role, msg)
     speed = float(msg.twist.linear.x)
     if math.isinf(speed):
-        raise InputError(f'{role}: twist.linear.x is infinite')
+        raise InputError(f'{role}: twist.linear.x is infinite', reason='infinite_value')
     return GroundSpeedSample(stamp, speed)
 
 
@@ -154,7 +157,8 @@ def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
     accel = float(msg.linear_acceleration.x)
     gyro = float(msg.angular_velocity.y)
     if math.isinf(accel) or math.isinf(gyro):
-        raise InputError(f'{role}: linear_acceleration.x or angular_velocity.y is infinite')
+        raise InputError(f'{role}: linear_acceleration.x or angular_velocity.y is infinite',
+                         reason='infinite_value')
     q = msg.orientation
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     has_orientation = msg.orientation_covariance[0] != -1.0 and abs(norm - 1.0) < 1e-3

@@ -19,7 +19,16 @@ class OperatingPointError(TractorPitchError, ValueError):
 
 
 class InputError(TractorPitchError, ValueError):
-    """A measurement is malformed: NaN where a value is required, wrong names or lengths."""
+    """
+    A measurement is malformed: NaN where a value is required, wrong names or lengths.
+
+    ``reason`` is a short, stable key of the kind of problem (e.g. ``length_mismatch``), for
+    counting rejections; the message says the details.
+    """
+
+    def __init__(self, message: str, *, reason: str = 'malformed') -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 class ManoeuvreError(TractorPitchError, ValueError):

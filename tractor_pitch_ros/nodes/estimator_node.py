@@ -89,27 +89,6 @@ NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]]
 NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
 READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
 
-_REASONS = (
-    # (substring of the contract's InputError message, reason key)
-    ('header.stamp', 'bad_stamp'),
-    ('entries for', 'length_mismatch'),
-    ('duplicate joint names', 'duplicate_names'),
-    ('none of the configured joints', 'unknown_joint_names'),
-    ('is empty', 'empty_field'),
-    ('infinite', 'infinite_value'),
-    ('must be >= 0', 'negative_brake_torque'),
-    ('neither effort nor velocity', 'no_value'),
-)
-
-
-def rejection_reason(err: InputError) -> str:
-    """Short, bounded key for a decoding failure (the full text goes to the log)."""
-    text = str(err)
-    for needle, reason in _REASONS:
-        if needle in text:
-            return reason
-    return 'malformed'
-
 
 @dataclass
 class InputStats:
@@ -297,7 +276,7 @@ class EstimatorNode(Node):
         try:
             sample = self._decoders[role](msg)
         except InputError as err:
-            self._reject(role, rejection_reason(err), str(err))
+            self._reject(role, err.reason, str(err))
             return
         stamp_ns = round(sample.stamp_s * 1e9)
         now_ns = self._clock_now_ns(stats.last_receipt_ns)
