@@ -17,8 +17,9 @@ and the rigid 4x4 driveline (Section 3.2). Outputs go through the physics core
 with standard deviations from the filter covariance through the Jacobian of those functions.
 
 Determinism: the filter is driven by the IMU tick. Other samples are buffered; an IMU sample
-with stamp t first assimilates every buffered sample with stamp < t (stamp order, ties in
-:data:`ROLE_ORDER`), then predicts to t, updates with the IMU and emits the estimate for t.
+with stamp t predicts the mean to t and emits the estimate for t; every
+``covariance_ticks``-th IMU tick first assimilates every buffered sample with stamp < t (stamp
+order, ties in :data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
 Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
 transducer set without an IMU). The output depends only on the set of messages.
 """
