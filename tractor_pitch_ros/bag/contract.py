@@ -26,8 +26,10 @@ empty array means the field is not carried.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -80,29 +82,55 @@ def _check_stamp(role: str, msg: Any) -> float:
     return ns * 1e-9
 
 
+@functools.lru_cache(maxsize=256)
+def _joint_lookup(names: tuple[str, ...], joint_names: tuple[str, ...]
+                  ) -> tuple[bool, Callable[[Sequence[float]], tuple] | None]:
+    """
+    Whether ``names`` repeats a name, and a getter of the ``joint_names`` values.
+
+    The getter maps a value sequence one-to-one with ``names`` to a tuple in ``joint_names``
+    order, with nan for a joint absent from ``names``; it is None when none is present.
+    Messages carry the same names one after the other, hence the cache.
+    """
+    index = {name: i for i, name in enumerate(names)}
+    duplicate = len(index) != len(names)
+    if not any(name in index for name in joint_names):
+        return duplicate, None
+    if all(name in index for name in joint_names):
+        getter = itemgetter(*(index[n] for n in joint_names))
+        if len(joint_names) == 1:
+            return duplicate, lambda values: (getter(values),)
+        return duplicate, getter
+    where = [index.get(n) for n in joint_names]
+    return duplicate, lambda values: tuple(math.nan if i is None else values[i] for i in where)
+
+
 def _joint_field(role: str, msg: Any, field: str, joint_names: Sequence[str],
                  *, required: bool) -> np.ndarray:
     """Values of ``field`` for ``joint_names`` (nan where a joint is absent or not carried)."""
-    names = list(msg.name)
-    values = np.asarray(getattr(msg, field), dtype=float)
-    if values.size == 0:
+    # Plain Python on the few values (numpy's per-call overhead dominates at this size).
+    names = tuple(msg.name)
+    values = getattr(msg, field)
+    size = len(values)
+    if size == 0:
         if required:
             raise InputError(f'{role}: JointState.{field} is empty; it must carry one value '
                              f'per name', reason='empty_field')
         return np.full(len(joint_names), np.nan)
-    if values.size != len(names):
-        raise InputError(f'{role}: JointState.{field} has {values.size} entries for '
+    if size != len(names):
+        raise InputError(f'{role}: JointState.{field} has {size} entries for '
                          f'{len(names)} names', reason='length_mismatch')
-    if len(set(names)) != len(names):
-        raise InputError(f'{role}: duplicate joint names {names}', reason='duplicate_names')
-    if np.isinf(values).any():
+    duplicate, getter = _joint_lookup(names, tuple(joint_names))
+    if duplicate:
+        raise InputError(f'{role}: duplicate joint names {list(names)}',
+                         reason='duplicate_names')
+    if any(map(math.isinf, values)):
         raise InputError(f'{role}: JointState.{field} contains an infinite value',
                          reason='infinite_value')
-    index = {name: i for i, name in enumerate(names)}
-    if not any(name in index for name in joint_names):
+    if getter is None:
         raise InputError(f'{role}: none of the configured joints {list(joint_names)} is in '
-                         f'the message names {names}', reason='unknown_joint_names')
-    return np.array([values[index[n]] if n in index else np.nan for n in joint_names])
+                         f'the message names {list(names)}', reason='unknown_joint_names')
+    return np.array(getter(values), dtype=float)
 
 
 def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
@@ -111,7 +139,7 @@ def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     stamp = _check_stamp(role, msg)
     effort = _joint_field(role, msg, 'effort', joint_names, required=False)
     velocity = _joint_field(role, msg, 'velocity', joint_names, required=False)
-    if np.isnan(effort).all() and np.isnan(velocity).all():
+    if all(map(math.isnan, effort)) and all(map(math.isnan, velocity)):
         raise InputError(f'{role}: neither effort nor velocity carries a value',
                          reason='no_value')
     return WheelTorqueSample(stamp, effort, velocity)
@@ -122,7 +150,7 @@ def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     """Decode a ``brake_torque`` JointState; a negative brake torque is rejected."""
     stamp = _check_stamp(role, msg)
     torque = _joint_field(role, msg, 'effort', joint_names, required=True)
-    if (torque < 0.0).any():
+    if any(map((0.0).__gt__, torque)):
         raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}',
                          reason='negative_brake_torque')
     return BrakeTorqueSample(stamp, torque)
