@@ -14,8 +14,12 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from tractor_pitch_ros.bag.reader import open_bag
+from tractor_pitch_ros.bag.reader import VIEWS, open_bag
+from tractor_pitch_ros.bag.writer import write_bag as write_sim_bag
+from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError
+from tractor_pitch_ros.sim.manoeuvres import Manoeuvre
+from tractor_pitch_ros.sim.run import run_scenario
 
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
 if not FIXTURES.is_dir():  # the work tree's sibling, or the shared folder of this machine
@@ -280,3 +284,69 @@ def test_bag_without_messages_is_a_bag_error(tmp_path, storage):
         '/wheel_torque': ('sensor_msgs/msg/JointState', [], QOS_VOLATILE)}, storage=storage)
     with pytest.raises(BagError, match='contains no messages'):
         open_bag(path)
+
+
+def same_fields(view, message, path='msg'):
+    """Assert that a view has every field of a rosbags message, bit for bit."""
+    if hasattr(view, '_fields'):
+        assert list(view._fields) == [f for f in message.__dataclass_fields__
+                                      if f != '__msgtype__'], path
+        for field in view._fields:
+            same_fields(getattr(view, field), getattr(message, field), f'{path}.{field}')
+    elif isinstance(message, np.ndarray):
+        assert np.asarray(view, dtype=float).tobytes() == message.tobytes(), path
+    else:
+        assert list(view) == message if isinstance(view, tuple) else view == message, path
+        assert not isinstance(view, tuple) or all(isinstance(v, str) for v in view), path
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_the_contract_types_decode_to_views_equal_to_rosbags_messages(tmp_path, storage):
+    short = Manoeuvre(name='short', initial_speed_m_s=8.0, duration_s=0.3, stop_speed_m_s=1.0,
+                      time_s=(0.0, 0.1, 0.2, 0.3), front_brake_nm=(0.0, 0.0, 250.0, 250.0),
+                      rear_brake_nm=(0.0, 0.0, 500.0, 500.0), drive_nm=(0.0,) * 4)
+    result = run_scenario(load_params(), short, sensor_set='instrumented', seed=2)
+    write_sim_bag(tmp_path / 'bag', result.sensors, storage)
+    seen = set()
+    with open_bag(tmp_path / 'bag') as reader:
+        decoders = {m: reader.decoder(m) for m in VIEWS}
+        for topic, msgtype, _t, raw in reader.messages():
+            view = decoders[msgtype](raw)
+            assert isinstance(view, tuple)  # the fast path, not rosbags' fallback
+            same_fields(view, reader.deserialize(raw, msgtype))
+            seen.add(msgtype)
+    assert seen == set(VIEWS)
+
+
+def test_changing_joint_names_are_decoded_afresh():
+    names = [['a', 'bb'], ['a', 'bb'], ['a', 'bc'], ['a'], [], ['é', 'bb']]
+    js = TYPESTORE.types['sensor_msgs/msg/JointState']
+    header = TYPESTORE.types['std_msgs/msg/Header'](
+        stamp=TYPESTORE.types['builtin_interfaces/msg/Time'](sec=1, nanosec=2), frame_id='')
+    with open_bag(FIXTURES / 'mcap_talker') as reader:
+        decode = reader.decoder('sensor_msgs/msg/JointState')
+        for name in names:
+            msg = js(header=header, name=name, position=np.ones(len(name)),
+                     velocity=np.zeros(0), effort=np.arange(len(name), dtype=float))
+            raw = bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+            same_fields(decode(raw), msg)
+
+
+def test_irregular_cdr_falls_back_to_rosbags_and_its_errors():
+    raw = joint_state(1_500_000_000, [1.0, 2.0, 3.0, 4.0])
+    msg = TYPESTORE.deserialize_cdr(raw, 'sensor_msgs/msg/JointState')
+    big = bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState',
+                                        little_endian=False))
+    with open_bag(FIXTURES / 'mcap_talker') as reader:
+        decode = reader.decoder('sensor_msgs/msg/JointState')
+        from_big = decode(big)
+        assert not isinstance(from_big, tuple)  # rosbags decoded it
+        np.testing.assert_array_equal(from_big.effort, msg.effort)
+        for broken in (raw[:len(raw) - 9], raw + bytes(8), raw[:20], b'\x00\x01'):
+            with pytest.raises(BagError, match='does not decode'):
+                reader.deserialize(broken, 'sensor_msgs/msg/JointState')
+            with pytest.raises(BagError, match='does not decode'):
+                decode(broken)
+        assert reader.decoder('std_msgs/msg/String')(
+            bytes(TYPESTORE.serialize_cdr(TYPESTORE.types['std_msgs/msg/String'](data='hi'),
+                                          'std_msgs/msg/String'))).data == 'hi'

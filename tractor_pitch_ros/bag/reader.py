@@ -11,6 +11,7 @@ API (stable; replay and ``tractor-pitch analyze`` build on it)::
         bag.unknown_types                       # {topic: msgtype} the typestore cannot decode
         for topic, msgtype, timestamp_ns, rawdata in bag.messages(topics=None):
             msg = bag.deserialize(rawdata, msgtype)   # rosbags dataclass (Jazzy typestore)
+        decode = bag.decoder(msgtype)           # the fastest decoding of one type
 
 - ``open_bag(path) -> BagReader`` is a context manager; ``BagReader(path)`` with
   ``open()``/``close()`` works too.
@@ -24,6 +25,10 @@ API (stable; replay and ``tractor-pitch analyze`` build on it)::
 - ``deserialize(rawdata, msgtype)`` decodes with the ROS 2 Jazzy typestore, to which the
   types whose definitions the bag carries have been added (message definitions, and
   service-event types built from a carried ``.srv`` definition).
+- ``decoder(msgtype)`` returns a function of ``rawdata``: for the input contract's types
+  (:data:`VIEWS`: JointState, Imu, TwistStamped) a parser into named tuples with the
+  message's field names (sequences as tuples), several times faster than rosbags; for any
+  other type, or bytes that are not regular little-endian CDR, ``deserialize``.
 - Every failure is a :class:`~tractor_pitch_ros.core.errors.BagError` with a one-line message
   naming the bag: missing path, folder without ``metadata.yaml``, unsupported file, truncated
   or corrupt storage, a bag without any message, an undecodable message.
@@ -42,11 +47,13 @@ information (counts and offered QoS, normalised so both spellings mean the same)
 
 from __future__ import annotations
 
+import functools
 import logging
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator, NamedTuple
 
 from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag2 import Reader
@@ -160,6 +167,194 @@ def _srv_names(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return type(value)(_srv_names(v) for v in value)
     return value
+
+
+# -- Fast views of the input contract's message types -------------------------------------
+#
+# rosbags decodes any type through generated code that builds a dataclass per nested message
+# and a numpy array per float sequence: about 20-40 us a message here, more than the whole
+# per-message budget of ``analyze``. The contract's three types have a fixed CDR layout, so
+# they are parsed here with a few ``struct`` calls into named tuples with the same field
+# names (float arrays as tuples of floats). The parsers apply rosbags' own checks (string
+# terminators, sequence lengths that fit, trailing bytes); anything they do not accept as
+# regular little-endian CDR falls back to rosbags, which decodes it or names the problem.
+
+
+class Time(NamedTuple):
+    """``builtin_interfaces/msg/Time``."""
+
+    sec: int
+    nanosec: int
+
+
+class Header(NamedTuple):
+    """``std_msgs/msg/Header``."""
+
+    stamp: Time
+    frame_id: str
+
+
+class Vector3(NamedTuple):
+    """``geometry_msgs/msg/Vector3``."""
+
+    x: float
+    y: float
+    z: float
+
+
+class Quaternion(NamedTuple):
+    """``geometry_msgs/msg/Quaternion``."""
+
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class Twist(NamedTuple):
+    """``geometry_msgs/msg/Twist``."""
+
+    linear: Vector3
+    angular: Vector3
+
+
+class TwistStamped(NamedTuple):
+    """``geometry_msgs/msg/TwistStamped``."""
+
+    header: Header
+    twist: Twist
+
+
+class JointState(NamedTuple):
+    """``sensor_msgs/msg/JointState``; the sequences are tuples."""
+
+    header: Header
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+class Imu(NamedTuple):
+    """``sensor_msgs/msg/Imu``; the covariances are tuples of 9 floats."""
+
+    header: Header
+    orientation: Quaternion
+    orientation_covariance: tuple[float, ...]
+    angular_velocity: Vector3
+    angular_velocity_covariance: tuple[float, ...]
+    linear_acceleration: Vector3
+    linear_acceleration_covariance: tuple[float, ...]
+
+
+class _Irregular(Exception):
+    """Not regular little-endian CDR of the type: let rosbags decode it or say why."""
+
+
+_new = tuple.__new__  # builds a named tuple at a third of the cost of calling its class
+_STAMP = struct.Struct('<iII')  # after the encapsulation: sec, nanosec, frame_id length
+_UINT32 = struct.Struct('<I')
+_IMU_FLOATS = struct.Struct('<37d')  # quaternion, 9, vector, 9, vector, 9
+_TWIST_FLOATS = struct.Struct('<6d')
+
+
+@functools.lru_cache(maxsize=64)
+def _floats(count: int) -> struct.Struct:
+    return struct.Struct(f'<{count}d')
+
+
+def _header(raw: bytes) -> tuple[Header, int]:
+    """Parse the header at the start of the payload; return it and the offset after it."""
+    if raw[:2] != b'\x00\x01':  # big-endian, or not CDR: rosbags' business
+        raise _Irregular
+    sec, nanosec, size = _STAMP.unpack_from(raw, 4)
+    end = 16 + size
+    if size < 1 or end > len(raw) or raw[end - 1] != 0:
+        raise _Irregular
+    return _new(Header, (_new(Time, (sec, nanosec)), raw[16:end - 1].decode())), end
+
+
+def _float_sequence(raw: bytes, pos: int) -> tuple[tuple[float, ...], int]:
+    """Parse the float64 sequence whose count is at ``pos`` (4-aligned); return it, the end."""
+    (count,) = _UINT32.unpack_from(raw, pos)
+    pos += 4
+    if pos + 8 * count > len(raw):
+        raise _Irregular
+    if not count:
+        return (), pos
+    pos += (4 - pos) & 7  # 8-aligned relative to the payload, which starts at byte 4
+    return _floats(count).unpack_from(raw, pos), pos + 8 * count
+
+
+def _end(raw: bytes, pos: int) -> None:
+    if pos + 3 < len(raw):  # rosbags: more than the alignment padding is left over
+        raise _Irregular
+
+
+# The name sequence is the same in message after message: its CDR bytes (from the count to
+# the last terminator) and the decoded names of the last one parsed are kept for reuse.
+_last_names: tuple[bytes, tuple[str, ...]] = (b'\xff', ())
+
+
+def _names(raw: bytes, pos: int) -> tuple[tuple[str, ...], int]:
+    """Parse the string sequence whose count is at ``pos`` (4-aligned); return it, the end."""
+    global _last_names
+    block, names = _last_names
+    if raw.startswith(block, pos):
+        return names, pos + len(block)
+    start = pos
+    (count,) = _UINT32.unpack_from(raw, pos)
+    pos += 4
+    if pos + 5 * count > len(raw):
+        raise _Irregular
+    decoded = []
+    for _ in range(count):
+        pos = (pos + 3) & -4
+        (size,) = _UINT32.unpack_from(raw, pos)
+        end = pos + 4 + size
+        if size < 1 or end > len(raw) or raw[end - 1] != 0:
+            raise _Irregular
+        decoded.append(raw[pos + 4:end - 1].decode())
+        pos = end
+    names = tuple(decoded)
+    _last_names = (raw[start:pos], names)
+    return names, pos
+
+
+def _joint_state(raw: bytes) -> JointState:
+    header, pos = _header(raw)
+    names, pos = _names(raw, (pos + 3) & -4)
+    position, pos = _float_sequence(raw, (pos + 3) & -4)
+    velocity, pos = _float_sequence(raw, pos)
+    effort, pos = _float_sequence(raw, pos)
+    _end(raw, pos)
+    return _new(JointState, (header, names, position, velocity, effort))
+
+
+def _imu(raw: bytes) -> Imu:
+    header, pos = _header(raw)
+    pos += (4 - pos) & 7
+    v = _IMU_FLOATS.unpack_from(raw, pos)
+    _end(raw, pos + _IMU_FLOATS.size)
+    return _new(Imu, (header, _new(Quaternion, v[0:4]), v[4:13], _new(Vector3, v[13:16]),
+                      v[16:25], _new(Vector3, v[25:28]), v[28:37]))
+
+
+def _twist_stamped(raw: bytes) -> TwistStamped:
+    header, pos = _header(raw)
+    pos += (4 - pos) & 7
+    v = _TWIST_FLOATS.unpack_from(raw, pos)
+    _end(raw, pos + _TWIST_FLOATS.size)
+    twist = _new(Twist, (_new(Vector3, v[0:3]), _new(Vector3, v[3:6])))
+    return _new(TwistStamped, (header, twist))
+
+
+VIEWS: dict[str, Callable[[bytes], Any]] = {
+    'sensor_msgs/msg/JointState': _joint_state,
+    'sensor_msgs/msg/Imu': _imu,
+    'geometry_msgs/msg/TwistStamped': _twist_stamped,
+}
+"""The types :meth:`BagReader.decoder` parses into the named tuples above."""
 
 
 class BagReader:
@@ -310,6 +505,26 @@ class BagReader:
         except Exception as err:
             raise self._fail(f'cannot be read (truncated or corrupt?): {err}') from err
 
+    def decoder(self, msgtype: str) -> Callable[[bytes], Any]:
+        """
+        Return the fastest decoding of ``msgtype``'s CDR bytes (one message each call).
+
+        The contract's types (:data:`VIEWS`) become named tuples with the message's field
+        names; every other type, and whatever the views do not parse as regular CDR, goes
+        through :meth:`deserialize` (so its errors are :meth:`deserialize`'s).
+        """
+        deserialize = self.deserialize
+        view = VIEWS.get(msgtype)
+        if view is None:
+            return functools.partial(_deserialize_as, deserialize, msgtype)
+
+        def decode(rawdata: bytes) -> Any:
+            try:
+                return view(rawdata)
+            except Exception:  # _Irregular, struct.error, UnicodeDecodeError
+                return deserialize(rawdata, msgtype)
+        return decode
+
     def deserialize(self, rawdata: bytes, msgtype: str) -> Any:
         """Decode one message's CDR bytes into a rosbags dataclass."""
         if msgtype not in self._typestore.fielddefs:
@@ -319,6 +534,11 @@ class BagReader:
             return self._typestore.deserialize_cdr(rawdata, msgtype)
         except Exception as err:
             raise self._fail(f'a {msgtype} message does not decode: {err}') from err
+
+
+def _deserialize_as(deserialize: Callable[[bytes, str], Any], msgtype: str,
+                    rawdata: bytes) -> Any:
+    return deserialize(rawdata, msgtype)
 
 
 def open_bag(path: str | Path) -> BagReader:

@@ -123,21 +123,31 @@ def select_topics(bag_topics: dict[str, Any], remaps: Sequence[tuple[str, str]]
 
 
 class _Progress:
-    """A one-line progress bar on stderr, only on a terminal and for long bags."""
+    """
+    A one-line progress bar on stderr, only on a terminal and for long bags.
+
+    The loop calls :meth:`update` when ``done`` reaches :attr:`due` (an integer compare per
+    message); the bar looks at the clock every ``_EVERY`` messages and redraws at most every
+    0.1 s.
+    """
+
+    _EVERY = 256
 
     def __init__(self, total: int, enabled: bool) -> None:
         self.total = max(total, 1)
         self.enabled = enabled and sys.stderr.isatty() and total > 20000
-        self._next = 0
-        self._start = time.perf_counter()
+        self.due = self._EVERY if self.enabled else sys.maxsize
+        self._start = self._drawn = time.perf_counter()
 
     def update(self, done: int) -> None:
-        if not self.enabled or done < self._next:
+        self.due = done + self._EVERY
+        now = time.perf_counter()
+        if now - self._drawn < 0.1:
             return
-        self._next = done + self.total // 200
+        self._drawn = now
         frac = min(done / self.total, 1.0)
         bar = '#' * int(30 * frac)
-        rate = done / max(time.perf_counter() - self._start, 1e-9)
+        rate = done / max(now - self._start, 1e-9)
         sys.stderr.write(f'\ranalyze [{bar:<30}] {100 * frac:5.1f} % {rate:8.0f} msg/s')
         sys.stderr.flush()
 
@@ -159,18 +169,22 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
     bad = {} if bad is None else bad
     with open_bag(bag_path) as bag:
         chosen = select_topics(bag.topics, remaps)
-        decoders: dict[str, Callable[[Any], Any]] = {
-            topic: decoder(role, joint_names) for topic, role in chosen.items()}
+        # Per topic, resolved once: its role, the CDR parser and the contract decoder.
+        routes: dict[str, tuple[str, Callable[[bytes], Any], Callable[[Any], Sample]]] = {
+            topic: (role, bag.decoder(bag.topics[topic].msgtype), decoder(role, joint_names))
+            for topic, role in chosen.items()}
         bar = _Progress(sum(bag.topics[t].count for t in chosen), progress)
-        deserialize = bag.deserialize
-        for done, (topic, msgtype, _, raw) in enumerate(bag.messages(topics=list(chosen))):
+        due = bar.due
+        for done, (topic, _, _, raw) in enumerate(bag.messages(topics=list(chosen)), 1):
+            role, parse, decode = routes[topic]
             try:
-                sample = decoders[topic](deserialize(raw, msgtype))
+                sample = decode(parse(raw))
             except InputError:
-                role = chosen[topic]
                 bad[role] = bad.get(role, 0) + 1
                 continue
-            bar.update(done)
+            if done >= due:
+                bar.update(done)
+                due = bar.due
             yield sample
         bar.close()
 
