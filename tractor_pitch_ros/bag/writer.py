@@ -342,11 +342,10 @@ def write_truth_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None
     path = Path(path)
     keys = list(columns)
     table = np.column_stack([np.asarray(columns[k], dtype=float) for k in keys])
-    lines = [','.join(keys)]
-    fmt = ','.join(['%.10g'] * len(keys))
-    for row in table:
-        lines.append(fmt % tuple(row))
-    text = '\n'.join(lines).replace('nan', '') + '\n'
+    # One % over the whole table, as Python floats: the formatting itself is what is left.
+    line = ','.join(['%.10g'] * len(keys)) + '\n'
+    body = (line * len(table)) % tuple(table.ravel().tolist())
+    text = ','.join(keys) + '\n' + body.replace('nan', '')
     try:
         path.write_text(text, encoding='utf-8')
     except OSError as err:

@@ -192,22 +192,30 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
 def analyze_bag(bag_path: Path, estimator: PitchEstimator,
                 remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                progress: bool = False) -> tuple[list[dict[str, float]], dict[str, int]]:
-    """Estimates (CSV rows) of the whole bag and the count of undecodable messages by role."""
-    rows: list[dict[str, float]] = []
+                progress: bool = False) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """
+    Estimates of the whole bag as CSV columns, and the count of undecodable messages by role.
+
+    The columns are those of :meth:`Estimate.as_row`, in its order (the same for every
+    estimate); no estimate gives an empty mapping.
+    """
+    values: list[float] = []
+    extend = values.extend
+    keys: Sequence[str] = ()
     bad: dict[str, int] = {}
     process = estimator.process
     for sample in bag_samples(bag_path, remaps, joint_names, bad, progress):
         estimate = process(sample)
         if estimate is not None:
-            rows.append(estimate.as_row())
-    return rows, bad
-
-
-def _columns(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
-    keys = list(rows[0])
-    table = np.array([[row[k] for k in keys] for row in rows], dtype=float)
-    return {k: table[:, i] for i, k in enumerate(keys)}
+            row = estimate.as_row()
+            if not keys:
+                keys = tuple(row)
+            extend(row.values())
+    if not keys:
+        return {}, bad
+    # One conversion of the flat row-major values; the columns are views of the table.
+    table = np.array(values, dtype=float).reshape(-1, len(keys))
+    return {k: table[:, i] for i, k in enumerate(keys)}, bad
 
 
 def _truth_beside(bag_path: Path) -> Optional[dict[str, np.ndarray]]:
@@ -226,19 +234,19 @@ def run(args: argparse.Namespace) -> int:
     settings = EstimatorSettings.from_mapping(values)
     estimator = PitchEstimator(params, settings)
     start = time.perf_counter()
-    rows, bad = analyze_bag(args.bag, estimator, args.topic, args.joints,
-                            progress=not args.no_progress)
-    elapsed = time.perf_counter() - start
-    if not rows:
+    columns, bad = analyze_bag(args.bag, estimator, args.topic, args.joints,
+                               progress=not args.no_progress)
+    if not columns:
         raise BagError(f'{args.bag}: no estimate: the bag carries no usable imu (or '
                        f'wheel_torque) sample')
-    columns = _columns(rows)
     write_truth_csv(args.out, columns)
+    elapsed = time.perf_counter() - start  # reading, decoding, estimating and the CSV
     health = estimator.health()
-    duration = float(columns['time_s'][-1] - columns['time_s'][0])
+    times = columns['time_s']
+    duration = float(times[-1] - times[0])
     rejected = {role: sum(h.rejected.values()) for role, h in health.inputs.items()
                 if h.rejected}
-    print(f'analyze: {len(rows)} estimates over {duration:.2f} s of bag in {elapsed:.2f} s '
+    print(f'analyze: {times.size} estimates over {duration:.2f} s of bag in {elapsed:.2f} s '
           f'({duration / max(elapsed, 1e-9):.0f}x real time) -> {args.out}; sensor set: '
           f'{health.sensor_set}; resets: {health.resets}'
           + (f'; undecodable: {bad}' if bad else '')
