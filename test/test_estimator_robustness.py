@@ -24,6 +24,11 @@ from tractor_pitch_ros.core.params import GRAVITY_M_S2
 PARAMS = load_params()
 
 
+def quiet_ticks(after_s, count=EstimatorSettings().covariance_ticks):
+    """IMU samples at rest every 2 ms after ``after_s``: enough to reach a covariance update."""
+    return [ImuSample(after_s + 0.002 * k, 0.0, 0.0, math.nan) for k in range(1, count + 1)]
+
+
 def synthetic(duration_s=3.0, brake_from_s=1.0, decel_g=0.3, seed=0, radar=True,
               brakes=True, wheels=True):
     """Build the samples of a straight run: 15 m/s, braking from ``brake_from_s`` (seeded)."""
@@ -101,8 +106,8 @@ def test_non_finite_samples_are_rejected_and_counted_never_raised(bad):
 
 def test_out_of_range_values_are_rejected():
     estimator = PitchEstimator(PARAMS)
-    extra = [ImuSample(0.5, 500.0, 0.0, math.nan), GroundSpeedSample(0.5, 400.0),
-             ImuSample(0.502, 0.0, 0.0, math.nan), ImuSample(0.504, 0.0, 0.0, math.nan)]
+    extra = [ImuSample(0.5, 500.0, 0.0, math.nan), GroundSpeedSample(0.5, 400.0)]
+    extra += quiet_ticks(0.5)
     run(estimator, synthetic(duration_s=0.2) + extra)
     health = estimator.health()
     assert health.inputs['imu'].rejected['out of range'] == 1
@@ -210,8 +215,7 @@ def test_estimates_do_not_depend_on_the_arrival_order_within_a_tick():
 def test_a_late_sample_is_assimilated_at_the_next_tick_and_counted():
     estimator = PitchEstimator(PARAMS)
     samples = synthetic(duration_s=0.5)
-    late = [GroundSpeedSample(0.49, 15.0), ImuSample(0.502, 0.0, 0.0, math.nan),
-            ImuSample(0.504, 0.0, 0.0, math.nan)]
+    late = [GroundSpeedSample(0.49, 15.0)] + quiet_ticks(0.5)
     run(estimator, samples + late)
     health = estimator.health()
     assert health.inputs['ground_speed'].late == 1

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import NamedTuple, Optional
 
 from tractor_pitch_ros.core.errors import OperatingPointError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
@@ -177,57 +177,98 @@ class AntiDiveLine:
         a, b, c = self.coefficients
         return a * pole_height_m + b * pole_distance_m + c
 
+    def quantities(self) -> LineQuantities:
+        """Every derived quantity in one pass (:func:`line_quantities`)."""
+        return line_quantities(self.braking_front_n, self.braking_rear_n,
+                               self.pitching_driveline_torque_nm, self.cg_height_m,
+                               self.wheelbase_m, self.pole_distance_m, self.pole_height_m,
+                               self.hub_ratio_times_radius_m)
+
     @property
     def front_share(self) -> Optional[float]:
         """B_f/(B_f + B_r); None without any longitudinal force."""
-        total = self.braking_front_n + self.braking_rear_n
-        return None if total == 0.0 else self.braking_front_n / total
+        return self.quantities().front_share
 
     @property
     def bf_over_br(self) -> Optional[float]:
         """B_f/B_r; signed inf when B_r = 0, None when both vanish."""
-        return _ratio(self.braking_front_n, self.braking_rear_n)
+        return self.quantities().bf_over_br
 
     @property
     def beta(self) -> Optional[float]:
         """alpha/(1 + alpha) = M_f'/(tau R_f B_f) = h_0/(tau R_f) (Eq. 22)."""
-        return _ratio(self.pitching_driveline_torque_nm,
-                      self.hub_ratio_times_radius_m * self.braking_front_n)
+        return self.quantities().beta
 
     @property
     def alpha(self) -> Optional[float]:
         """Driveline torque ratio alpha = M_f'/M_brk of Eq. (21); inf without hub braking."""
-        beta = self.beta
-        return None if beta is None else alpha_from_beta(beta)
+        return self.quantities().alpha
 
     @property
     def gamma_deg(self) -> Optional[float]:
         """Slope angle gamma of Eq. (27), deg; None when there is no force at all."""
-        a, b, _ = self.coefficients
-        if a == 0.0 and b == 0.0:
-            return None
-        if a == 0.0:
-            return 90.0
-        return math.degrees(math.atan(-b / a))
+        return self.quantities().gamma_deg
 
     @property
     def h0_m(self) -> Optional[float]:
         """Vertical shift h_0 = M_f'/B_f of Eq. (27), m."""
-        a, _, c = self.coefficients
-        return _ratio(-c, a)
+        return self.quantities().h0_m
 
     @property
     def hsf_100_m(self) -> Optional[float]:
         """h_sf on the 100 % line at the configured l_sf (Eq. 28), m."""
-        a, b, c = self.coefficients
-        return _ratio(-(b * self.pole_distance_m + c), a)
+        return self.quantities().hsf_100_m
 
     @property
     def anti_dive_pct(self) -> Optional[float]:
         """Anti-dive (braking) or anti-lift (traction) percentage of the actual pole."""
-        _, b, c = self.coefficients
-        moment_cancelled = self.braking_front_n * self.pole_height_m + c
-        return _ratio(100.0 * moment_cancelled, -b * self.pole_distance_m)
+        return self.quantities().anti_dive_pct
+
+
+class LineQuantities(NamedTuple):
+    """The derived quantities of an :class:`AntiDiveLine` (None: 0/0, see its docstring)."""
+
+    front_share: Optional[float]
+    bf_over_br: Optional[float]
+    alpha: Optional[float]
+    beta: Optional[float]
+    gamma_deg: Optional[float]
+    h0_m: Optional[float]
+    hsf_100_m: Optional[float]
+    anti_dive_pct: Optional[float]
+
+
+def line_quantities(braking_front_n: float, braking_rear_n: float,
+                    pitching_driveline_torque_nm: float, cg_height_m: float,
+                    wheelbase_m: float, pole_distance_m: float, pole_height_m: float,
+                    hub_ratio_times_radius_m: float) -> LineQuantities:
+    """
+    The derived quantities of the 100 % line (arguments: the fields of :class:`AntiDiveLine`).
+
+    B_f/(B_f + B_r); B_f/B_r; alpha = M_f'/M_brk (Eq. 21) through beta = M_f'/(tau R_f B_f)
+    (Eq. 22); gamma and h_0 of Eq. (27); h_sf on the 100 % line at l_sf (Eqs. 10, 18, 26,
+    28, 36); the anti-dive percentage of the actual pole. Positional and free of objects, as
+    the estimator evaluates it at every tick.
+    """
+    b_f = braking_front_n
+    total = b_f + braking_rear_n
+    # The homogeneous line a h_sf + b l_sf + c = 0 with a = B_f, c = -M_f'.
+    b = -cg_height_m / wheelbase_m * total
+    m_f = pitching_driveline_torque_nm
+    beta = _ratio(m_f, hub_ratio_times_radius_m * b_f)
+    if b_f != 0.0:
+        gamma: Optional[float] = math.degrees(math.atan(-b / b_f))
+    else:
+        gamma = None if b == 0.0 else 90.0
+    return LineQuantities(
+        front_share=None if total == 0.0 else b_f / total,
+        bf_over_br=_ratio(b_f, braking_rear_n),
+        alpha=None if beta is None else alpha_from_beta(beta),
+        beta=beta,
+        gamma_deg=gamma,
+        h0_m=_ratio(m_f, b_f),
+        hsf_100_m=_ratio(-(b * pole_distance_m - m_f), b_f),
+        anti_dive_pct=_ratio(100.0 * (b_f * pole_height_m - m_f), -b * pole_distance_m))
 
 
 def _ratio(num: float, den: float) -> Optional[float]:

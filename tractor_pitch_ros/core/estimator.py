@@ -28,16 +28,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, NamedTuple, Optional, Sequence
 
 import numpy as np
 from scipy.linalg.lapack import dgesv as _gesv
 from scipy.stats import chi2
 
 from tractor_pitch_ros.core import estimator_models as em
-from tractor_pitch_ros.core.antidive import AntiDiveLine, AxleForces, anti_dive_line, \
-    beta_from_alpha
+from tractor_pitch_ros.core.antidive import AxleForces, anti_dive_line, beta_from_alpha, \
+    line_quantities
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.fields import num, validate
 from tractor_pitch_ros.core.measurements import (
@@ -52,7 +53,7 @@ JACOBIAN_TICKS = 10
 
 _FORCE_IDX = np.array([em.F, em.BF, em.MBF])
 _FORCE_IDX_LIST = [em.F, em.BF, em.MBF]
-_RADAR_IDX = np.array([em.V, em.SR, em.F])
+_RADAR_IDX = (em.V, em.SR, em.F)
 
 ROLE_ORDER = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
 """Input roles; buffered samples with equal stamps are assimilated in this order."""
@@ -187,7 +188,7 @@ class EstimatorSettings:
     force_prior_g: float = num(0.6, 'g', 'prior of the total and front force, in units of '
                                'the weight', 1e-3, 5.0)
     # Gating, validity and staleness.
-    covariance_ticks: int = num(2, '1', 'the covariance is propagated and updated every '
+    covariance_ticks: int = num(5, '1', 'the covariance is propagated and updated every '
                                 'this many IMU ticks (their samples together); the mean and '
                                 'the estimate at every tick', 1, 50)
     gate_probability: float = num(0.99999, '1', 'innovation gate: a measurement whose NIS '
@@ -288,10 +289,12 @@ class FilterHealth:
         return self.ticks > 0 and not self.unobservable
 
 
-@dataclass(frozen=True)
-class Estimate:
+class Estimate(NamedTuple):
     """
     One output of the estimator at ``stamp_s`` (paper signs, SI units).
+
+    A named tuple: immutable, and built at every tick at a fraction of a frozen dataclass's
+    cost.
 
     Quantities that are undefined in the current regime are ``nan`` (with ``nan`` std):
     before braking begins (coasting) the force split, alpha, gamma, h_0 and h_sf,100 are
@@ -334,37 +337,42 @@ class Estimate:
 
     def as_row(self) -> dict[str, float]:
         """Return the CSV row: shared columns first, then the extra ones, each with ``_std``."""
-        row = {'time_s': self.stamp_s}
-        for name in CSV_COLUMNS[1:]:
-            row[name] = getattr(self, name)
-            row[name + '_std'] = getattr(self, name + '_std')
-        for column, name in EXTRA_COLUMNS.items():
-            row[column] = getattr(self, name)
-            row[column + '_std'] = getattr(self, name + '_std')
+        row = dict(zip(_ROW_COLUMNS, _ROW_VALUES(self)))
         row['alpha_defined'] = 1.0 if self.alpha_defined else 0.0
         return row
 
 
-# Line outputs: (name, function of an AntiDiveLine) evaluated through the physics core.
-_LINE_OUTPUTS = ('bf_share', 'bf_over_br', 'alpha', 'beta', 'gamma_deg', 'h0_m', 'hsf_100_m',
-                 'anti_dive_pct')
+_ROW_FIELDS = [('time_s', 'stamp_s')] + [
+    (column + suffix, name + suffix)
+    for column, name in [(c, c) for c in CSV_COLUMNS[1:]] + list(EXTRA_COLUMNS.items())
+    for suffix in ('', '_std')]
+_ROW_COLUMNS = tuple(column for column, _ in _ROW_FIELDS)
+_ROW_VALUES = operator.itemgetter(*(Estimate._fields.index(name) for _, name in _ROW_FIELDS))
 
 
+# Line outputs the estimate takes from the physics core (alpha and beta come from Eq. 21
+# with the brake torque instead, see PitchEstimator._estimate).
+_LINE_OUTPUTS = ('bf_share', 'bf_over_br', 'gamma_deg', 'h0_m', 'hsf_100_m', 'anti_dive_pct')
 _NAN_LINE = [math.nan] * len(_LINE_OUTPUTS)
-
-_UNDEFINED_COASTING = ('bf_share', 'bf_over_br', 'gamma_deg', 'h0_m', 'hsf_100_m',
-                       'anti_dive_pct')
-"""Outputs without meaning while no longitudinal force acts (paper Fig. 10)."""
+"""Every line output is undefined while no longitudinal force acts (paper Fig. 10)."""
 
 
-def _line_values(line: AntiDiveLine) -> list[float]:
-    values = (line.front_share, line.bf_over_br, line.alpha, line.beta, line.gamma_deg,
-              line.h0_m, line.hsf_100_m, line.anti_dive_pct)
-    return [math.nan if v is None else float(v) for v in values]
+def _line_values(*line: float) -> list[float]:
+    """:data:`_LINE_OUTPUTS` of :func:`line_quantities` (same arguments), None as nan."""
+    q = line_quantities(*line)
+    return [math.nan if v is None else v
+            for v in (q.front_share, q.bf_over_br, q.gamma_deg, q.h0_m, q.hsf_100_m,
+                      q.anti_dive_pct)]
 
 
 _SAMPLE_RATE_HZ = {'wheel_torque': 200.0, 'wheel_slip': 50.0}
 """Nominal sample rates of the inputs with correlated model errors (:meth:`_per_sample`)."""
+
+
+def _sparse(row: np.ndarray) -> tuple[tuple[int, ...], list[float]]:
+    """(indices, entries) of the non-zero entries of a model row."""
+    idx = np.flatnonzero(row)
+    return tuple(idx.tolist()), row[idx].tolist()
 
 
 def _four(values: Any) -> Optional[list[float]]:
@@ -438,21 +446,21 @@ class PitchEstimator:
         psd[[em.CF, em.CR]] = s.compliance_psd
         psd[[em.MBF, em.MBR]] = s.brake_torque_psd
         self._disc = em.Discretiser(self.model.continuous(), psd, (em.FD, em.MD))
-        self._wheel_rows = []
-        for row, gain in ((self.model.front_wheel_torque_row(), em.GWF),
-                          (self.model.rear_wheel_torque_row(), em.GWR)):
-            nz = np.flatnonzero(row)
-            self._wheel_rows.append((nz, row[nz], gain))
-        self._tb_rows = em.torque_balance_rows(self.model)
-        self._tb_idx = [np.flatnonzero(r) for r in self._tb_rows]
+        # The rows of the filter as (indices, entries) of plain Python numbers: the filter
+        # assembles one update from many small rows, cheaper from lists than from arrays.
+        phi = self._disc(0.002)[0]
+        self._dyn_rows = np.flatnonzero(np.abs(phi - np.eye(em.N_STATES)).sum(axis=1))
+        self._wheel_rows = [_sparse(row) + (gain,) for row, gain in (
+            (self.model.front_wheel_torque_row(), em.GWF),
+            (self.model.rear_wheel_torque_row(), em.GWR))]
+        self._tb_rows = [_sparse(row) for row in em.torque_balance_rows(self.model)]
         self._mf_row = self.model.driveline_torque_row()
-        row = em.pitch_consistency_row(self.model)
-        self._pc_idx = np.flatnonzero(row)
-        self._pc_jac = row[self._pc_idx]
+        self._pc_row = _sparse(em.pitch_consistency_row(self.model))
         self._rigid_axle = params.suspension_type == 'rigid_axle'
         line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
         self._line_constants = tuple(getattr(line0, f.name) for f in
                                      dataclasses.fields(line0))[3:]
+        self._coasting_n = self.settings.braking_threshold_g * self.model.mass_kg * GRAVITY_M_S2
         # (B_f, B_r, M_f') = force_map @ (F, Bf, Mbf), in N, N, N m.
         self._force_rows = (em.KN * np.array([
             [0.0, 1.0, 0.0], [1.0, -1.0, 0.0], self._mf_row[_FORCE_IDX]])).tolist()
@@ -464,6 +472,8 @@ class PitchEstimator:
         self._pred_coef = [predicted_pitch_rad(params, f) for f in unit]
         self._gate = float(chi2.ppf(s.gate_probability, 1))
         self._prior_var = self._prior_variances()
+        self._prior_cap = 1.01 * self._prior_var
+        self._steps: dict[tuple[int, float, float], tuple[np.ndarray, ...]] = {}
         self._inputs = {role: _Input() for role in ROLE_ORDER}
         self._resets = 0
         self._last_reset_reason = 'start'
@@ -518,6 +528,7 @@ class PitchEstimator:
         self._pending: list[ImuSample] = []
         self._cov_updates = 0
         self._std_cache: Optional[tuple[Any, ...]] = None
+        self._total_sd = (-1, 0.0)
         self._t_cov: Optional[float] = None
         self._fd_sum = 0.0
         self._tick_period = 0.002
@@ -526,6 +537,7 @@ class PitchEstimator:
         self._gyro_rate = 0.0
         self._tick_dt = 0.002
         self._xl: list[float] = self.x.tolist()
+        self._rows_at_prior: dict[tuple[str, bool], tuple[Any, ...]] = {}
 
     def reset(self, reason: str) -> None:
         """Forget the state (back to the priors) and the buffered samples; count the reset."""
@@ -643,7 +655,7 @@ class PitchEstimator:
         if dt <= 0.0:
             return
         phi = self._disc(dt)[0]
-        self._fd_sum += abs(self.x[em.FD]) * dt
+        self._fd_sum += abs(self.x.item(em.FD)) * dt
         self.x = phi @ self.x
         # Strapdown: the gyro rate of this tick interval drives the body pitch.
         self.x[em.TH] += self._gyro_rate * dt
@@ -661,25 +673,23 @@ class PitchEstimator:
         if dt <= 0.0:
             return
         s = self.settings
-        phi, q, (unit_fd, unit_md) = self._disc(dt)
         # Manoeuvre detection: the total force may change fast only while the brake torque
         # or the accelerometer says it does; at steady state a quiet force model lets the
         # gyro bias and the pitch be told apart from a tyre pitch rate.
         jerk = s.force_jerk_psd if self._t <= self._active_until else s.force_jerk_quiet_psd
-        braking = self._brake_front_nm + self.x[em.MBR] * em.KN > s.brake_on_nm
+        braking = self._brake_front_nm + self.x.item(em.MBR) * em.KN > s.brake_on_nm
         drive = s.drive_torque_braking_psd if braking else s.drive_torque_psd
         fd = self._fd_sum / dt
         self._fd_sum = 0.0
-        p = phi @ self.P @ phi.T
+        phi_dyn, phi_dyn_t, q = self._process_step(dt, jerk, drive)
+        # Phi differs from the identity in a few rows only (the states with dynamics): the
+        # others carry P over, so Phi P Phi' needs two thin products instead of two full.
+        dyn = self._dyn_rows
+        p = self.P.copy()
+        p[dyn] = phi_dyn @ self.P
+        p[:, dyn] = p @ phi_dyn_t
         p += q
-        p += jerk * unit_fd
-        if drive:
-            p += drive * unit_md
         p[em.TH, em.TH] += (s.gyro_noise_rad_s / em.MRAD) ** 2 * dt * self._tick_period
-        # Front and rear compliances drift together (one tyre family, one surface).
-        common = max(s.compliance_psd - 0.5 * s.compliance_difference_psd, 0.0) * dt
-        p[em.CF, em.CR] += common
-        p[em.CR, em.CF] += common
         # The pitch model's error drifts slowly, fast only while the forces change.
         p[em.PE, em.PE] += ((s.pitch_model_drift_rad_s / em.MRAD) ** 2
                             + (s.transient_pitch_s * fd / em.MRAD) ** 2
@@ -688,15 +698,41 @@ class PitchEstimator:
         p[em.BF, em.BF] += (s.front_share_change_sd * fd * dt) ** 2
         self.P = p
         # Unobservable states must not grow without bound: cap at the prior.
-        diag = self.P.diagonal()
-        over = diag > 1.01 * self._prior_var
+        diag = p.diagonal()
+        over = diag > self._prior_cap
         if over.any():
             scale = np.ones(em.N_STATES)
             scale[over] = np.sqrt(self._prior_var[over] / diag[over])
             self.P *= np.outer(scale, scale)
         self._t_cov = self._t
 
-    def _update(self, role: str, idx: np.ndarray, jac: np.ndarray, resid: float,
+    def _process_step(self, dt: float, jerk_psd: float, drive_psd: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        The dynamic rows of Phi, their transpose and Q_d over ``dt`` (cached).
+
+        Q_d is for the given force jerk and engine torque intensities: Van Loan's Q_d is
+        linear in them (:class:`~.estimator_models.Discretiser`). The front and rear
+        compliances drift together (one tyre family, one surface).
+        """
+        key = (int(round(dt * 1e6)), jerk_psd, drive_psd)
+        step = self._steps.get(key)
+        if step is None:
+            s = self.settings
+            phi, base, (unit_fd, unit_md) = self._disc(dt)
+            q = base + jerk_psd * unit_fd
+            if drive_psd:
+                q += drive_psd * unit_md
+            common = max(s.compliance_psd - 0.5 * s.compliance_difference_psd, 0.0) * dt
+            q[em.CF, em.CR] += common
+            q[em.CR, em.CF] += common
+            phi_dyn = np.ascontiguousarray(phi[self._dyn_rows])
+            step = (phi_dyn, np.ascontiguousarray(phi_dyn.T), q)
+            if len(self._steps) < 1024:
+                self._steps[key] = step
+        return step
+
+    def _update(self, role: str, idx: Sequence[int], jac: Sequence[float], resid: float,
                 var: float, detect: str = '') -> bool:
         """Queue one scalar measurement row for the tick's update (see :meth:`_flush`)."""
         self._rows.append((role, idx, jac, resid, var, detect))
@@ -717,17 +753,24 @@ class PitchEstimator:
             return
         self._rows = []
         n_rows = len(rows)
+        at_row: list[int] = []
+        at_col: list[int] = []
+        entries: list[float] = []
+        resid = []
+        for i, row in enumerate(rows):
+            idx = row[1]
+            at_row += [i] * len(idx)
+            at_col += idx
+            entries += row[2]
+            resid.append(row[3])
+        # H in one scatter (a fancy assignment per row would cost as much as the algebra).
         h = np.zeros((n_rows, em.N_STATES))
-        y = np.empty(n_rows)
-        r = np.empty(n_rows)
-        for i, (_, idx, jac, resid, var, _) in enumerate(rows):
-            h[i][idx] = jac           # 1-D fancy indexing of the row view: 2x faster
-            y[i] = resid
-            r[i] = var
+        h[at_row, at_col] = entries
+        y = np.array(resid)
         pht = self.P @ h.T
         smat = h @ pht
-        smat.flat[::n_rows + 1] += r
-        nis = (y * y / smat.diagonal()).tolist()
+        smat.flat[::n_rows + 1] += [row[4] for row in rows]
+        nis = [e * e / d for e, d in zip(resid, smat.diagonal().tolist())]
         keep = [True] * n_rows
         s = self.settings
         for i, (role, _, _, _, _, detect) in enumerate(rows):
@@ -802,6 +845,7 @@ class PitchEstimator:
         # The rows are all linearised at this prior (x changes only in _flush): the models
         # read it as plain floats, cheaper to index and to compute with than numpy scalars.
         self._xl = self.x.tolist()
+        self._rows_at_prior = {}
         for pending in self._pending:
             self._lag = t - pending.stamp_s
             self._assimilate('imu', pending)
@@ -819,9 +863,11 @@ class PitchEstimator:
             self._assimilate(role, sample)
         self._pseudo_measurements(imu_ok)
         self._flush()
-        self.P = 0.5 * (self.P + self.P.T)
-        diag = self.P.diagonal()
-        if not np.isfinite(self.x).all() or not (diag > 0.0).all():
+        p = self.P
+        p += p.T
+        p *= 0.5
+        # A nan or inf anywhere in x makes its sum non-finite; a nan diagonal fails the min.
+        if not math.isfinite(self.x.sum()) or not p.diagonal().min() > 0.0:
             self.reset('covariance lost positive definiteness')
             return None
         self._ticks += 1
@@ -837,20 +883,20 @@ class PitchEstimator:
         then that of the error, not of 500 independent samples).
         """
         s = self.settings
-        fd = abs(self.x[em.FD])
+        x = self._xl
+        fd = abs(x[em.FD])
         per_tick = s.model_error_time_s / max(self._tick_dt, 1e-4)
         if imu_ok:
-            idx, jac = self._pc_idx, self._pc_jac
-            self._update_silent(idx, jac, -float(jac @ self.x[idx]),
+            idx, jac = self._pc_row
+            self._update_silent(idx, jac, -sum(j * x[i] for i, j in zip(idx, jac)),
                                 (s.pitch_noise_rad / em.MRAD) ** 2)
         if not self._brake_seen:
             return
         var = ((s.torque_balance_noise_nm + s.transient_torque_s * fd) / em.KN) ** 2 * per_tick
-        for row, idx in zip(self._tb_rows, self._tb_idx):
-            jac = row[idx]
-            self._update_silent(idx, jac, -float(jac @ self.x[idx]), var)
+        for idx, jac in self._tb_rows:
+            self._update_silent(idx, jac, -sum(j * x[i] for i, j in zip(idx, jac)), var)
 
-    def _update_silent(self, idx: np.ndarray, jac: np.ndarray, resid: float,
+    def _update_silent(self, idx: Sequence[int], jac: Sequence[float], resid: float,
                        var: float) -> None:
         """Queue an ungated pseudo-measurement row."""
         self._rows.append(('', idx, jac, resid, var, ''))
@@ -901,8 +947,8 @@ class PitchEstimator:
             # One wheel missing: the brake circuit gives both wheels of an axle equal torque.
             total = 2.0 * _mean2(pair) / em.KN
             sd = math.sqrt(2.0) * (s.brake_noise_rel * total * em.KN / 2 + s.brake_noise_nm)
-            idx = np.array([state, gain])
-            jac = np.array([1.0 + self._xl[gain], self._xl[state]])
+            idx = (state, gain)
+            jac = [1.0 + self._xl[gain], self._xl[state]]
             resid = total - (1.0 + self._xl[gain]) * self._xl[state]
             accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2,
                                      'brake')
@@ -922,7 +968,6 @@ class PitchEstimator:
         if _any_above(eff, s.max_torque_nm) or _any_above(vel, s.max_speed_m_s / 0.1):
             return 'out of range'
         used = False
-        m = self.model
         fd = abs(self._xl[em.FD])
         per_sample = s.model_error_time_s * 500.0
         self._hub_torque_recent = not _both_nan(eff[:2]) or not _both_nan(eff[2:])
@@ -934,10 +979,10 @@ class PitchEstimator:
             total = 2.0 * _mean2(pair) / em.KN
             sd = math.sqrt(2.0) * (s.hub_torque_noise_rel * abs(total) * em.KN / 2
                                    + s.hub_torque_noise_nm)
-            torque = float(row @ self.x[row_idx])
+            torque = sum(r * self._xl[i] for i, r in zip(row_idx, row))
             one_g = 1.0 + self._xl[gain]
-            idx = np.append(row_idx, gain)
-            jac = np.append(-one_g * row, -torque)
+            idx = row_idx + (gain,)
+            jac = [-one_g * r for r in row] + [-torque]
             # Model error: the wheels' spin acceleration is taken as v'/R, which the slip
             # build-up violates while the forces change (correlated, see model_error_time_s).
             model = (s.hub_model_error_nm + s.transient_wheel_torque_s * fd) / em.KN
@@ -949,14 +994,32 @@ class PitchEstimator:
                 pair = vel[2 * axle:2 * axle + 2]
                 if _both_nan(pair):
                     continue
-                value, idx, jac = em.wheel_speed_model(m, self._xl, front)
+                value, idx, jac, model = self._row_at_prior('wheel_speed', front)
                 n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
-                radius = m.front_radius_m if front else m.rear_radius_m
-                model = self._slip_model_var(front) * (self._xl[em.V] / radius) ** 2
                 used |= self._update('wheel_torque', idx, jac, _mean2(pair) - value,
                                      s.wheel_speed_noise_rad_s ** 2 / n
                                      + model * self._per_sample('wheel_torque'))
         return None if used else 'innovation gate'
+
+    def _row_at_prior(self, kind: str, front: bool) -> tuple[Any, ...]:
+        """
+        (h(x), indices, Jacobian, model error variance) of one axle's wheel speed or slip.
+
+        Every sample of a covariance update is linearised at the same prior, so the row is
+        evaluated once per update and axle however many samples use it.
+        """
+        key = (kind, front)
+        row = self._rows_at_prior.get(key)
+        if row is None:
+            m = self.model
+            if kind == 'slip':
+                row = em.slip_model(m, self._xl, front) + (self._slip_model_var(front),)
+            else:
+                radius = m.front_radius_m if front else m.rear_radius_m
+                row = em.wheel_speed_model(m, self._xl, front) + (
+                    self._slip_model_var(front) * (self._xl[em.V] / radius) ** 2,)
+            self._rows_at_prior[key] = row
+        return row
 
     def _slip_model_var(self, front: bool) -> float:
         """Variance of the slip-force relation's error (nonlinear tyre, load sensitivity)."""
@@ -991,11 +1054,10 @@ class PitchEstimator:
             pair = slip[2 * axle:2 * axle + 2]
             if _both_nan(pair):
                 continue
-            value, idx, jac = em.slip_model(self.model, self._xl, front)
+            value, idx, jac, model = self._row_at_prior('slip', front)
             n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
             used |= self._update('wheel_slip', idx, jac, _mean2(pair) - value,
-                                 s.slip_noise ** 2 / n
-                                 + self._slip_model_var(front) * self._per_sample('wheel_slip'))
+                                 s.slip_noise ** 2 / n + model * self._per_sample('wheel_slip'))
         return None if used else 'innovation gate'
 
     def _meas_ground_speed(self, sample: GroundSpeedSample) -> Optional[str]:
@@ -1009,7 +1071,7 @@ class PitchEstimator:
         back = em.KN / self.model.mass_kg * self._lag
         speed = self._xl[em.V] + back * self._xl[em.F]
         one_s = 1.0 + self._xl[em.SR]
-        jac = np.array([one_s, speed, one_s * back])
+        jac = [one_s, speed, one_s * back]
         pred = one_s * speed
         if self._ticks == 0 or self.P[em.V, em.V] > 4.0:
             # First fix: take the speed directly rather than gating against the prior.
@@ -1018,10 +1080,10 @@ class PitchEstimator:
         return None if ok else 'innovation gate'
 
     # ----------------------------------------------------------------- outputs
-    def _line(self, forces: list[float]) -> AntiDiveLine:
-        """Build the core's line object at (B_f, B_r, M_f') without re-reading the params."""
+    def _line(self, forces: list[float]) -> list[float]:
+        """Line outputs at (B_f, B_r, M_f') through the core (Eqs. 21-28)."""
         m_f = 0.0 if self._rigid_axle else forces[2]
-        return AntiDiveLine(forces[0], forces[1], m_f, *self._line_constants)
+        return _line_values(forces[0], forces[1], m_f, *self._line_constants)
 
     def _line_jacobian(self, mean: list[float], cov: list[list[float]],
                        values: list[float]) -> list[list[float]]:
@@ -1041,39 +1103,67 @@ class PitchEstimator:
             hi = list(mean)
             hi[j] += step
             columns.append([(a - b) / step if math.isfinite(a - b) else math.nan
-                            for a, b in zip(_line_values(self._line(hi)), values)])
+                            for a, b in zip(self._line(hi), values)])
         self._jac = [list(row) for row in zip(*columns)]
         self._jac_age = 1
         return self._jac
 
-    def _estimate(self, t: float) -> Estimate:
-        """Form the outputs; plain floats (the 3x3 algebra is cheaper than numpy calls)."""
-        s = self.settings
-        m = self.model
-        x, p = self.x, self.P
-        # (B_f, B_r, M_f') in N, N, N m are linear in z = (F, Bf, Mbf): mean A z, cov A S A'.
+    def _output_stds(self, mean: list[float], values: list[float], coasting: bool
+                     ) -> tuple[Any, ...]:
+        """
+        Standard deviations of the outputs, through the Jacobian of the core's functions.
+
+        They change with the covariance only, so they are cached per covariance update
+        (and re-evaluated when the regime changes); the values are always fresh.
+        """
+        cache = self._std_cache
+        if cache is not None and cache[0] == self._cov_updates and self._jac is not None:
+            return cache
+        p = self.P
         zi = _FORCE_IDX_LIST
-        z = [x.item(i) for i in zi]
         amat = self._force_rows
-        # Written out (left to right, as sum() adds): generator sums cost more than the maths.
-        z0, z1, z2 = z
-        mean = [row[0] * z0 + row[1] * z1 + row[2] * z2 for row in amat]
-        # The covariance changes at covariance updates only: its derived std are reused on
-        # the light ticks in between (the values are always fresh).
-        fresh = self._std_cache is None or self._std_cache[0] != self._cov_updates
-        if fresh:
+        if cache is not None and cache[0] == self._cov_updates:
+            sub, cov = cache[1], cache[2]
+        else:
+            # (B_f, B_r, M_f') = A z with z = (F, Bf, Mbf): covariance A S A'.
             sub = [[p.item(i, j) for j in zi] for i in zi]
             s0, s1, s2 = sub
             asub = [[a0 * s0[j] + a1 * s1[j] + a2 * s2[j] for j in range(3)]
                     for a0, a1, a2 in amat]
             cov = [[_dot(arow, brow) for brow in amat] for arow in asub]
+        if coasting:
+            self._jac = []        # not None: these stds are reused until a change
+            line_std = _NAN_LINE
         else:
-            sub, cov = self._std_cache[1], self._std_cache[2]
+            jac = self._line_jacobian(mean, cov, values)
+            line_std = [_quad_sd(row, cov) for row in jac]
+        self._std_cache = (
+            self._cov_updates, sub, cov, line_std,
+            math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
+            math.sqrt(max(cov[2][2], 0.0)),
+            math.degrees(math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD),
+            # The prediction's error against the body pitch: its forces' and the pitch
+            # model's own (the state p_e).
+            math.degrees(math.hypot(_quad_sd(self._pred_coef, cov),
+                                    math.sqrt(max(p.item(em.PE, em.PE), 0.0)) * em.MRAD)),
+            _quad_sd(self._q_coef, cov), _quad_sd(self._ff_coef, cov))
+        return self._std_cache
+
+    def _estimate(self, t: float) -> Estimate:
+        """Form the outputs; plain floats (the 3x3 algebra is cheaper than numpy calls)."""
+        s = self.settings
+        m = self.model
+        x = self.x
+        # (B_f, B_r, M_f') in N, N, N m are linear in z = (F, Bf, Mbf).
+        z0, z1, z2 = x.item(em.F), x.item(em.BF), x.item(em.MBF)
+        mean = [row[0] * z0 + row[1] * z1 + row[2] * z2 for row in self._force_rows]
         b_f, b_r, m_f = mean
         total = b_f + b_r
-        total_sd = math.sqrt(max(sub[0][0], 0.0)) * em.KN
-        threshold = s.braking_threshold_g * m.mass_kg * GRAVITY_M_S2
-        if abs(total) <= max(threshold, 3.0 * total_sd):
+        # The total force's std changes at covariance updates only.
+        if self._total_sd[0] != self._cov_updates:
+            self._total_sd = (self._cov_updates,
+                              math.sqrt(max(self.P.item(em.F, em.F), 0.0)) * em.KN)
+        if abs(total) <= max(self._coasting_n, 3.0 * self._total_sd[1]):
             regime = 'coasting'
         else:
             regime = 'braking' if total > 0 else 'traction'
@@ -1081,87 +1171,46 @@ class PitchEstimator:
             self._jac = None
             self._regime = regime
         coasting = regime == 'coasting'
-        if coasting:
-            # Every line output is undefined while coasting (set to nan below): the line
-            # and its Jacobian are not evaluated.
-            values = _NAN_LINE
-        else:
-            values = _line_values(self._line(mean))
-        out = dict(zip(_LINE_OUTPUTS, values))
-        if fresh or self._jac is None:
-            if coasting:
-                self._jac = []        # not None: the stds below are reused until a change
-                line_std = dict(zip(_LINE_OUTPUTS, _NAN_LINE))
-            else:
-                jac = self._line_jacobian(mean, cov, values)
-                line_std = {name: _quad_sd(row, cov)
-                            for name, row in zip(_LINE_OUTPUTS, jac)}
-            others = (math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
-                      math.sqrt(max(cov[2][2], 0.0)),
-                      math.sqrt(max(p.item(em.TH, em.TH), 0.0)) * em.MRAD,
-                      # The prediction's error against the body pitch: its forces' and the
-                      # pitch model's own (the state p_e).
-                      math.hypot(_quad_sd(self._pred_coef, cov),
-                                 math.sqrt(max(p.item(em.PE, em.PE), 0.0)) * em.MRAD),
-                      _quad_sd(self._q_coef, cov),
-                      _quad_sd(self._ff_coef, cov))
-            self._std_cache = (self._cov_updates, sub, cov, line_std, others)
-        line_std, others = self._std_cache[3], self._std_cache[4]
-        out_std = dict(line_std)
+        # Every line output is undefined while coasting: the line is not evaluated.
+        values = _NAN_LINE if coasting else self._line(mean)
+        (_, sub, _, line_std, bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd,
+         ff_sd) = self._output_stds(mean, values, coasting)
         # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
-        # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f').
-        brake_front = z[2] * em.KN if m.hub_brakes else 0.0
+        # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f'). Before the
+        # brakes act (and in traction) alpha is undefined (Fig. 10).
+        brake_front = z2 * em.KN if m.hub_brakes else 0.0
         alpha_defined = (regime == 'braking' and self._brake_seen and (
             not m.hub_brakes or (self._brake_front_nm > s.brake_on_nm
                                  and brake_front > s.brake_on_nm)))
-        if alpha_defined and m.hub_brakes and m.four_by_four:
+        if not alpha_defined:
+            alpha = alpha_sd = beta = beta_sd = math.nan
+        elif m.hub_brakes and m.four_by_four:
             alpha = m_f / brake_front
-            grad = [(a - (alpha * em.KN if k == 2 else 0.0)) / brake_front
-                    for k, a in enumerate(amat[2])]
+            row = self._force_rows[2]
+            grad = [row[0] / brake_front, row[1] / brake_front,
+                    (row[2] - alpha * em.KN) / brake_front]
             alpha_sd = _quad_sd(grad, sub)
-            out['alpha'], out_std['alpha'] = alpha, alpha_sd
-            out['beta'] = beta_from_alpha(alpha)
-            out_std['beta'] = alpha_sd / (1.0 + alpha) ** 2 if alpha != -1.0 else math.inf
-        elif alpha_defined:
+            beta = beta_from_alpha(alpha)
+            beta_sd = alpha_sd / (1.0 + alpha) ** 2 if alpha != -1.0 else math.inf
+        else:
             # 4x2 with hub brakes: nothing reaches the front through a driveline (alpha = 0,
             # Section 3.1); brakes on the body or none in front: M_brk = 0, alpha = inf.
             alpha = 0.0 if m.hub_brakes else math.inf
-            out['alpha'], out_std['alpha'] = alpha, 0.0
-            out['beta'], out_std['beta'] = beta_from_alpha(alpha), 0.0
-        undefined = list(_UNDEFINED_COASTING) if regime == 'coasting' else []
-        # Before the brakes act (and in traction) alpha is undefined (Fig. 10).
-        if not alpha_defined:
-            undefined += ['alpha', 'beta']
-        for name in undefined:
-            out[name] = math.nan
-            out_std[name] = math.nan
-        # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
-        # strapdown gyro pitch; named as the true pitch of truth.csv.
-        pitch = x.item(em.TH) * em.MRAD
-        bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd, ff_sd = others
+            alpha_sd = beta_sd = 0.0
+            beta = beta_from_alpha(alpha)
+        share, ratio, gamma, h0, hsf, pct = values
+        share_sd, ratio_sd, gamma_sd, h0_sd, hsf_sd, pct_sd = line_std
         # Predicted pitch (steady suspension plus tyres of the estimated forces, Eqs. 25, 39,
         # Table 4), the pitch moment and the feedforward force: linear in (B_f, B_r, M_f').
-        pred = _dot(self._pred_coef, mean)
-        q_nm = _dot(self._q_coef, mean)
-        ff = _dot(self._ff_coef, mean)
+        # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
+        # strapdown gyro pitch; named as the true pitch of truth.csv.
         return Estimate(
-            stamp_s=t, regime=regime, alpha_defined=bool(alpha_defined),
-            braking_front_n=b_f, braking_front_n_std=bf_sd,
-            braking_rear_n=b_r, braking_rear_n_std=br_sd,
-            front_driveline_torque_nm=m_f, front_driveline_torque_nm_std=mf_sd,
-            bf_share=out['bf_share'], bf_share_std=out_std['bf_share'],
-            bf_over_br=out['bf_over_br'], bf_over_br_std=out_std['bf_over_br'],
-            alpha=out['alpha'], alpha_std=out_std['alpha'],
-            beta=out['beta'], beta_std=out_std['beta'],
-            gamma_deg=out['gamma_deg'], gamma_deg_std=out_std['gamma_deg'],
-            h0_m=out['h0_m'], h0_m_std=out_std['h0_m'],
-            hsf_100_m=out['hsf_100_m'], hsf_100_m_std=out_std['hsf_100_m'],
-            anti_dive_pct=out['anti_dive_pct'], anti_dive_pct_std=out_std['anti_dive_pct'],
-            pitch_pred_deg=math.degrees(pred), pitch_pred_deg_std=math.degrees(pred_sd),
-            pitch_deg=math.degrees(pitch), pitch_deg_std=math.degrees(pitch_sd),
-            pitch_moment_nm=q_nm, pitch_moment_nm_std=q_sd,
-            feedforward_front_force_n=ff, feedforward_front_force_n_std=ff_sd,
-        )
+            t, regime, bool(alpha_defined), b_f, bf_sd, b_r, br_sd, m_f, mf_sd,
+            share, share_sd, ratio, ratio_sd, alpha, alpha_sd, beta, beta_sd, gamma, gamma_sd,
+            h0, h0_sd, hsf, hsf_sd, pct, pct_sd,
+            math.degrees(_dot(self._pred_coef, mean)), pred_sd,
+            math.degrees(x.item(em.TH) * em.MRAD), pitch_sd,
+            _dot(self._q_coef, mean), q_sd, _dot(self._ff_coef, mean), ff_sd)
 
 
 def _dot(a: list[float], b: list[float]) -> float:

@@ -296,7 +296,7 @@ def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:
 
 
 def accel_model(model: VehicleModel, x: Sequence[float], lag_s: float = 0.0,
-                rate_mrad_s: float = 0.0) -> tuple[float, np.ndarray, np.ndarray]:
+                rate_mrad_s: float = 0.0) -> tuple[float, tuple[int, ...], list[float]]:
     """
     Accelerometer x: f_x = x'' cos(theta) - g sin(theta) + b_a, theta the body pitch.
 
@@ -311,12 +311,11 @@ def accel_model(model: VehicleModel, x: Sequence[float], lag_s: float = 0.0,
     c, s = math.cos(theta), math.sin(theta)
     value = accel * c - GRAVITY_M_S2 * s + x[BA]
     d_force = -KN / model.mass_kg * c
-    jac = np.array([d_force, (-accel * s - GRAVITY_M_S2 * c) * MRAD, 1.0, -lag_s * d_force])
+    jac = [d_force, (-accel * s - GRAVITY_M_S2 * c) * MRAD, 1.0, -lag_s * d_force]
     return value, ACCEL_IDX, jac
 
 
-ACCEL_IDX = np.array([F, TH, BA, FD])
-RADAR_IDX = np.array([V, SR])
+ACCEL_IDX = (F, TH, BA, FD)
 
 
 def pitch_consistency_row(model: VehicleModel) -> np.ndarray:
@@ -359,21 +358,15 @@ def torque_balance_rows(model: VehicleModel) -> list[np.ndarray]:
 
 
 def slip_model(model: VehicleModel, x: Sequence[float], front: bool
-               ) -> tuple[float, np.ndarray, np.ndarray]:
+               ) -> tuple[float, tuple[int, ...], list[float]]:
     """
     Mean measured slip of one axle: kappa_m = -c B / F_z + e - s.
 
     Slip-force relation B = C F_z (-kappa) with the compliance c = 1/C, the load F_z with the
     longitudinal transfer F h/l; a rolling radius error e adds e, a radar scale error s
-    subtracts s (kappa_m = omega R_cfg / v_m - 1).
+    subtracts s (kappa_m = omega R_cfg / v_m - 1). Returns (h(x), indices, Jacobian
+    entries) as plain Python numbers: the filter builds its rows from many such small ones.
     """
-    value, idx, jac = _slip(model, x, front)
-    return value, idx, np.array(jac)
-
-
-def _slip(model: VehicleModel, x: Sequence[float], front: bool
-          ) -> tuple[float, np.ndarray, list[float]]:
-    """:func:`slip_model` with the Jacobian as a list (plain floats are cheaper here)."""
     load_f, load_r = axle_loads_n(model, x[F])
     if front:
         force, comp, load, sign = x[BF], x[CF], load_f, 1.0
@@ -393,22 +386,22 @@ def _slip(model: VehicleModel, x: Sequence[float], front: bool
     return value, idx, jac
 
 
-SLIP_FRONT_IDX = np.array([F, BF, CF, EF, SR])
-SLIP_REAR_IDX = np.array([F, BF, CR, ER, SR])
+SLIP_FRONT_IDX = (F, BF, CF, EF, SR)
+SLIP_REAR_IDX = (F, BF, CR, ER, SR)
 
 
 def wheel_speed_model(model: VehicleModel, x: Sequence[float], front: bool
-                      ) -> tuple[float, np.ndarray, np.ndarray]:
+                      ) -> tuple[float, tuple[int, ...], list[float]]:
     """Mean wheel spin of one axle, rad/s: omega = v (1 + kappa + e) / R_cfg."""
     radius = model.front_radius_m if front else model.rear_radius_m
-    kappa, _, jac_k = _slip(model, x, front)
+    kappa, _, jac_k = slip_model(model, x, front)
     rel = 1.0 + kappa + x[SR]           # the slip model's -s belongs to the radar only
     value = x[V] * rel / radius
     scale = x[V] / radius
-    jac = np.array([rel / radius, scale * jac_k[0], scale * jac_k[1], scale * jac_k[2],
-                    scale * jac_k[3]])
+    jac = [rel / radius, scale * jac_k[0], scale * jac_k[1], scale * jac_k[2],
+           scale * jac_k[3]]
     return value, WHEEL_FRONT_IDX if front else WHEEL_REAR_IDX, jac
 
 
-WHEEL_FRONT_IDX = np.array([V, F, BF, CF, EF])
-WHEEL_REAR_IDX = np.array([V, F, BF, CR, ER])
+WHEEL_FRONT_IDX = (V, F, BF, CF, EF)
+WHEEL_REAR_IDX = (V, F, BF, CR, ER)
