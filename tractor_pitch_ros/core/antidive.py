@@ -243,7 +243,7 @@ def line_quantities(braking_front_n: float, braking_rear_n: float,
                     wheelbase_m: float, pole_distance_m: float, pole_height_m: float,
                     hub_ratio_times_radius_m: float) -> LineQuantities:
     """
-    The derived quantities of the 100 % line (arguments: the fields of :class:`AntiDiveLine`).
+    Return the derived quantities of the 100 % line (arguments: :class:`AntiDiveLine`'s fields).
 
     B_f/(B_f + B_r); B_f/B_r; alpha = M_f'/M_brk (Eq. 21) through beta = M_f'/(tau R_f B_f)
     (Eq. 22); gamma and h_0 of Eq. (27); h_sf on the 100 % line at l_sf (Eqs. 10, 18, 26,

@@ -370,7 +370,7 @@ _SAMPLE_RATE_HZ = {'wheel_torque': 200.0, 'wheel_slip': 50.0}
 
 
 def _sparse(row: np.ndarray) -> tuple[tuple[int, ...], list[float]]:
-    """(indices, entries) of the non-zero entries of a model row."""
+    """Return (indices, entries) of the non-zero entries of a model row."""
     idx = np.flatnonzero(row)
     return tuple(idx.tolist()), row[idx].tolist()
 
@@ -709,7 +709,7 @@ class PitchEstimator:
     def _process_step(self, dt: float, jerk_psd: float, drive_psd: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
-        The dynamic rows of Phi, their transpose and Q_d over ``dt`` (cached).
+        Return the dynamic rows of Phi, their transpose and Q_d over ``dt`` (cached).
 
         Q_d is for the given force jerk and engine torque intensities: Van Loan's Q_d is
         linear in them (:class:`~.estimator_models.Discretiser`). The front and rear
@@ -1111,7 +1111,7 @@ class PitchEstimator:
     def _output_stds(self, mean: list[float], values: list[float], coasting: bool
                      ) -> tuple[Any, ...]:
         """
-        Standard deviations of the outputs, through the Jacobian of the core's functions.
+        Return the outputs' standard deviations, through the Jacobian of the core's functions.
 
         They change with the covariance only, so they are cached per covariance update
         (and re-evaluated when the regime changes); the values are always fresh.
