@@ -116,7 +116,7 @@ def _joint_field(role: str, msg: Any, field: str, joint_names: Sequence[str],
         if required:
             raise InputError(f'{role}: JointState.{field} is empty; it must carry one value '
                              f'per name', reason='empty_field')
-        return np.full(len(joint_names), np.nan)
+        return np.array([math.nan] * len(joint_names))  # half the time of np.full here
     if size != len(names):
         raise InputError(f'{role}: JointState.{field} has {size} entries for '
                          f'{len(names)} names', reason='length_mismatch')
