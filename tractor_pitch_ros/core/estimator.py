@@ -418,6 +418,20 @@ class _Input:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
 
+class _Batch:
+    """The rows of one update: H as scatter lists, residuals, variances, their inputs."""
+
+    def __init__(self) -> None:
+        self.at_row: list[int] = []
+        self.at_col: list[int] = []
+        self.entries: list[float] = []
+        self.resid: list[float] = []
+        self.var: list[float] = []
+        self.roles: list[str] = []
+        self.accel: list[int] = []
+        self.brake: list[int] = []
+
+
 class PitchEstimator:
     """
     Extended Kalman filter of the force split, alpha and the 100 % anti-dive line.
@@ -532,7 +546,7 @@ class PitchEstimator:
         self._t_cov: Optional[float] = None
         self._fd_sum = 0.0
         self._tick_period = 0.002
-        self._rows: list[tuple[str, np.ndarray, np.ndarray, float, float, str]] = []
+        self._batch = _Batch()
         self._lag = 0.0
         self._gyro_rate = 0.0
         self._tick_dt = 0.002
@@ -734,8 +748,22 @@ class PitchEstimator:
 
     def _update(self, role: str, idx: Sequence[int], jac: Sequence[float], resid: float,
                 var: float, detect: str = '') -> bool:
-        """Queue one scalar measurement row for the tick's update (see :meth:`_flush`)."""
-        self._rows.append((role, idx, jac, resid, var, detect))
+        """
+        Queue one scalar measurement row for the tick's update (see :meth:`_flush`).
+
+        ``role`` '' marks an ungated pseudo-measurement; ``detect`` 'accel' or 'brake' feeds
+        its NIS to the manoeuvre detection.
+        """
+        batch = self._batch
+        i = len(batch.resid)
+        batch.at_row += [i] * len(idx)
+        batch.at_col += idx
+        batch.entries += jac
+        batch.resid.append(resid)
+        batch.var.append(var)
+        batch.roles.append(role)
+        if detect:
+            (batch.accel if detect == 'accel' else batch.brake).append(i)
         return True
 
     def _flush(self) -> None:
@@ -748,59 +776,42 @@ class PitchEstimator:
         dropped (counted as ``innovation gate`` of its input) unless its input has been
         gated ``gate_max_consecutive`` times in a row (then it re-synchronises the filter).
         """
-        rows = self._rows
-        if not rows:
+        batch = self._batch
+        n_rows = len(batch.resid)
+        if not n_rows:
             return
-        self._rows = []
-        n_rows = len(rows)
-        at_row: list[int] = []
-        at_col: list[int] = []
-        entries: list[float] = []
-        resid = []
-        for i, row in enumerate(rows):
-            idx = row[1]
-            at_row += [i] * len(idx)
-            at_col += idx
-            entries += row[2]
-            resid.append(row[3])
+        self._batch = _Batch()
         # H in one scatter (a fancy assignment per row would cost as much as the algebra).
         h = np.zeros((n_rows, em.N_STATES))
-        h[at_row, at_col] = entries
-        y = np.array(resid)
+        h[batch.at_row, batch.at_col] = batch.entries
+        y = np.array(batch.resid)
         pht = self.P @ h.T
         smat = h @ pht
-        smat.flat[::n_rows + 1] += [row[4] for row in rows]
-        nis = [e * e / d for e, d in zip(resid, smat.diagonal().tolist())]
-        keep = [True] * n_rows
+        smat.flat[::n_rows + 1] += batch.var
+        nis = y * y / smat.diagonal()
         s = self.settings
-        for i, (role, _, _, _, _, detect) in enumerate(rows):
-            value = nis[i]
-            if detect == 'accel':
-                self._accel_nis += 0.2 * (min(value, 100.0) - self._accel_nis)
+        if batch.accel or batch.brake:
+            values = nis.tolist()
+            for i in batch.accel:
+                self._accel_nis += 0.2 * (min(values[i], 100.0) - self._accel_nis)
                 if self._accel_nis > s.manoeuvre_nis:
                     self._active_until = self._t + s.manoeuvre_hold_s
-            elif detect == 'brake' and value > 2.25 * s.manoeuvre_nis:
+            if any(values[i] > 2.25 * s.manoeuvre_nis for i in batch.brake):
                 self._active_until = self._t + s.manoeuvre_hold_s
-            if not role:
-                continue
-            inp = self._inputs[role]
-            if not math.isfinite(value):
-                keep[i] = False
-                inp.reject('numerical')
-            elif value > self._gate:
-                inp.gated_run += 1
-                if inp.gated_run <= s.gate_max_consecutive:
-                    keep[i] = False
-                    inp.reject('innovation gate')
-            else:
-                inp.gated_run = 0
-        if not all(keep):
+        roles = batch.roles
+        # Nan compares false: a non-finite NIS fails the gate test too.
+        if (nis <= self._gate).all():
+            for role in set(roles) - {''}:
+                self._inputs[role].gated_run = 0
+        else:
+            keep = self._gate_rows(roles, nis.tolist())
             if not any(keep):
                 return
-            mask = np.array(keep)
-            pht = pht[:, mask]
-            smat = smat[mask][:, mask]
-            y = y[mask]
+            if not all(keep):
+                mask = np.array(keep)
+                pht = pht[:, mask]
+                smat = smat[mask][:, mask]
+                y = y[mask]
         # LAPACK's gesv directly, as np.linalg.solve calls it, without its wrapper's
         # checks and dispatch (three times the factorisation's cost at these sizes).
         z, info = _gesv(smat, np.concatenate((pht.T, y[:, None]), axis=1))[2:]
@@ -810,6 +821,27 @@ class PitchEstimator:
         self.P -= pht @ z[:, :-1]
         self._nis_sum = float(y @ z[:, -1])
         self._nis_count = int(y.size)
+
+    def _gate_rows(self, roles: list[str], nis: list[float]) -> list[bool]:
+        """Which rows to keep, in row order, counting the gated ones per input."""
+        keep = [True] * len(roles)
+        limit = self.settings.gate_max_consecutive
+        for i, role in enumerate(roles):
+            if not role:
+                continue              # pseudo-measurements are not gated
+            inp = self._inputs[role]
+            value = nis[i]
+            if not math.isfinite(value):
+                keep[i] = False
+                inp.reject('numerical')
+            elif value > self._gate:
+                inp.gated_run += 1
+                if inp.gated_run <= limit:
+                    keep[i] = False
+                    inp.reject('innovation gate')
+            else:
+                inp.gated_run = 0
+        return keep
 
     def _tick(self, role: str, sample: Sample) -> Optional[Estimate]:
         t = sample.stamp_s
@@ -888,18 +920,13 @@ class PitchEstimator:
         per_tick = s.model_error_time_s / max(self._tick_dt, 1e-4)
         if imu_ok:
             idx, jac = self._pc_row
-            self._update_silent(idx, jac, -sum(j * x[i] for i, j in zip(idx, jac)),
-                                (s.pitch_noise_rad / em.MRAD) ** 2)
+            self._update('', idx, jac, -sum(j * x[i] for i, j in zip(idx, jac)),
+                         (s.pitch_noise_rad / em.MRAD) ** 2)
         if not self._brake_seen:
             return
         var = ((s.torque_balance_noise_nm + s.transient_torque_s * fd) / em.KN) ** 2 * per_tick
         for idx, jac in self._tb_rows:
-            self._update_silent(idx, jac, -sum(j * x[i] for i, j in zip(idx, jac)), var)
-
-    def _update_silent(self, idx: Sequence[int], jac: Sequence[float], resid: float,
-                       var: float) -> None:
-        """Queue an ungated pseudo-measurement row."""
-        self._rows.append(('', idx, jac, resid, var, ''))
+            self._update('', idx, jac, -sum(j * x[i] for i, j in zip(idx, jac)), var)
 
     # ----------------------------------------------------------------- measurements
     def _assimilate(self, role: str, sample: Sample) -> None:
