@@ -350,3 +350,28 @@ def test_irregular_cdr_falls_back_to_rosbags_and_its_errors():
         assert reader.decoder('std_msgs/msg/String')(
             bytes(TYPESTORE.serialize_cdr(TYPESTORE.types['std_msgs/msg/String'](data='hi'),
                                           'std_msgs/msg/String'))).data == 'hi'
+
+
+def test_a_stream_decoder_rereads_messages_whose_layout_changes():
+    js = TYPESTORE.types['sensor_msgs/msg/JointState']
+    time_type, header_type = (TYPESTORE.types['builtin_interfaces/msg/Time'],
+                              TYPESTORE.types['std_msgs/msg/Header'])
+    names = ['a', 'b', 'c', 'd']
+    four, none = np.arange(4.0) - 1.5, np.zeros(0)
+    # Same length, same names: only the counts tell position-only from effort-only.
+    messages = [js(header=header_type(stamp=time_type(sec=i, nanosec=7 * i), frame_id=frame),
+                   name=names, position=position, velocity=none, effort=effort)
+                for i, (frame, position, effort) in enumerate(
+                    [('base', four, none), ('base', none, four), ('base', none, four + 1),
+                     ('bass', none, four), ('base', four, none)])]
+    raws = [bytes(TYPESTORE.serialize_cdr(m, 'sensor_msgs/msg/JointState')) for m in messages]
+    assert len(set(map(len, raws))) == 1
+    with open_bag(FIXTURES / 'mcap_talker') as reader:
+        decode = reader.decoder('sensor_msgs/msg/JointState')
+        for msg, raw in zip(messages, raws):
+            same_fields(decode(raw), msg)
+        garbled = bytearray(raws[-1])
+        garbled[-8:-4] = (1000).to_bytes(4, 'little')  # the velocity count (effort's is last)
+        with pytest.raises(BagError, match='does not decode'):
+            decode(bytes(garbled))
+        same_fields(decode(raws[0]), messages[0])

@@ -25,10 +25,11 @@ API (stable; replay and ``tractor-pitch analyze`` build on it)::
 - ``deserialize(rawdata, msgtype)`` decodes with the ROS 2 Jazzy typestore, to which the
   types whose definitions the bag carries have been added (message definitions, and
   service-event types built from a carried ``.srv`` definition).
-- ``decoder(msgtype)`` returns a function of ``rawdata``: for the input contract's types
-  (:data:`VIEWS`: JointState, Imu, TwistStamped) a parser into named tuples with the
-  message's field names (sequences as tuples), several times faster than rosbags; for any
-  other type, or bytes that are not regular little-endian CDR, ``deserialize``.
+- ``decoder(msgtype)`` returns a function of ``rawdata`` for one stream of messages (one
+  topic): for the input contract's types (:data:`VIEWS`: JointState, Imu, TwistStamped) a
+  parser into named tuples with the message's field names (sequences as tuples), 5-10
+  times faster than rosbags; for any other type, or bytes that are not regular
+  little-endian CDR, ``deserialize``.
 - Every failure is a :class:`~tractor_pitch_ros.core.errors.BagError` with a one-line message
   naming the bag: missing path, folder without ``metadata.yaml``, unsupported file, truncated
   or corrupt storage, a bag without any message, an undecodable message.
@@ -252,10 +253,8 @@ class _Irregular(Exception):
 
 
 _new = tuple.__new__  # builds a named tuple at a third of the cost of calling its class
-_STAMP = struct.Struct('<iII')  # after the encapsulation: sec, nanosec, frame_id length
+_START = struct.Struct('<BBxxiII')  # encapsulation, sec, nanosec, frame_id length
 _UINT32 = struct.Struct('<I')
-_IMU_FLOATS = struct.Struct('<37d')  # quaternion, 9, vector, 9, vector, 9
-_TWIST_FLOATS = struct.Struct('<6d')
 
 
 @functools.lru_cache(maxsize=64)
@@ -265,25 +264,28 @@ def _floats(count: int) -> struct.Struct:
 
 def _header(raw: bytes) -> tuple[Header, int]:
     """Parse the header at the start of the payload; return it and the offset after it."""
-    if raw[:2] != b'\x00\x01':  # big-endian, or not CDR: rosbags' business
-        raise _Irregular
-    sec, nanosec, size = _STAMP.unpack_from(raw, 4)
+    zero, little, sec, nanosec, size = _START.unpack_from(raw)
     end = 16 + size
-    if size < 1 or end > len(raw) or raw[end - 1] != 0:
-        raise _Irregular
+    if zero or little != 1 or size < 1 or end > len(raw) or raw[end - 1] != 0:
+        raise _Irregular  # big-endian, not CDR, or a broken string: rosbags' business
     return _new(Header, (_new(Time, (sec, nanosec)), raw[16:end - 1].decode())), end
 
 
-def _float_sequence(raw: bytes, pos: int) -> tuple[tuple[float, ...], int]:
-    """Parse the float64 sequence whose count is at ``pos`` (4-aligned); return it, the end."""
+def _float_sequence(raw: bytes, pos: int) -> tuple[tuple[float, ...], int, int]:
+    """
+    Parse the float64 sequence whose count is at ``pos`` (4-aligned).
+
+    Return the values, the offset of the first one (after the count when there is none)
+    and the end.
+    """
     (count,) = _UINT32.unpack_from(raw, pos)
     pos += 4
     if pos + 8 * count > len(raw):
         raise _Irregular
     if not count:
-        return (), pos
+        return (), pos, pos
     pos += (4 - pos) & 7  # 8-aligned relative to the payload, which starts at byte 4
-    return _floats(count).unpack_from(raw, pos), pos + 8 * count
+    return _floats(count).unpack_from(raw, pos), pos, pos + 8 * count
 
 
 def _end(raw: bytes, pos: int) -> None:
@@ -291,65 +293,118 @@ def _end(raw: bytes, pos: int) -> None:
         raise _Irregular
 
 
-# The name sequence is the same in message after message: its CDR bytes (from the count to
-# the last terminator) and the decoded names of the last one parsed are kept for reuse.
-_last_names: tuple[bytes, tuple[str, ...]] = (b'\xff', ())
-
-
 def _names(raw: bytes, pos: int) -> tuple[tuple[str, ...], int]:
     """Parse the string sequence whose count is at ``pos`` (4-aligned); return it, the end."""
-    global _last_names
-    block, names = _last_names
-    if raw.startswith(block, pos):
-        return names, pos + len(block)
-    start = pos
     (count,) = _UINT32.unpack_from(raw, pos)
     pos += 4
     if pos + 5 * count > len(raw):
         raise _Irregular
-    decoded = []
+    names = []
     for _ in range(count):
         pos = (pos + 3) & -4
         (size,) = _UINT32.unpack_from(raw, pos)
         end = pos + 4 + size
         if size < 1 or end > len(raw) or raw[end - 1] != 0:
             raise _Irregular
-        decoded.append(raw[pos + 4:end - 1].decode())
+        names.append(raw[pos + 4:end - 1].decode())
         pos = end
-    names = tuple(decoded)
-    _last_names = (raw[start:pos], names)
-    return names, pos
+    return tuple(names), pos
 
 
-def _joint_state(raw: bytes) -> JointState:
+# Every parser below reads one message in full, and returns with it the message's *layout*:
+# a Struct reading all its numbers from byte 0 (encapsulation, stamp, floats, trailing
+# sequence counts), the bytes from offset 12 up to its first float (frame_id, joint names,
+# first count and padding) and a function of the Struct's values that checks the trailing
+# counts and builds the view. Messages of one topic have the same layout, message after
+# message; a parser of one stream (:func:`_stream`) then checks the length and those
+# bytes, and reads the rest with one unpack.
+
+_Layout = tuple[int, bytes, struct.Struct, Callable[[tuple], Any]]
+
+
+def _joint_state(raw: bytes) -> tuple[JointState, _Layout]:
     header, pos = _header(raw)
     names, pos = _names(raw, (pos + 3) & -4)
-    position, pos = _float_sequence(raw, (pos + 3) & -4)
-    velocity, pos = _float_sequence(raw, pos)
-    effort, pos = _float_sequence(raw, pos)
-    _end(raw, pos)
-    return _new(JointState, (header, names, position, velocity, effort))
+    position, first, pos = _float_sequence(raw, (pos + 3) & -4)
+    velocity, v_start, v_end = _float_sequence(raw, pos)
+    effort, e_start, e_end = _float_sequence(raw, v_end)
+    _end(raw, e_end)
+    counts = (len(position), len(velocity), len(effort))
+    n_p, n_v, n_e = counts
+    fixed = struct.Struct(f'<BBxxiI{first - 12}x{n_p}dI{v_start - pos - 4}x{n_v}d'
+                          f'I{e_start - v_end - 4}x{n_e}d')
+    at_v, at_e = 5 + n_p, 6 + n_p + n_v  # indices of the first velocity and effort
+    frame_id, new = header.frame_id, _new
+
+    def build(v: tuple) -> JointState | None:
+        if v[at_v - 1] != n_v or v[at_e - 1] != n_e:
+            return None
+        return new(JointState, (new(Header, (new(Time, v[2:4]), frame_id)), names,
+                                v[4:at_v - 1], v[at_v:at_e - 1], v[at_e:]))
+    message = _new(JointState, (header, names, position, velocity, effort))
+    return message, (len(raw), raw[12:first], fixed, build)
 
 
-def _imu(raw: bytes) -> Imu:
+def _floats_after_header(raw: bytes, count: int) -> tuple[Header, tuple[float, ...], int]:
+    """Parse the header and the ``count`` float64 that follow it (8-aligned), and the end."""
     header, pos = _header(raw)
     pos += (4 - pos) & 7
-    v = _IMU_FLOATS.unpack_from(raw, pos)
-    _end(raw, pos + _IMU_FLOATS.size)
-    return _new(Imu, (header, _new(Quaternion, v[0:4]), v[4:13], _new(Vector3, v[13:16]),
-                      v[16:25], _new(Vector3, v[25:28]), v[28:37]))
+    values = _floats(count).unpack_from(raw, pos)
+    _end(raw, pos + 8 * count)
+    return header, values, pos
 
 
-def _twist_stamped(raw: bytes) -> TwistStamped:
-    header, pos = _header(raw)
-    pos += (4 - pos) & 7
-    v = _TWIST_FLOATS.unpack_from(raw, pos)
-    _end(raw, pos + _TWIST_FLOATS.size)
-    twist = _new(Twist, (_new(Vector3, v[0:3]), _new(Vector3, v[3:6])))
-    return _new(TwistStamped, (header, twist))
+def _imu(raw: bytes) -> tuple[Imu, _Layout]:
+    header, v, first = _floats_after_header(raw, 37)  # quaternion, 9, vector, 9, vector, 9
+    frame_id, new = header.frame_id, _new
+
+    def build(v: tuple) -> Imu:
+        return new(Imu, (new(Header, (new(Time, v[2:4]), frame_id)), new(Quaternion, v[4:8]),
+                         v[8:17], new(Vector3, v[17:20]), v[20:29], new(Vector3, v[29:32]),
+                         v[32:41]))
+    message = build((0, 1) + tuple(header.stamp) + v)
+    return message, (len(raw), raw[12:first], struct.Struct(f'<BBxxiI{first - 12}x37d'), build)
 
 
-VIEWS: dict[str, Callable[[bytes], Any]] = {
+def _twist_stamped(raw: bytes) -> tuple[TwistStamped, _Layout]:
+    header, v, first = _floats_after_header(raw, 6)
+    frame_id, new = header.frame_id, _new
+
+    def build(v: tuple) -> TwistStamped:
+        twist = new(Twist, (new(Vector3, v[4:7]), new(Vector3, v[7:10])))
+        return new(TwistStamped, (new(Header, (new(Time, v[2:4]), frame_id)), twist))
+    message = build((0, 1) + tuple(header.stamp) + v)
+    return message, (len(raw), raw[12:first], struct.Struct(f'<BBxxiI{first - 12}x6d'), build)
+
+
+def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
+            fallback: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+    """
+    Return a parser of one stream of messages that reuses the last message's layout.
+
+    What ``parse`` does not take as regular little-endian CDR goes to ``fallback``.
+    """
+    layout: _Layout | None = None
+
+    def parse_stream(raw: bytes) -> Any:
+        nonlocal layout
+        if layout is not None:
+            size, head, fixed, build = layout
+            if len(raw) == size and raw.startswith(head, 12):
+                values = fixed.unpack_from(raw)
+                if values[0] == 0 and values[1] == 1:  # little-endian CDR
+                    message = build(values)
+                    if message is not None:
+                        return message
+        try:
+            message, layout = parse(raw)
+        except Exception:  # _Irregular, struct.error, UnicodeDecodeError
+            return fallback(raw)
+        return message
+    return parse_stream
+
+
+VIEWS: dict[str, Callable[[bytes], tuple[Any, _Layout]]] = {
     'sensor_msgs/msg/JointState': _joint_state,
     'sensor_msgs/msg/Imu': _imu,
     'geometry_msgs/msg/TwistStamped': _twist_stamped,
@@ -513,17 +568,8 @@ class BagReader:
         names; every other type, and whatever the views do not parse as regular CDR, goes
         through :meth:`deserialize` (so its errors are :meth:`deserialize`'s).
         """
-        deserialize = self.deserialize
-        view = VIEWS.get(msgtype)
-        if view is None:
-            return functools.partial(_deserialize_as, deserialize, msgtype)
-
-        def decode(rawdata: bytes) -> Any:
-            try:
-                return view(rawdata)
-            except Exception:  # _Irregular, struct.error, UnicodeDecodeError
-                return deserialize(rawdata, msgtype)
-        return decode
+        generic = functools.partial(_deserialize_as, self.deserialize, msgtype)
+        return _stream(VIEWS[msgtype], generic) if msgtype in VIEWS else generic
 
     def deserialize(self, rawdata: bytes, msgtype: str) -> Any:
         """Decode one message's CDR bytes into a rosbags dataclass."""
