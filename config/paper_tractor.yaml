@@ -26,6 +26,10 @@
 #   lies between the two.
 # - front_tyre_stiffness_n_m, rear_tyre_stiffness_n_m: k_tf, k_tr from Table 4's caption,
 #   per tyre (Eq. (39) counts two tyres per axle).
+# - front_wheel_inertia_kg_m2, rear_wheel_inertia_kg_m2: the paper takes the wheels massless;
+#   6 and 25 kg m^2 per wheel (the rear with its share of the driveline) are typical of a
+#   2.5 t tractor. Their spin deceleration adds load transfer and takes a share of the hub
+#   torques; set both to 0 for the paper's idealisation (the simulator needs them > 0).
 # - pole_height_m: the actual pole A; 0.45 m (= R_f) is the "horizontal arm" of Tables 2-4.
 /**:
   ros__parameters:
@@ -40,6 +44,8 @@
     rear_wheel_radius_m: 0.66           # R_r = h_sr
     front_tyre_stiffness_n_m: 250000.0  # k_tf, one tyre (Table 4)
     rear_tyre_stiffness_n_m: 300000.0   # k_tr, one tyre (Table 4)
+    front_wheel_inertia_kg_m2: 6.0      # one wheel, see above
+    rear_wheel_inertia_kg_m2: 25.0      # one wheel with its share of the rear driveline
     # Front suspension: axle values, twice Table 1's per-station entries (see above)
     front_suspension_stiffness_n_m: 100000.0  # k_f
     front_suspension_damping_n_s_m: 20000.0   # r_f

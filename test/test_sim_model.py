@@ -96,12 +96,18 @@ def test_bad_tyre_coefficients_are_refused_naming_the_field(changes, field):
 
 
 @pytest.mark.parametrize('changes, field', [
-    ({'front_wheel_inertia_kg_m2': -1.0}, 'front_wheel_inertia_kg_m2'),
+    ({'rear_tyre_damping_n_s_m': -1.0}, 'rear_tyre_damping_n_s_m'),
     ({'slip_stiffness_variation': 0.9}, 'slip_stiffness_variation'),
     ({'rear_rolling_radius_scale': 2.0}, 'rear_rolling_radius_scale')])
 def test_bad_simulator_parameters_are_refused_naming_the_field(changes, field):
     with pytest.raises(ParameterError, match=f'SimParams.{field}'):
         SimParams(**changes)
+
+
+@pytest.mark.parametrize('name', ['front_wheel_inertia_kg_m2', 'rear_wheel_inertia_kg_m2'])
+def test_massless_wheels_are_refused_by_the_simulator_naming_the_field(name):
+    with pytest.raises(ParameterError, match=f'{name} = 0.0: the simulator'):
+        TractorModel(load_params().replace(**{name: 0.0}))
 
 
 def test_an_undamped_front_node_is_refused():

@@ -84,13 +84,7 @@ class EstimatorSettings:
     physical quantities may change (see ``docs/estimator.md``).
     """
 
-    # Vehicle data the filter needs beyond TractorParams.
-    front_wheel_inertia_kg_m2: float = num(6.0, 'kg m^2', 'spin inertia of one front wheel '
-                                           'with hub gear and brake, referred to the wheel',
-                                           0.0, 1e4)
-    rear_wheel_inertia_kg_m2: float = num(25.0, 'kg m^2', 'spin inertia of one rear wheel '
-                                          'with the rear driveline, referred to the wheel',
-                                          0.0, 1e4)
+    # Tyre behaviour the filter assumes beyond TractorParams.
     rolling_radius_deflection_share: float = num(
         1.0 / 3.0, '1', 'share of a tyre\'s extra radial deflection by which its effective '
         'rolling radius shrinks (Pacejka 2002, Section 8.2)', 0.0, 1.0)
@@ -449,9 +443,7 @@ class PitchEstimator:
         self.params = params
         self.settings = settings or EstimatorSettings()
         s = self.settings
-        self.model = em.VehicleModel.from_params(params, s.front_wheel_inertia_kg_m2,
-                                                 s.rear_wheel_inertia_kg_m2,
-                                                 s.rolling_radius_deflection_share)
+        self.model = em.VehicleModel.from_params(params, s.rolling_radius_deflection_share)
         psd = np.zeros(em.N_STATES)
         psd[em.BF] = s.front_force_psd
         psd[em.BA] = s.accel_bias_psd

@@ -104,10 +104,11 @@ class VehicleModel:
     radius_shrink_rear: float
 
     @classmethod
-    def from_params(cls, params: TractorParams, front_wheel_inertia_kg_m2: float = 0.0,
-                    rear_wheel_inertia_kg_m2: float = 0.0,
-                    radius_deflection_share: float = 0.0) -> VehicleModel:
-        """Constants of ``params``; wheel spin inertias are per wheel (two per axle)."""
+    def from_params(cls, params: TractorParams, radius_deflection_share: float = 0.0
+                    ) -> VehicleModel:
+        """Constants of ``params`` (its wheel spin inertias are per wheel, two per axle)."""
+        front_wheel_inertia_kg_m2 = params.front_wheel_inertia_kg_m2
+        rear_wheel_inertia_kg_m2 = params.rear_wheel_inertia_kg_m2
         body = params.body()
         four = params.driveline == '4x4'
         coupling = params.front_wheel_lead * params.rear_wheel_radius_m \

@@ -102,6 +102,13 @@ class TractorParams:
                                           'front tyre (Table 4)', 0.0, 1.0e10, low_open=True)
     rear_tyre_stiffness_n_m: float = num(300000.0, 'N/m', 'radial stiffness k_tr of one '
                                          'rear tyre (Table 4)', 0.0, 1.0e10, low_open=True)
+    front_wheel_inertia_kg_m2: float = num(6.0, 'kg m^2', 'spin inertia of one front wheel '
+                                           'with tyre, hub gear and hub brake, referred to '
+                                           'the wheel (not in the paper, which takes the '
+                                           'wheels massless: 0)', 0.0, 1.0e4)
+    rear_wheel_inertia_kg_m2: float = num(25.0, 'kg m^2', 'spin inertia of one rear wheel '
+                                          'with tyre and the rear driveline, referred to the '
+                                          'wheel (not in the paper: 0 is massless)', 0.0, 1.0e4)
     implement_mass_kg: float = num(0.0, 'kg', 'mass of a rigidly attached implement '
                                    '(Section 2); 0 for none', 0.0, 1.0e6)
     implement_x_m: float = num(-1.0, 'm', 'implement centre of gravity, forward of the rear '

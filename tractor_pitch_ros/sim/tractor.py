@@ -93,12 +93,6 @@ _RE_DEFLECTION = 1.0 / 3.0
 class SimParams:
     """Simulator-only parameters (the vehicle itself is :class:`TractorParams`)."""
 
-    front_wheel_inertia_kg_m2: float = num(
-        6.0, 'kg m^2', 'spin inertia of one front wheel with tyre, hub gear and hub brake '
-        'referred to the wheel', 0.0, 1.0e4, low_open=True)
-    rear_wheel_inertia_kg_m2: float = num(
-        25.0, 'kg m^2', 'spin inertia of one rear wheel with tyre and the rear driveline '
-        'referred to the wheel', 0.0, 1.0e4, low_open=True)
     front_tyre_damping_n_s_m: float = num(3000.0, 'N s/m', 'radial damping of one front tyre',
                                           0.0, 1.0e7)
     rear_tyre_damping_n_s_m: float = num(3000.0, 'N s/m', 'radial damping of one rear tyre',
@@ -139,6 +133,10 @@ class TractorModel:
             raise ParameterError('compliant tyres need front_tyre_damping_n_s_m > 0 or '
                                  'front_suspension_damping_n_s_m > 0 (the massless front wheel '
                                  'node between tyre and suspension)')
+        for name in ('front_wheel_inertia_kg_m2', 'rear_wheel_inertia_kg_m2'):
+            if getattr(params, name) <= 0.0:
+                raise ParameterError(f'{name} = {getattr(params, name)}: the simulator '
+                                     f'integrates the wheel spin and needs it > 0')
         body = params.body()
         self.params, self.sim, self.tyre = params, sim, tyre
         self.m, self.j, self.h = body.mass_kg, body.pitch_inertia_kg_m2, body.cg_height_m
@@ -155,8 +153,8 @@ class TractorModel:
         self.k_tr2 = 2.0 * params.rear_tyre_stiffness_n_m
         self.c_tf2 = 2.0 * sim.front_tyre_damping_n_s_m
         self.c_tr2 = 2.0 * sim.rear_tyre_damping_n_s_m
-        self.i_f = 2.0 * sim.front_wheel_inertia_kg_m2
-        self.i_r = 2.0 * sim.rear_wheel_inertia_kg_m2
+        self.i_f = 2.0 * params.front_wheel_inertia_kg_m2
+        self.i_r = 2.0 * params.rear_wheel_inertia_kg_m2
         self.four_wd = params.driveline == '4x4'
         self.coupling = params.front_wheel_lead * self.r_r / self.r_f
         self.i_eq = self.i_r + self.coupling ** 2 * self.i_f
