@@ -5,13 +5,16 @@ The CSV contract, the plot with the truth overlaid, topic remapping, and one-lin
 for unusable bags.
 """
 
+import io
+import sys
+
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import Stores, get_typestore
 
 from tractor_pitch_ros.bag.writer import read_truth_csv, write_bag, write_truth_csv
-from tractor_pitch_ros.cli import main
+from tractor_pitch_ros.cli import analyze, main
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.estimator import CSV_COLUMNS
 from tractor_pitch_ros.sim.manoeuvres import Manoeuvre
@@ -106,3 +109,26 @@ def test_unusable_bags_give_one_line_and_exit_2(problem, short_run, tmp_path, ca
                 'wrong type': 'expected sensor_msgs/msg/Imu', 'broken': 'corrupt',
                 'bad remap': 'no topic /nowhere'}[problem]
     assert expected in err
+
+
+def test_the_progress_bar_redraws_at_most_ten_times_a_second_and_only_on_a_terminal(
+        monkeypatch):
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+    terminal, clock = Terminal(), [0.0]
+    monkeypatch.setattr(sys, 'stderr', terminal)
+    monkeypatch.setattr(analyze.time, 'perf_counter', lambda: clock[0])
+    bar = analyze._Progress(100_000, enabled=True)
+    for done in range(1, 100_001):
+        clock[0] = done * 1e-5  # the whole bag in 1 s
+        if done >= bar.due:
+            bar.update(done)
+    bar.close(100_000)
+    lines = terminal.getvalue().split('\r')[1:]
+    assert 9 <= len(lines) <= 11  # every 0.1 s, and the final state
+    assert lines[-1].startswith('analyze [' + '#' * 30 + '] 100.0 %  ')
+    assert lines[-1].endswith(' 100000 msg/s\n')
+    monkeypatch.setattr(sys, 'stderr', io.StringIO())
+    piped = analyze._Progress(100_000, enabled=True)
+    assert not piped.enabled and piped.due == sys.maxsize

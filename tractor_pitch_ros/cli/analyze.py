@@ -142,8 +142,10 @@ class _Progress:
     def update(self, done: int) -> None:
         self.due = done + self._EVERY
         now = time.perf_counter()
-        if now - self._drawn < 0.1:
-            return
+        if now - self._drawn >= 0.1:
+            self._draw(done, now)
+
+    def _draw(self, done: int, now: float) -> None:
         self._drawn = now
         frac = min(done / self.total, 1.0)
         bar = '#' * int(30 * frac)
@@ -151,8 +153,10 @@ class _Progress:
         sys.stderr.write(f'\ranalyze [{bar:<30}] {100 * frac:5.1f} % {rate:8.0f} msg/s')
         sys.stderr.flush()
 
-    def close(self) -> None:
+    def close(self, done: int) -> None:
+        """Draw the final state and end the line."""
         if self.enabled:
+            self._draw(done, time.perf_counter())
             sys.stderr.write('\n')
 
 
@@ -174,7 +178,7 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
             topic: (role, bag.decoder(bag.topics[topic].msgtype), decoder(role, joint_names))
             for topic, role in chosen.items()}
         bar = _Progress(sum(bag.topics[t].count for t in chosen), progress)
-        due = bar.due
+        due, done = bar.due, 0
         for done, (topic, _, _, raw) in enumerate(bag.messages(topics=list(chosen)), 1):
             role, parse, decode = routes[topic]
             try:
@@ -186,7 +190,7 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
                 bar.update(done)
                 due = bar.due
             yield sample
-        bar.close()
+        bar.close(done)
 
 
 def analyze_bag(bag_path: Path, estimator: PitchEstimator,
