@@ -380,17 +380,17 @@ def _twist_stamped(raw: bytes) -> tuple[TwistStamped, _Layout]:
 def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
             fallback: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     """
-    Return a parser of one stream of messages that reuses the last message's layout.
+    Return a parser of one stream of messages that reuses the layouts it has seen.
 
-    What ``parse`` does not take as regular little-endian CDR goes to ``fallback``.
+    A topic may alternate between a few layouts (wheel speeds in every other hub torque
+    message), so they are kept by message length, a few at most. What ``parse`` does not
+    take as regular little-endian CDR goes to ``fallback``.
     """
-    layout: _Layout | None = None
+    layouts: dict[int, list[_Layout]] = {}
 
     def parse_stream(raw: bytes) -> Any:
-        nonlocal layout
-        if layout is not None:
-            size, head, fixed, build = layout
-            if len(raw) == size and raw.startswith(head, 12):
+        for _, head, fixed, build in layouts.get(len(raw), ()):
+            if raw.startswith(head, 12):
                 values = fixed.unpack_from(raw)
                 if values[0] == 0 and values[1] == 1:  # little-endian CDR
                     message = build(values)
@@ -400,8 +400,17 @@ def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
             message, layout = parse(raw)
         except Exception:  # _Irregular, struct.error, UnicodeDecodeError
             return fallback(raw)
+        if len(layouts) >= _MAX_LAYOUTS:
+            layouts.clear()
+        same_size = layouts.setdefault(layout[0], [])
+        same_size.insert(0, layout)
+        del same_size[_MAX_LAYOUTS:]
         return message
     return parse_stream
+
+
+_MAX_LAYOUTS = 8
+"""Layouts a stream parser keeps (message lengths, and layouts of one length)."""
 
 
 VIEWS: dict[str, Callable[[bytes], tuple[Any, _Layout]]] = {
