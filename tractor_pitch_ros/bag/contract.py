@@ -150,7 +150,7 @@ def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     """Decode a ``brake_torque`` JointState; a negative brake torque is rejected."""
     stamp = _check_stamp(role, msg)
     torque = _joint_field(role, msg, 'effort', joint_names, required=True)
-    if any(map((0.0).__gt__, torque)):
+    if any(map((0.0).__gt__, torque)):  # any torque < 0 (nan is not)
         raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}',
                          reason='negative_brake_torque')
     return BrakeTorqueSample(stamp, torque)
