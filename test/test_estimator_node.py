@@ -16,16 +16,18 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from rclpy.executors import SingleThreadedExecutor
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
+from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.nodes import outputs
-from tractor_pitch_ros.nodes.estimator_node import EstimatorNode
+from tractor_pitch_ros.nodes.estimator_node import EstimatorNode, make_executor
 
 pytestmark = pytest.mark.ros
 
@@ -34,12 +36,19 @@ DECEL = 0.3 * GRAVITY_M_S2
 
 
 class Harness:
-    """The node under test plus a peer node that feeds inputs and records outputs."""
+    """
+    The node under test plus a peer node that feeds inputs and records outputs.
 
-    def __init__(self, overrides: list[Parameter] | None = None) -> None:
+    Both are served by the executor the node's ``executor`` parameter names (the one its
+    ``main()`` would use), spinning in a thread.
+    """
+
+    def __init__(self, overrides: list[Parameter] | None = None,
+                 executor: str = 'single_threaded') -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = EstimatorNode(context=self.context, parameter_overrides=overrides or [])
+        overrides = [Parameter('executor', value=executor), *(overrides or [])]
+        self.node = EstimatorNode(context=self.context, parameter_overrides=overrides)
         self.peer = rclpy.create_node('estimator_node_test_peer', context=self.context)
         qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         self.pubs = {
@@ -54,14 +63,23 @@ class Harness:
         self.lock = threading.Lock()
         self.peer.create_subscription(JointState, 'pitch_estimate', self._on_estimate, qos)
         self.peer.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.node)
         self.executor.add_node(self.node)
         self.executor.add_node(self.peer)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
         self.t0 = time.time() - 30.0
         self.tick = 0
         wait_for(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()))
+
+    def _spin(self) -> None:
+        # With a timeout: this rclpy's EventsExecutor serves nothing without one.
+        while not self.stop.is_set() and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except ExternalShutdownException:
+                return
 
     def _on_estimate(self, msg: JointState) -> None:
         with self.lock:
@@ -72,7 +90,7 @@ class Harness:
             self.diagnostics.append(msg)
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
+        self.stop.set()
         self.thread.join(timeout=2.0)
         self.node.destroy_node()
         self.peer.destroy_node()
@@ -166,6 +184,9 @@ def wait_for(predicate, timeout: float = 10.0) -> None:
         time.sleep(0.01)
 
 
+EXECUTORS = ('single_threaded', 'events')
+
+
 @pytest.fixture
 def harness():
     h = Harness([Parameter('diagnostics_period_s', value=0.2),
@@ -174,7 +195,17 @@ def harness():
     h.close()
 
 
-def test_every_imu_tick_gives_one_estimate_stamped_with_the_input_time(harness):
+@pytest.fixture(params=EXECUTORS)
+def each_executor(request):
+    """The harness once with each executor the ``executor`` parameter offers."""
+    h = Harness([Parameter('diagnostics_period_s', value=0.2),
+                 Parameter('input_timeout_s', value=0.3)], executor=request.param)
+    yield h
+    h.close()
+
+
+def test_every_imu_tick_gives_one_estimate_stamped_with_the_input_time(each_executor):
+    harness = each_executor
     harness.publish_ticks(50)
     wait_for(lambda: harness.estimate_count() >= 50)
     with harness.lock:
@@ -339,9 +370,10 @@ def test_renamed_joints_are_matched_by_the_new_names():
         h.close()
 
 
-def test_on_simulated_time_future_stamps_are_judged_against_clock():
+@pytest.mark.parametrize('executor', EXECUTORS)
+def test_on_simulated_time_future_stamps_are_judged_against_clock(executor):
     h = Harness([Parameter('use_sim_time', value=True),
-                 Parameter('diagnostics_period_s', value=0.2)])
+                 Parameter('diagnostics_period_s', value=0.2)], executor=executor)
     try:
         clock_pub = h.peer.create_publisher(Clock, '/clock', 10)
         wait_for(lambda: clock_pub.get_subscription_count() > 0)
@@ -360,6 +392,38 @@ def test_on_simulated_time_future_stamps_are_judged_against_clock():
         assert status['received'] == '11'
     finally:
         h.close()
+
+
+def test_the_parameter_service_accepts_and_rejects_changes_with_each_executor(each_executor):
+    harness = each_executor
+    client = harness.peer.create_client(SetParameters, '/pitch_estimator/set_parameters')
+    assert client.wait_for_service(timeout_sec=5.0)
+
+    def call(name, value):
+        parameter = Parameter(name, value=value).to_parameter_msg()
+        future = client.call_async(SetParameters.Request(parameters=[parameter]))
+        wait_for(future.done, timeout=5.0)
+        return future.result().results[0]
+    assert call('pole_height_m', 0.35).successful
+    rejected = call('mass_kg', -5.0)
+    assert not rejected.successful and 'range' in rejected.reason
+    assert harness.node._config.params.pole_height_m == 0.35
+    harness.publish_ticks(5)
+    wait_for(lambda: harness.estimate_count() >= 5)
+    status = harness.fresh_status('filter')
+    assert status['parameter_changes_accepted'] == '1'
+    assert status['parameter_changes_rejected'] == '1'
+
+
+def test_an_unknown_executor_stops_the_node_naming_the_choices():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(ParameterError, match='executor.*events, single_threaded'):
+            EstimatorNode(context=context,
+                          parameter_overrides=[Parameter('executor', value='multi')])
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_the_markers_put_the_pole_for_100_percent_on_the_drawn_line(harness):

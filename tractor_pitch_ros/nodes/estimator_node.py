@@ -8,10 +8,13 @@ estimate out as messages (:mod:`tractor_pitch_ros.nodes.outputs`). A malformed m
 counted per input and reason and reported on ``/diagnostics``; the node keeps running.
 
 Determinism: the estimator is driven by the IMU tick and buffers the other inputs, so its
-result does not depend on the arrival order of messages within one tick. The IMU subscription
-is created last: rclpy's executor serves ready subscriptions in creation order, so a batch of
-messages that arrived together is assimilated before the IMU sample that closes the tick,
-as ``analyze`` does when it reads the bag in stamp order.
+result does not depend on the arrival order of messages within one tick. Across ticks the
+node needs the other inputs of a tick served before the IMU sample that closes it, as
+``analyze`` reads the bag in stamp order. The ``events`` executor (the default, see
+:func:`spin`) serves messages in the order they arrived, which for one publishing process
+over loopback is the order they were sent (a bag's order, for ``bag_replay``); the
+``single_threaded`` executor serves ready subscriptions in creation order, one message each
+per pass, so the IMU subscription is created last.
 
 Run: ``ros2 run tractor_pitch_ros pitch_estimator --ros-args --params-file
 config/paper_tractor.yaml`` (or the ``pitch_estimator`` console script of the venv).
@@ -33,7 +36,8 @@ from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -60,6 +64,13 @@ RELIABILITIES = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
                  'reliable': ReliabilityPolicy.RELIABLE}
 """Choices of ``input_reliability`` (best effort is the sensor-data QoS)."""
 
+EXECUTORS: dict[str, Callable[..., Executor]] = {
+    'events': EventsExecutor, 'single_threaded': SingleThreadedExecutor}
+"""Choices of ``executor``: rclpy's C++ event-queue executor, or its default Python one."""
+
+SPIN_TIMEOUT_S = 1.0
+"""Longest wait of one ``spin_once`` (see :func:`spin`)."""
+
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
 
@@ -85,6 +96,9 @@ NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]]
      'a reliable publisher)', True, None),
     ('qos_depth', 1000, 'history depth of the input subscriptions (sensor-data QoS) and the '
      'numeric output [messages]', True, (1, 100000)),
+    ('executor', 'events', 'rclpy executor that serves the node: events (rclpy.experimental.'
+     'EventsExecutor, C++ event queue, the lower latency) or single_threaded '
+     '(SingleThreadedExecutor)', True, None),
 )
 NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
 READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
@@ -201,9 +215,10 @@ class EstimatorNode(Node):
         if len(names) != 4 or len(set(names)) != 4 or not all(names):
             raise ParameterError(f'joint_names must be 4 distinct, non-empty names (front '
                                  f'left, front right, rear left, rear right), got {names}')
-        if node['input_reliability'] not in RELIABILITIES:
-            raise ParameterError(f'input_reliability = {node["input_reliability"]!r}: choose '
-                                 f'one of {", ".join(RELIABILITIES)}')
+        for name, choices in (('input_reliability', RELIABILITIES), ('executor', EXECUTORS)):
+            if node[name] not in choices:
+                raise ParameterError(f'{name} = {node[name]!r}: choose one of '
+                                     f'{", ".join(choices)}')
         return _Config(TractorParams.from_mapping(vehicle),
                        EstimatorSettings.from_mapping(settings), node)
 
@@ -299,11 +314,13 @@ class EstimatorNode(Node):
         Pass a sample to the estimator (holding the first non-IMU ones, see below).
 
         When the filter (re)starts, the first messages may wait in the queues together, and
-        the executor serves the IMU subscription last; the estimator would then tick on a
-        ``wheel_torque`` sample (its mode for a hub-transducer set without an IMU) before the
-        IMU sample that precedes it in time. So until the first IMU sample, the other samples
-        are held back and fed after it; if no IMU sample comes within
-        :data:`STARTUP_HOLD_S` of sample time, there is none, and they are fed as they are.
+        the ``single_threaded`` executor serves the IMU subscription last (the ``events``
+        executor serves them as they arrived, which may put a ``wheel_torque`` sample of the
+        same stamp first); the estimator would then tick on a ``wheel_torque`` sample (its
+        mode for a hub-transducer set without an IMU) before the IMU sample that precedes it
+        in time. So until the first IMU sample, the other samples are held back and fed after
+        it; if no IMU sample comes within :data:`STARTUP_HOLD_S` of sample time, there is
+        none, and they are fed as they are.
         """
         held = self._held
         if held is not None and role != 'imu':
@@ -444,6 +461,28 @@ class EstimatorNode(Node):
         return status
 
 
+def make_executor(node: EstimatorNode) -> Executor:
+    """Return the executor the node's ``executor`` parameter names, in the node's context."""
+    return EXECUTORS[node.get_parameter('executor').value](context=node.context)
+
+
+def spin(node: EstimatorNode) -> None:
+    """
+    Serve the node's callbacks with its chosen executor until its context shuts down.
+
+    ``rclpy.spin`` calls ``spin_once()`` without a timeout; this rclpy's ``EventsExecutor``
+    then busy-waits and never serves a callback (its own ``spin()`` too), so every call here
+    has a timeout. Raises ``ExternalShutdownException`` when the context shuts down (Ctrl-C).
+    """
+    executor = make_executor(node)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+    finally:
+        executor.remove_node(node)
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of the ``pitch_estimator`` console script (Jazzy node life cycle)."""
     try:
@@ -454,7 +493,7 @@ def main(args: Optional[list[str]] = None) -> int:
     node = None
     try:
         node = EstimatorNode()
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except TractorPitchError as err:
