@@ -14,10 +14,11 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from tractor_pitch_ros.bag.contract import decoder
 from tractor_pitch_ros.bag.reader import VIEWS, open_bag
 from tractor_pitch_ros.bag.writer import write_bag as write_sim_bag
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.core.errors import BagError
+from tractor_pitch_ros.core.errors import BagError, InputError
 from tractor_pitch_ros.sim.manoeuvres import Manoeuvre
 from tractor_pitch_ros.sim.run import run_scenario
 
@@ -311,11 +312,23 @@ def test_the_contract_types_decode_to_views_equal_to_rosbags_messages(tmp_path, 
     with open_bag(tmp_path / 'bag') as reader:
         decoders = {m: reader.decoder(m) for m in VIEWS}
         for topic, msgtype, _t, raw in reader.messages():
-            view = decoders[msgtype](raw)
+            view, message = decoders[msgtype](raw), reader.deserialize(raw, msgtype)
             assert isinstance(view, tuple)  # the fast path, not rosbags' fallback
-            same_fields(view, reader.deserialize(raw, msgtype))
+            same_fields(view, message)
+            # The contract decodes both to the same sample, bit for bit (or the same reason).
+            assert decoded(topic, view) == decoded(topic, message)
             seen.add(msgtype)
     assert seen == set(VIEWS)
+
+
+def decoded(role: str, message) -> tuple:
+    """Sample type and field bytes the contract decodes ``message`` to, or its reason."""
+    try:
+        sample = decoder(role)(message)
+    except InputError as err:
+        return ('rejected', err.reason)
+    return (type(sample).__name__,) + tuple(np.asarray(v, dtype=float).tobytes()
+                                            for v in vars(sample).values())
 
 
 def test_changing_joint_names_are_decoded_afresh():
