@@ -23,6 +23,7 @@ config/paper_tractor.yaml`` (or the ``pitch_estimator`` console script of the ve
 from __future__ import annotations
 
 import collections
+import functools
 import math
 import sys
 import threading
@@ -70,6 +71,9 @@ EXECUTORS: dict[str, Callable[..., Executor]] = {
 
 SPIN_TIMEOUT_S = 1.0
 """Longest wait of one ``spin_once`` (see :func:`spin`)."""
+
+CLOCK_READ_PERIOD_NS = 10_000_000
+"""Wall time for which a node clock reading serves the future-stamp check (10 ms)."""
 
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
@@ -145,6 +149,7 @@ class EstimatorNode(Node):
         self._held: Optional[list] = []
         self._clock_read_ns = -(1 << 62)
         self._clock_ns = 0
+        self._future_limit_s = math.inf
         self._pending: Optional[_Config] = None
         self._pending_error = ''
         self._estimates = 0
@@ -258,6 +263,7 @@ class EstimatorNode(Node):
                       for p in parameters)
         with self._lock:
             self._config = config
+            self._clock_read_ns = -(1 << 62)  # the future-stamp tolerance may have changed
             self._decoders = self._make_decoders(config.node['joint_names'])
             self._numeric = outputs.NumericOutput(config.node['frame_id'])
             if rebuild:
@@ -280,38 +286,50 @@ class EstimatorNode(Node):
     # --- inputs ---------------------------------------------------------------------------
 
     def _callback(self, role: str) -> Callable[[Any], None]:
-        return lambda msg: self._on_message(role, msg)
+        return functools.partial(self._on_message, role)
 
     def _on_message(self, role: str, msg: Any) -> None:
-        """Handle one input message: decode (contract), check its stamp, feed the filter."""
+        """
+        Handle one input message: decode (contract), check its stamp, feed the filter.
+
+        This runs for every input message (2500 a second at the target load), so it keeps to
+        plain attribute arithmetic; the clock is read at most every
+        :data:`CLOCK_READ_PERIOD_NS` (:meth:`_read_clock`).
+        """
         stats = self._stats[role]
         stats.received += 1
         stats.window_count += 1
-        stats.last_receipt_ns = time.monotonic_ns()
+        receipt_ns = stats.last_receipt_ns = time.monotonic_ns()
         try:
             sample = self._decoders[role](msg)
         except InputError as err:
             self._reject(role, err.reason, str(err))
             return
-        stamp_ns = round(sample.stamp_s * 1e9)
-        now_ns = self._clock_now_ns(stats.last_receipt_ns)
-        tolerance_ns = self._config.node['future_stamp_tolerance_s'] * 1e9
-        if now_ns > 0 and stamp_ns - now_ns > tolerance_ns:
+        stamp_s = sample.stamp_s
+        if receipt_ns - self._clock_read_ns > CLOCK_READ_PERIOD_NS:
+            self._read_clock(receipt_ns)
+        if stamp_s > self._future_limit_s:
             self._reject(role, 'future_stamp',
-                         f'{role}: stamped {(stamp_ns - now_ns) * 1e-9:.3f} s ahead of the '
-                         f'node clock')
+                         f'{role}: stamped {stamp_s - self._clock_ns * 1e-9:.3f} s ahead of '
+                         f'the node clock')
             return
-        stats.last_stamp_s = sample.stamp_s
+        stats.last_stamp_s = stamp_s
         with self._lock:
-            estimates = self._feed(role, sample)
+            if self._held is None:  # the steady state: no start-up hold (see _feed)
+                estimate = self._estimator.process(sample)
+                if role == 'imu':
+                    self._check_time_jump(stamp_s)
+                estimates = () if estimate is None else (estimate,)
+            else:
+                estimates = self._feed(role, sample)
         for estimate in estimates:
-            stamp = (msg.header.stamp if estimate.stamp_s == sample.stamp_s
+            stamp = (msg.header.stamp if estimate.stamp_s == stamp_s
                      else outputs.stamp_from_seconds(estimate.stamp_s))
             self._publish(estimate, stamp)
 
     def _feed(self, role: str, sample: Any) -> list[Any]:
         """
-        Pass a sample to the estimator (holding the first non-IMU ones, see below).
+        Pass a sample to the estimator during the start-up hold (see below).
 
         When the filter (re)starts, the first messages may wait in the queues together, and
         the ``single_threaded`` executor serves the IMU subscription last (the ``events``
@@ -323,13 +341,13 @@ class EstimatorNode(Node):
         none, and they are fed as they are.
         """
         held = self._held
-        if held is not None and role != 'imu':
+        if role != 'imu':
             held.append(sample)
             if sample.stamp_s - min(s.stamp_s for s in held) <= STARTUP_HOLD_S:
                 return []
             order = sorted(held, key=lambda s: s.stamp_s)
         else:
-            order = [sample] + sorted(held or (), key=lambda s: s.stamp_s)
+            order = [sample] + sorted(held, key=lambda s: s.stamp_s)
         self._held = None
         estimates = []
         for item in order:
@@ -340,17 +358,19 @@ class EstimatorNode(Node):
                 estimates.append(estimate)
         return estimates
 
-    def _clock_now_ns(self, monotonic_ns: int) -> int:
+    def _read_clock(self, monotonic_ns: int) -> None:
         """
-        Node clock (ROS or simulated time), read at most every 10 ms of wall time.
+        Read the node clock (ROS or simulated time) and set the future-stamp limit from it.
 
         Reading the clock costs more than the rest of the stamp check; against a future-stamp
-        tolerance of half a second (default) a reading up to 10 ms old is as good.
+        tolerance of half a second (default) a reading up to 10 ms old is as good. While a
+        simulated clock has not started (zero), no stamp is judged.
         """
-        if monotonic_ns - self._clock_read_ns > 10_000_000:
-            self._clock_read_ns = monotonic_ns
-            self._clock_ns = self.get_clock().now().nanoseconds
-        return self._clock_ns
+        self._clock_read_ns = monotonic_ns
+        self._clock_ns = self.get_clock().now().nanoseconds
+        self._future_limit_s = (
+            self._clock_ns * 1e-9 + self._config.node['future_stamp_tolerance_s']
+            if self._clock_ns > 0 else math.inf)
 
     def _reject(self, role: str, reason: str, text: str) -> None:
         self._stats[role].reject(reason, text)

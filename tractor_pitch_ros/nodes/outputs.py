@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import operator
+import struct
 from typing import Any, Iterable
 
 from builtin_interfaces.msg import Time
@@ -73,22 +74,47 @@ def stamp_from_seconds(stamp_s: float) -> Time:
 
 class NumericOutput:
     """
-    Builder of the controller output: one message object, refilled for each estimate.
+    Builder of the controller output as the serialised (CDR) ``JointState`` ``publish`` takes.
 
-    rclpy serialises a message when it is published, so reusing it is safe and spares
-    building the name array (36 strings) at the IMU rate.
+    At the IMU rate, rclpy's conversion of a ``JointState`` message costs more than the rest
+    of the output: it checks the 36 floats in Python and converts the 36 names to C strings
+    for every message. Only the stamp and the values change, so the bytes before the
+    values (frame id, names, counts, alignment) are laid out once, and each output is one
+    ``struct`` pack. The layout is rclpy's own (``serialize_message``, whose padding bytes
+    are left uninitialised; here they are zero), and the bytes deserialise to the same
+    message (tested), so a subscriber cannot tell the difference.
     """
 
     def __init__(self, frame_id: str) -> None:
-        self.msg = JointState()
-        self.msg.header.frame_id = frame_id
-        self.msg.name = list(OUTPUT_NAMES)
+        # Little-endian CDR (XCDR1): a 4-byte encapsulation header, then the payload, in
+        # which each primitive is aligned to its size, counted from the payload's start.
+        payload = bytearray(8)  # header.stamp: int32 sec, uint32 nanosec
 
-    def __call__(self, estimate: Any, stamp: Time) -> JointState:
-        """Fill the message with ``estimate``, stamped with the input time ``stamp``."""
-        self.msg.header.stamp = stamp
-        self.msg.position = estimate_values(estimate)
-        return self.msg
+        def align(size: int) -> None:
+            payload.extend(bytes(-len(payload) % size))
+
+        def string(text: str) -> None:
+            raw = text.encode()
+            align(4)
+            payload.extend(struct.pack('<I', len(raw) + 1) + raw + b'\0')
+
+        string(frame_id)
+        align(4)
+        payload.extend(struct.pack('<I', len(OUTPUT_NAMES)))
+        for name in OUTPUT_NAMES:
+            string(name)
+        align(4)
+        payload.extend(struct.pack('<I', len(OUTPUT_NAMES)))  # position count
+        align(8)
+        self._fixed = bytes(payload[8:])
+        # Then the values, and the (empty) velocity and effort counts.
+        self._cdr = struct.Struct(f'<4siI{len(self._fixed)}s{len(OUTPUT_NAMES)}dII')
+
+    def __call__(self, estimate: Any, stamp: Time) -> bytes:
+        """Serialise ``estimate``, stamped with the input time ``stamp``."""
+        return self._cdr.pack(b'\x00\x01\x00\x00', stamp.sec, stamp.nanosec, self._fixed,
+                              *_VALUES(estimate), 1.0 if estimate.alpha_defined else 0.0,
+                              REGIME_CODES.get(estimate.regime, math.nan), 0, 0)
 
 
 def values_by_name(msg: JointState) -> dict[str, float]:
