@@ -7,9 +7,12 @@ and samples the node's resident memory (``VmRSS``) every few seconds. Printed:
 
 - RSS growth after the first minute (target < 5 %; for a short ``--minutes`` run the
   baseline is taken at a sixth of the run);
-- per loop, the steady-phase errors against the simulator's truth and whether every estimate
-  of the phase lies within the estimator's bands (front share 0.03, alpha 0.15 or 15 %,
-  h_sf for 100 % 20 mm, pitch 0.05 deg; production sensor set).
+- per loop, whether its estimates equal ``tractor-pitch analyze``'s on the same bag (the
+  filter restarts cleanly at every jump back, so every loop must give the first one's
+  result: nothing drifts, nothing leaks from one loop into the next), and the steady-phase
+  errors against the simulator's truth with the estimator's bands (front share 0.03, alpha
+  0.15 or 15 %, h_sf for 100 % 20 mm, pitch 0.05 deg; production sensor set; the 95th
+  percentile of the phase's errors, the criterion of ``bench/report_accuracy.py``).
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from tractor_pitch_ros.bag.reader import open_bag
+from tractor_pitch_ros.cli.analyze import bag_samples
+from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.estimator import PitchEstimator
 from tractor_pitch_ros.demo import BANDS, compare, read_csv, simulate, steady_phase
 from tractor_pitch_ros.nodes import processes
 from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES
@@ -53,12 +59,39 @@ def split_loops(rows: np.ndarray) -> list[np.ndarray]:
     return np.split(rows, cuts)
 
 
+def analyze_rows(bag: Path) -> dict[float, np.ndarray]:
+    """``analyze``'s estimates of the bag (the compared columns) by stamp, s."""
+    estimator = PitchEstimator(load_params())
+    rows = {}
+    for sample in bag_samples(bag):
+        estimate = estimator.process(sample)
+        if estimate is not None:
+            rows[round(estimate.stamp_s, 6)] = np.array([getattr(estimate, c) for c in COLUMNS])
+    return rows
+
+
+def deviation_from(reference: dict[float, np.ndarray], loop: np.ndarray) -> tuple[float, int]:
+    """Largest relative difference of a loop's estimates from the reference, and misses."""
+    worst, missing = 0.0, 0
+    for row in loop:
+        ref = reference.get(round(float(row[0]), 6))
+        if ref is None:
+            missing += 1
+            continue
+        diff = np.abs(row[1:] - ref) / np.maximum(np.abs(ref), 1e-9)
+        both_nan = np.isnan(row[1:]) & np.isnan(ref)
+        diff[both_nan] = 0.0
+        worst = max(worst, float(np.nanmax(np.where(np.isnan(diff), np.inf, diff))))
+    return worst, missing
+
+
 def run(minutes: float, out: Path, cpu: int) -> int:
     bag = simulate(out / 'sim')
     with open_bag(bag) as reader:
         imu_count = next(t.count for name, t in reader.topics.items()
                          if name.lstrip('/') == 'imu')
     truth = read_csv(out / 'sim' / 'truth.csv')
+    reference = analyze_rows(bag)
     start_s, end_s = steady_phase(truth)
     env = processes.ros_env()
     recorder = processes.Recorder('bench_soak_recorder', keep=_keep)
@@ -102,6 +135,13 @@ def run(minutes: float, out: Path, cpu: int) -> int:
     if per_loop:
         print(f'  estimates per complete loop: min {min(per_loop)}, max {max(per_loop)} of '
               f'{imu_count} IMU messages in the bag (best-effort inputs, as from live sensors)')
+    deviations = [deviation_from(reference, loop) for loop in complete]
+    same = sum(1 for worst_rel, missing in deviations if worst_rel <= 1e-6 and not missing)
+    if deviations:
+        print(f'  loops equal to analyze on the same bag (relative 1e-6, every stamp): '
+              f'{same} of {len(complete)}; largest difference '
+              f'{max(d for d, _ in deviations):.2g}, stamps missing in the worst loop '
+              f'{max(m for _, m in deviations)}')
     within = {b.column: 0 for b in BANDS if b.band is not None}
     worst = {b.column: 0.0 for b in BANDS if b.band is not None}
     for loop in complete:
@@ -110,14 +150,16 @@ def run(minutes: float, out: Path, cpu: int) -> int:
         for spec, row in zip(BANDS, compare(columns, truth)):
             if spec.band is not None:
                 within[spec.column] += int(row['within'])
-                worst[spec.column] = max(worst[spec.column], row['max_error'])
-    print(f'  loops with every steady-phase estimate within the band ({start_s:.2f}-'
-          f'{end_s:.2f} s):')
+                worst[spec.column] = max(worst[spec.column], row['p95_error'])
+    print(f'  loops whose steady-phase errors lie within the band (95th percentile, '
+          f'{start_s:.2f}-{end_s:.2f} s):')
     for spec in BANDS:
         if spec.band is not None:
             print(f'    {spec.label:<28} {within[spec.column]:3d} of {len(complete)}, '
-                  f'worst |error| {worst[spec.column] * spec.scale:.3g} {spec.unit}')
-    print(f'  memory target met: {"yes" if growth < 5.0 else "no"}; bands met on every loop: '
+                  f'worst loop {worst[spec.column] * spec.scale:.3g} {spec.unit}')
+    print(f'  memory target met: {"yes" if growth < 5.0 else "no"}; every loop equal to '
+          f'analyze: {"yes" if complete and same == len(complete) else "no"}; bands met on '
+          f'every loop: '
           f'{"yes" if complete and all(v == len(complete) for v in within.values()) else "no"}')
     return 0  # a benchmark reports; it does not fail the run
 

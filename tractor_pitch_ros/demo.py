@@ -93,8 +93,10 @@ def compare(estimates: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray]
     """
     Estimated against true quantities over the steady phase (truth at the estimate times).
 
-    Each row: label, unit, true mean, estimated mean, largest |error|, band (nan: none) and
-    whether every estimate of the phase lies within it.
+    Each row: label, unit, true mean, estimated mean, the 95th percentile and the largest
+    of |error|, band (nan: none) and whether the 95th percentile lies within it (the
+    estimator's accuracy criterion, as ``test/test_accuracy.py`` and
+    ``bench/report_accuracy.py`` apply it: a few samples of the phase may lie outside).
     """
     start, end = steady_phase(truth)
     t = estimates['time_s']
@@ -104,29 +106,32 @@ def compare(estimates: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray]
         est = estimates[spec.column][window]
         true = np.interp(t[window], truth['time_s'], truth[spec.truth])
         error = np.abs(est - true)
-        worst = float(np.nanmax(error)) if error.size and not np.isnan(error).all() \
-            else math.nan
+        finite = error.size and not np.isnan(error).all()
+        worst = float(np.nanmax(error)) if finite else math.nan
+        p95 = float(np.nanpercentile(error, 95)) if finite else math.nan
         band = spec.band(float(np.mean(true))) if spec.band and true.size else math.nan
         rows.append({'label': spec.label, 'unit': spec.unit, 'scale': spec.scale,
                      'true': float(np.mean(true)) if true.size else math.nan,
                      'estimated': float(np.nanmean(est)) if est.size else math.nan,
-                     'max_error': worst, 'band': band,
-                     'within': bool(math.isnan(band) or worst <= band)})
+                     'p95_error': p95, 'max_error': worst, 'band': band,
+                     'within': bool(math.isnan(band) or p95 <= band)})
     return rows
 
 
 def format_comparison(rows: Sequence[Mapping], start_s: float, end_s: float) -> str:
     """Format the summary table as text."""
     lines = [f'Steady braking phase {start_s:.2f} s to {end_s:.2f} s (means over the phase; '
-             f'max |error| against the truth at every estimate)',
-             f'{"quantity":<28}{"unit":>5}{"true":>10}{"estimated":>11}{"max |err|":>11}'
-             f'{"band":>8}  ok']
+             f'|error| against the truth at every estimate: 95th percentile, largest; ok: '
+             f'the 95th percentile within the band)',
+             f'{"quantity":<28}{"unit":>5}{"true":>10}{"estimated":>11}{"p95 |err|":>11}'
+             f'{"max |err|":>11}{"band":>8}  ok']
     for row in rows:
         scale = row['scale']
         band = '' if math.isnan(row['band']) else f'{row["band"] * scale:8.3g}'
         ok = '' if math.isnan(row['band']) else ('yes' if row['within'] else 'NO')
         lines.append(f'{row["label"]:<28}{row["unit"]:>5}{row["true"] * scale:10.4g}'
-                     f'{row["estimated"] * scale:11.4g}{row["max_error"] * scale:11.3g}'
+                     f'{row["estimated"] * scale:11.4g}{row["p95_error"] * scale:11.3g}'
+                     f'{row["max_error"] * scale:11.3g}'
                      f'{band:>8}  {ok}')
     return '\n'.join(lines)
 
