@@ -139,7 +139,8 @@ def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     stamp = _check_stamp(role, msg)
     effort = _joint_field(role, msg, 'effort', joint_names, required=False)
     velocity = _joint_field(role, msg, 'velocity', joint_names, required=False)
-    if all(map(math.isnan, effort)) and all(map(math.isnan, velocity)):
+    # On Python floats (tolist): iterating a small array costs more than the whole check.
+    if all(map(math.isnan, effort.tolist())) and all(map(math.isnan, velocity.tolist())):
         raise InputError(f'{role}: neither effort nor velocity carries a value',
                          reason='no_value')
     return WheelTorqueSample(stamp, effort, velocity)
@@ -150,7 +151,7 @@ def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
     """Decode a ``brake_torque`` JointState; a negative brake torque is rejected."""
     stamp = _check_stamp(role, msg)
     torque = _joint_field(role, msg, 'effort', joint_names, required=True)
-    if any(map((0.0).__gt__, torque)):  # any torque < 0 (nan is not)
+    if any(map((0.0).__gt__, torque.tolist())):  # any torque < 0 (nan is not)
         raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}',
                          reason='negative_brake_torque')
     return BrakeTorqueSample(stamp, torque)
