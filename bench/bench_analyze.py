@@ -43,8 +43,12 @@ REPEATS = 5
 
 
 CPU: dict[str, float] = {}
-"""Median process CPU time of the last :func:`_median_s` run by label (the machine is shared:
-wall time includes waiting for a core, CPU time does not)."""
+"""
+Median process CPU time of the last :func:`_median_s` run by label.
+
+The machine is shared: wall time includes waiting for a core, CPU time does not; but CPU
+time counts every thread, and numpy's BLAS may run the estimator's products on two.
+"""
 
 
 def _median_s(label: str, run: Callable[[], Any]) -> float:
