@@ -39,6 +39,7 @@ from tractor_pitch_ros.core.estimator import PitchEstimator
 from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.demo import simulate
 from tractor_pitch_ros.nodes import processes
+from tractor_pitch_ros.nodes.estimator_node import EXECUTORS
 
 TYPES = {'wheel_torque': JointState, 'brake_torque': JointState, 'wheel_slip': JointState,
          'ground_speed': TwistStamped, 'imu': Imu}
@@ -113,7 +114,13 @@ def filter_cost_us(ticks: list) -> np.ndarray:
     return np.array(cost)
 
 
-def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of a process so far (``/proc/<pid>/stat``), s."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def run(seconds: float, rate_hz: float, cpu_node: int, out: Path, executor: str) -> int:
     bag = simulate(out / 'sim')
     ticks = schedule(load_messages(bag), seconds, rate_hz)
     cost = filter_cost_us(ticks)
@@ -122,7 +129,8 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
     others = set(cpus) - {cpu_node} or set(cpus)
     recorder = processes.Recorder('bench_latency_subscriber', depth=100000)
     node = processes.start_estimator(env, cpu=cpu_node, log=out / 'estimator.log',
-                                     parameters=['diagnostics_period_s:=0.5'])
+                                     parameters=['diagnostics_period_s:=0.5',
+                                                 f'executor:={executor}'])
     os.sched_setaffinity(0, others)
     peer = rclpy.create_node('bench_latency_publisher', context=recorder.context)
     pubs = {role: peer.create_publisher(TYPES[role], spec.name, 1000)
@@ -141,6 +149,7 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
             time.sleep(0.05)
         time.sleep(1.0)
         period_ns = int(NS / rate_hz)
+        cpu_start = cpu_seconds(node.pid)
         start = time.perf_counter_ns() + 100_000_000
         for i, (stamp_ns, tick) in enumerate(ticks):
             due = start + i * period_ns
@@ -154,6 +163,7 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
                 pubs[role].publish(msg)
                 sent[role] += 1
         recorder.wait_idle(1.0)
+        cpu_used = cpu_seconds(node.pid) - cpu_start
         time.sleep(1.2)
         last = recorder.last_diagnostics()
     finally:
@@ -176,13 +186,15 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path) -> int:
     dropped = {role: sent[role] - received.get(role, 0) for role in sent}
     print(f'pitch_estimator latency, {len(ticks)} ticks at {rate_hz:.0f} Hz '
           f'({sum(sent.values())} input messages, {len(ticks) / seconds * 5:.0f} msg/s), '
-          f'node pinned to CPU {cpu_node}')
+          f'node pinned to CPU {cpu_node}, executor {executor}')
     print(f'  inputs sent     {sent}')
     print(f'  inputs received {received}  (dropped: {dropped})')
     print(f'  outputs received {len(recorder.estimates)} of {sent["imu"]} IMU ticks')
     print(f'  decode + estimator per tick without DDS: median {np.median(cost):.0f} us, '
           f'p99 {np.percentile(cost, 99):.0f} us (the tick budget at {rate_hz:.0f} Hz is '
           f'{1e6 / rate_hz:.0f} us)')
+    print(f'  node CPU time while serving: {cpu_used * 1e6 / len(ticks):.0f} us per tick '
+          f'({cpu_used / seconds * 100:.0f} % of its core)')
     if lat.size:
         print(f'  input -> output latency: median {np.median(lat):.3f} ms, '
               f'p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms '
@@ -200,14 +212,17 @@ def main(argv: list[str] | None = None) -> int:
                         help='rate of every input topic, Hz (500: the target load)')
     parser.add_argument('--cpu', type=int, default=None,
                         help='core for the node (default: the last one available)')
+    parser.add_argument('--executor', choices=EXECUTORS, default='events',
+                        help="the node's executor parameter (default: events, the node's "
+                             "default)")
     parser.add_argument('--out', type=Path, default=None, help='keep files here')
     args = parser.parse_args(argv)
     cpu = args.cpu if args.cpu is not None else max(os.sched_getaffinity(0))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        return run(args.seconds, args.rate, cpu, args.out)
+        return run(args.seconds, args.rate, cpu, args.out, args.executor)
     with tempfile.TemporaryDirectory() as tmp:
-        return run(args.seconds, args.rate, cpu, Path(tmp))
+        return run(args.seconds, args.rate, cpu, Path(tmp), args.executor)
 
 
 if __name__ == '__main__':
