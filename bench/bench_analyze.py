@@ -21,6 +21,7 @@ do not grow with the bag.
 
 from __future__ import annotations
 
+import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
 import contextlib
 import io
 import statistics

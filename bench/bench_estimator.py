@@ -13,6 +13,7 @@ forming the estimate (the filter alone) and the CPU time per second of bag.
 
 from __future__ import annotations
 
+import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
 import statistics
 import sys
 import tempfile

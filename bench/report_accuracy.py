@@ -19,6 +19,7 @@ Usage: ``python bench/report_accuracy.py [SEEDS]`` (default 50; the test suite u
 
 from __future__ import annotations
 
+import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
 import sys
 import tempfile
 from dataclasses import dataclass

@@ -13,6 +13,7 @@ import importlib
 import sys
 from typing import Sequence
 
+import tractor_pitch_ros.one_blas_thread  # noqa: F401 - before numpy's first import
 from tractor_pitch_ros.core.errors import TractorPitchError
 
 SUBCOMMANDS = ('line', 'simulate', 'analyze')
