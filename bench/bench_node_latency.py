@@ -120,7 +120,8 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def run(seconds: float, rate_hz: float, cpu_node: int, out: Path, executor: str) -> int:
+def run(seconds: float, rate_hz: float, cpu_node: int, out: Path, executor: str,
+        priority: int) -> int:
     bag = simulate(out / 'sim')
     ticks = schedule(load_messages(bag), seconds, rate_hz)
     cost = filter_cost_us(ticks)
@@ -130,7 +131,8 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path, executor: str)
     recorder = processes.Recorder('bench_latency_subscriber', depth=100000)
     node = processes.start_estimator(env, cpu=cpu_node, log=out / 'estimator.log',
                                      parameters=['diagnostics_period_s:=0.5',
-                                                 f'executor:={executor}'])
+                                                 f'executor:={executor}',
+                                                 f'realtime_priority:={priority}'])
     os.sched_setaffinity(0, others)
     peer = rclpy.create_node('bench_latency_publisher', context=recorder.context)
     pubs = {role: peer.create_publisher(TYPES[role], spec.name, 1000)
@@ -186,7 +188,8 @@ def run(seconds: float, rate_hz: float, cpu_node: int, out: Path, executor: str)
     dropped = {role: sent[role] - received.get(role, 0) for role in sent}
     print(f'pitch_estimator latency, {len(ticks)} ticks at {rate_hz:.0f} Hz '
           f'({sum(sent.values())} input messages, {len(ticks) / seconds * 5:.0f} msg/s), '
-          f'node pinned to CPU {cpu_node}, executor {executor}')
+          f'node pinned to CPU {cpu_node}, executor {executor}, '
+          f'{f"SCHED_FIFO {priority}" if priority else "normal scheduling"}')
     print(f'  inputs sent     {sent}')
     print(f'  inputs received {received}  (dropped: {dropped})')
     print(f'  outputs received {len(recorder.estimates)} of {sent["imu"]} IMU ticks')
@@ -215,14 +218,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--executor', choices=EXECUTORS, default='events',
                         help="the node's executor parameter (default: events, the node's "
                              "default)")
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='PRIO',
+                        help="the node's realtime_priority parameter (SCHED_FIFO 1-99; "
+                             "default 0: normal scheduling)")
     parser.add_argument('--out', type=Path, default=None, help='keep files here')
     args = parser.parse_args(argv)
     cpu = args.cpu if args.cpu is not None else max(os.sched_getaffinity(0))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        return run(args.seconds, args.rate, cpu, args.out, args.executor)
+        return run(args.seconds, args.rate, cpu, args.out, args.executor,
+                   args.realtime_priority)
     with tempfile.TemporaryDirectory() as tmp:
-        return run(args.seconds, args.rate, cpu, Path(tmp), args.executor)
+        return run(args.seconds, args.rate, cpu, Path(tmp), args.executor,
+                   args.realtime_priority)
 
 
 if __name__ == '__main__':

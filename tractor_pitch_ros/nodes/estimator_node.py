@@ -25,6 +25,7 @@ from __future__ import annotations
 import collections
 import functools
 import math
+import os
 import sys
 import threading
 import time
@@ -103,6 +104,9 @@ NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]]
     ('executor', 'events', 'rclpy executor that serves the node: events (rclpy.experimental.'
      'EventsExecutor, C++ event queue, the lower latency) or single_threaded '
      '(SingleThreadedExecutor)', True, None),
+    ('realtime_priority', 0, 'run every thread of the node (executor, DDS) under SCHED_FIFO '
+     'at this priority, 1-99 (needs CAP_SYS_NICE): keeps the latency when other processes '
+     'share its core; 0: normal scheduling', True, (0, 99)),
 )
 NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
 READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
@@ -481,6 +485,32 @@ class EstimatorNode(Node):
         return status
 
 
+def set_realtime_priority(node: EstimatorNode) -> None:
+    """
+    Put every thread of this process under ``SCHED_FIFO`` if ``realtime_priority`` says so.
+
+    On a core other processes share, a normal thread woken by a message may wait for the
+    core for a scheduler slice (milliseconds: the 99th percentile of the latency); a
+    real-time one preempts at once. DDS's receive threads exist by now and do not inherit a
+    policy set later, so each thread is set. Without ``CAP_SYS_NICE`` the node runs on under
+    normal scheduling and logs why.
+    """
+    priority = node.get_parameter('realtime_priority').value
+    if not priority:
+        return
+    try:
+        for tid in os.listdir('/proc/self/task'):
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:  # the thread ended meanwhile
+                pass
+    except (OSError, AttributeError) as err:  # EPERM without CAP_SYS_NICE; not Linux
+        node.get_logger().warning(f'real-time priority {priority} not granted ({err}); '
+                                  f'normal scheduling')
+        return
+    node.get_logger().info(f'threads under SCHED_FIFO, priority {priority}')
+
+
 def make_executor(node: EstimatorNode) -> Executor:
     """Return the executor the node's ``executor`` parameter names, in the node's context."""
     return EXECUTORS[node.get_parameter('executor').value](context=node.context)
@@ -513,6 +543,7 @@ def main(args: Optional[list[str]] = None) -> int:
     node = None
     try:
         node = EstimatorNode()
+        set_realtime_priority(node)
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
