@@ -55,6 +55,12 @@ def run(tmp_path_factory):
         log=tmp / 'estimator.log')
     try:
         assert recorder.wait_for_estimator(), (tmp / 'estimator.log').read_text()
+        # The recorder sees the node's writers before they see its readers; once a
+        # /diagnostics message arrived, the node's writers have matched this process (on a
+        # loaded machine that may take longer than the replay's delay).
+        deadline = time.monotonic() + 30.0
+        while recorder.last_diagnostics() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
         replay = processes.start_replay(
             # Half speed and a linger: on a loaded machine the node may lag, and a reliable
             # writer that goes away takes its unacknowledged messages with it.

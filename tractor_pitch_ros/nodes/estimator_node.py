@@ -43,6 +43,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
 
@@ -71,7 +72,7 @@ EXECUTORS: dict[str, Callable[..., Executor]] = {
 """Choices of ``executor``: rclpy's C++ event-queue executor, or its default Python one."""
 
 SPIN_TIMEOUT_S = 1.0
-"""Longest wait of one ``spin_once`` (see :func:`spin`)."""
+"""Wall time of one ``spin_until_future_complete`` call of :func:`spin`."""
 
 CLOCK_READ_PERIOD_NS = 10_000_000
 """Wall time for which a node clock reading serves the future-stamp check (10 ms)."""
@@ -522,13 +523,17 @@ def spin(node: EstimatorNode) -> None:
 
     ``rclpy.spin`` calls ``spin_once()`` without a timeout; this rclpy's ``EventsExecutor``
     then busy-waits and never serves a callback (its own ``spin()`` too), so every call here
-    has a timeout. Raises ``ExternalShutdownException`` when the context shuts down (Ctrl-C).
+    has a timeout. One ``spin_until_future_complete`` on a future nobody completes serves
+    callbacks for :data:`SPIN_TIMEOUT_S` inside the executor, where a ``spin_once`` loop
+    would return to Python (and check the context) for each one. Raises
+    ``ExternalShutdownException`` when the context shuts down (Ctrl-C).
     """
     executor = make_executor(node)
     executor.add_node(node)
     try:
         while node.context.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            # A new future each time: each call leaves a done-callback on it.
+            executor.spin_until_future_complete(Future(), timeout_sec=SPIN_TIMEOUT_S)
     finally:
         executor.remove_node(node)
 
