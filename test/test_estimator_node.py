@@ -27,7 +27,7 @@ from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.nodes import outputs
-from tractor_pitch_ros.nodes.estimator_node import EstimatorNode, make_executor
+from tractor_pitch_ros.nodes.estimator_node import EstimatorNode, make_executor, spin
 
 pytestmark = pytest.mark.ros
 
@@ -413,6 +413,33 @@ def test_the_parameter_service_accepts_and_rejects_changes_with_each_executor(ea
     status = harness.fresh_status('filter')
     assert status['parameter_changes_accepted'] == '1'
     assert status['parameter_changes_rejected'] == '1'
+
+
+@pytest.mark.parametrize('executor', EXECUTORS)
+def test_spin_serves_the_node_until_its_context_shuts_down(executor):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = EstimatorNode(context=context, parameter_overrides=[
+        Parameter('executor', value=executor), Parameter('diagnostics_period_s', value=0.05)])
+    ended = []
+
+    def run():
+        try:
+            spin(node)
+        except ExternalShutdownException:
+            ended.append('shutdown')
+    thread = threading.Thread(target=run, daemon=True)
+    try:
+        started = node._window_start_ns
+        thread.start()
+        wait_for(lambda: node._window_start_ns != started, timeout=5.0)  # the timer ran
+        rclpy.shutdown(context=context)
+        thread.join(timeout=5.0)
+        assert not thread.is_alive()
+        assert ended == ['shutdown']
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def test_an_unknown_executor_stops_the_node_naming_the_choices():
