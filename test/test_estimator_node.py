@@ -246,6 +246,16 @@ def test_a_malformed_joint_state_is_counted_by_reason_and_the_node_recovers(
     assert status['received'] == '23'
 
 
+def test_bytes_that_are_no_message_of_the_type_are_rejected_as_malformed(harness):
+    harness.publish_ticks(5)
+    harness.pubs['wheel_slip'].publish(b'\x00\x01\x00\x00' + bytes(range(7)))  # raw CDR
+    harness.publish_ticks(5)
+    wait_for(lambda: harness.estimate_count() >= 10)
+    status = harness.fresh_status('input wheel_slip')
+    assert status['rejected.malformed'] == '1'
+    assert status['received'] == '11'
+
+
 def test_a_future_stamp_is_rejected_against_the_node_clock(harness):
     harness.publish_ticks(5)
     msg = harness.good('ground_speed', harness.tick)

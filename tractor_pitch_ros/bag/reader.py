@@ -421,6 +421,17 @@ VIEWS: dict[str, Callable[[bytes], tuple[Any, _Layout]]] = {
 """The types :meth:`BagReader.decoder` parses into the named tuples above."""
 
 
+def stream_decoder(msgtype: str, fallback: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+    """
+    Return the parser of one stream of ``msgtype`` CDR messages (a type of :data:`VIEWS`).
+
+    The messages become the named tuples above; what the views do not parse as regular
+    CDR goes to ``fallback``. For readers of CDR from elsewhere than a bag (the estimator
+    node's raw subscriptions); :meth:`BagReader.decoder` is the same with rosbags behind.
+    """
+    return _stream(VIEWS[msgtype], fallback)
+
+
 class BagReader:
     """An open rosbag2 bag; see the module docstring for the API."""
 

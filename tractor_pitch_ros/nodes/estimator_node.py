@@ -1,9 +1,10 @@
 """
 ``pitch_estimator``: the online anti-dive line and pitch estimator as a ROS 2 node.
 
-A thin wrapper: each input message goes through the decoders of
-:mod:`tractor_pitch_ros.bag.contract` (the same code ``tractor-pitch analyze`` uses), the
-decoded sample into :class:`~tractor_pitch_ros.core.estimator.PitchEstimator`, and every
+A thin wrapper: each input message arrives as CDR bytes (raw subscriptions) and goes through
+the message views of :mod:`tractor_pitch_ros.bag.reader` and the decoders of
+:mod:`tractor_pitch_ros.bag.contract` (the same code ``tractor-pitch analyze`` uses on a
+bag), the decoded sample into :class:`~tractor_pitch_ros.core.estimator.PitchEstimator`, and every
 estimate out as messages (:mod:`tractor_pitch_ros.nodes.outputs`). A malformed message is
 counted per input and reason and reported on ``/diagnostics``; the node keeps running.
 
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import (
@@ -43,11 +45,13 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
 
 from tractor_pitch_ros.bag import contract
+from tractor_pitch_ros.bag.reader import stream_decoder
 from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
@@ -151,6 +155,7 @@ class EstimatorNode(Node):
         self._lock = threading.Lock()
         self._estimator = PitchEstimator(self._config.params, self._config.settings)
         self._decoders = self._make_decoders(self._config.node['joint_names'])
+        self._parsers = {role: _cdr_parser(role) for role in MESSAGE_TYPES}
         self._held: Optional[list] = []
         self._clock_read_ns = -(1 << 62)
         self._clock_ns = 0
@@ -178,8 +183,10 @@ class EstimatorNode(Node):
         self._stats: dict[str, InputStats] = {}
         # Creation order matters (module docstring): the contract lists the IMU last.
         for role, spec in contract.INPUT_TOPICS.items():
+            # raw: rclpy's conversion of a message to Python objects costs more than the
+            # reader's views of its CDR bytes (_cdr_parser).
             sub = self.create_subscription(MESSAGE_TYPES[role], spec.name,
-                                           self._callback(role), sensor_qos)
+                                           self._callback(role), sensor_qos, raw=True)
             self._stats[role] = InputStats(topic=sub.topic_name)
         self._timer = self.create_timer(
             float(self._config.node['diagnostics_period_s']), self._publish_diagnostics,
@@ -293,9 +300,9 @@ class EstimatorNode(Node):
     def _callback(self, role: str) -> Callable[[Any], None]:
         return functools.partial(self._on_message, role)
 
-    def _on_message(self, role: str, msg: Any) -> None:
+    def _on_message(self, role: str, raw: bytes) -> None:
         """
-        Handle one input message: decode (contract), check its stamp, feed the filter.
+        Handle one input message: parse and decode it, check its stamp, feed the filter.
 
         This runs for every input message (2500 a second at the target load), so it keeps to
         plain attribute arithmetic; the clock is read at most every
@@ -306,6 +313,7 @@ class EstimatorNode(Node):
         stats.window_count += 1
         receipt_ns = stats.last_receipt_ns = time.monotonic_ns()
         try:
+            msg = self._parsers[role](raw)
             sample = self._decoders[role](msg)
         except InputError as err:
             self._reject(role, err.reason, str(err))
@@ -406,6 +414,7 @@ class EstimatorNode(Node):
         due = estimate.stamp_s - self._last_marker_s
         if due >= node['marker_period_s'] or due < 0.0:
             self._last_marker_s = estimate.stamp_s
+            stamp = Time(sec=stamp.sec, nanosec=stamp.nanosec)  # a message view's, maybe
             self._markers.publish(outputs.markers(self._config.params, estimate, stamp,
                                                   frame_id, node['marker_pitch_scale']))
 
@@ -484,6 +493,24 @@ class EstimatorNode(Node):
         else:
             status.level, status.message = DiagnosticStatus.OK, 'estimating'
         return status
+
+
+def _cdr_parser(role: str) -> Callable[[bytes], Any]:
+    """
+    Return the parser of one input's CDR bytes into a message view (what ``analyze`` reads).
+
+    Bytes the reader's views do not take as regular CDR (big-endian, say) are deserialised
+    by rclpy; bytes that are no message of the type are rejected as ``malformed``.
+    """
+    msg_class = MESSAGE_TYPES[role]
+
+    def fallback(raw: bytes) -> Any:
+        try:
+            return deserialize_message(raw, msg_class)
+        except Exception as err:  # rclpy raises RuntimeError, TypeError, ... for bad bytes
+            raise InputError(f'{role}: the message is no {contract.INPUT_TOPICS[role].msgtype} '
+                             f'({err})', reason='malformed') from err
+    return stream_decoder(contract.INPUT_TOPICS[role].msgtype, fallback)
 
 
 def set_realtime_priority(node: EstimatorNode) -> None:
