@@ -197,7 +197,7 @@ def harness():
 
 @pytest.fixture(params=EXECUTORS)
 def each_executor(request):
-    """The harness once with each executor the ``executor`` parameter offers."""
+    """Yield the harness once with each executor the ``executor`` parameter offers."""
     h = Harness([Parameter('diagnostics_period_s', value=0.2),
                  Parameter('input_timeout_s', value=0.3)], executor=request.param)
     yield h

@@ -13,7 +13,7 @@ from tractor_pitch_ros.nodes import outputs
 
 
 def _estimate(seed: int, regime: str, alpha_defined: bool) -> SimpleNamespace:
-    """An object with every attribute the output reads (NaN and inf among the values)."""
+    """Build an object with every attribute the output reads (NaN and inf among the values)."""
     rng = np.random.default_rng(seed)
     values = rng.normal(0.0, 1e3, len(outputs._ATTRIBUTES))
     values[rng.integers(0, values.size, 3)] = math.nan
