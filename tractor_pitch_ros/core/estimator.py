@@ -1014,6 +1014,12 @@ class PitchEstimator:
                 if _both_nan(pair):
                     continue
                 value, idx, jac, model = self._row_at_prior('wheel_speed', front)
+                if self._lag:
+                    # The sample is older than the state by the lag: the speed was higher
+                    # by F/m lag then (to first order; idx is (v, F, ...), d/dv = rel/R).
+                    back = em.KN / self.model.mass_kg * self._lag
+                    value += back * self._xl[em.F] * jac[0]
+                    jac = [jac[0], jac[1] + back * jac[0]] + jac[2:]
                 n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
                 used |= self._update('wheel_torque', idx, jac, _mean2(pair) - value,
                                      s.wheel_speed_noise_rad_s ** 2 / n
