@@ -463,14 +463,19 @@ def test_an_unknown_executor_stops_the_node_naming_the_choices():
         rclpy.shutdown(context=context)
 
 
-def test_the_markers_put_the_pole_for_100_percent_on_the_drawn_line(harness):
+def markers_after_ticks(harness):
+    """Return the last estimate, the vehicle and its markers (by id) after 20 ticks."""
     harness.publish_ticks(20)
     wait_for(lambda: harness.estimate_count() >= 20)
     estimate = harness.node._last_estimate
     params = harness.node._config.params
     array = outputs.markers(params, estimate, outputs.stamp_from_seconds(1.0), 'base_link',
                             20.0)
-    by_id = {m.id: m for m in array.markers}
+    return estimate, params, {m.id: m for m in array.markers}
+
+
+def test_the_markers_put_the_pole_for_100_percent_on_the_drawn_line(harness):
+    estimate, params, by_id = markers_after_ticks(harness)
     line, pole_100 = by_id[outputs.LINE_ID], by_id[outputs.POLE_100_ID]
     assert line.action == line.ADD and pole_100.action == pole_100.ADD
     (x0, z0), (x1, z1) = [(p.x, p.z) for p in line.points]
@@ -482,13 +487,7 @@ def test_the_markers_put_the_pole_for_100_percent_on_the_drawn_line(harness):
 
 
 def test_a_nose_down_pitch_lowers_the_front_of_the_drawn_body(harness):
-    harness.publish_ticks(20)
-    wait_for(lambda: harness.estimate_count() >= 20)
-    estimate = harness.node._last_estimate
-    params = harness.node._config.params
-    array = outputs.markers(params, estimate, outputs.stamp_from_seconds(1.0), 'base_link',
-                            20.0)
-    by_id = {m.id: m for m in array.markers}
+    estimate, _, by_id = markers_after_ticks(harness)
     body, rest = by_id[outputs.BODY_ID], by_id[outputs.BODY_REST_ID]
     front_drop = rest.points[1].z - body.points[1].z
     assert estimate.pitch_pred_deg > 0.0
