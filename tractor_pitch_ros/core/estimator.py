@@ -526,7 +526,7 @@ class PitchEstimator:
         self._nis_sum = 0.0
         self._nis_count = 0
         self._jac: Optional[list[list[float]]] = None
-        self._jac_age = 0
+        self._jac_tick = 0
         self._regime = ''
         self._active_until = -math.inf
         self._accel_nis = 1.0
@@ -1119,8 +1119,7 @@ class PitchEstimator:
         for ``JACOBIAN_TICKS`` ticks (the forces change little in 20 ms); values are always
         evaluated afresh.
         """
-        if self._jac and self._jac_age < JACOBIAN_TICKS:
-            self._jac_age += 1
+        if self._jac and self._ticks - self._jac_tick < JACOBIAN_TICKS:
             return self._jac
         columns = []
         for j in range(3):
@@ -1130,7 +1129,7 @@ class PitchEstimator:
             columns.append([(a - b) / step if math.isfinite(a - b) else math.nan
                             for a, b in zip(self._line(hi), values)])
         self._jac = [list(row) for row in zip(*columns)]
-        self._jac_age = 1
+        self._jac_tick = self._ticks
         return self._jac
 
     def _output_stds(self, mean: list[float], values: list[float], coasting: bool
