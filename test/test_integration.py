@@ -64,7 +64,8 @@ def run(tmp_path_factory):
         replay = processes.start_replay(
             # Half speed and a linger: on a loaded machine the node may lag, and a reliable
             # writer that goes away takes its unacknowledged messages with it.
-            env, bag, ['--delay', '2.0', '--rate', '0.5', '--linger', '3'],
+            env, bag, ['--wait-for-subscribers', '30', '--delay', '0.5', '--rate', '0.5',
+                       '--linger', '3'],
             log=tmp / 'replay.log',
             reliable_overrides=processes.reliable_inputs_overrides(tmp / 'qos.yaml'))
         assert replay.wait(timeout=120) == 0, (tmp / 'replay.log').read_text()

@@ -233,6 +233,22 @@ def play_everything_and_compare(listener, replay, bag: Path, *options: str) -> N
         assert listener.payloads(topic) == [padded(raw) for _t, raw in expected], topic
 
 
+def test_wait_for_subscribers_holds_the_playback_until_a_late_subscriber_matched(
+        listener, replay, tractor_bag):
+    messages = stored(tractor_bag)
+    # Without the wait the whole bag (1 s at rate 4) would be over before anyone listens.
+    proc = replay(tractor_bag, '--wait-for-subscribers', '30', '--rate', '4')
+    time.sleep(1.5)
+    for topic in messages:
+        listener.subscribe(topic, 'sensor_msgs/msg/JointState', latched=topic == '/config')
+    rc, err = finish(proc)
+    assert rc == 0, err
+    assert listener.wait(lambda: all(len(listener.received[t]) >= len(m)
+                                     for t, m in messages.items()), 5.0)
+    for topic, expected in messages.items():
+        assert listener.payloads(topic) == [padded(raw) for _t, raw in expected], topic
+
+
 @pytest.mark.parametrize('bag', FIXTURE_BAGS)
 def test_every_fixture_message_arrives_in_order_byte_identical(listener, replay, bag):
     assert {t: len(m) for t, m in stored(FIXTURES / bag).items()} == EXPECTED_COUNTS[bag]

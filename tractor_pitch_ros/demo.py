@@ -180,7 +180,8 @@ def record_run(bag: Path, out: Path) -> tuple[list, dict[str, dict[str, str]]]:
             raise TractorPitchError(f'pitch_estimator did not come up; see '
                                     f'{out / "estimator.log"}')
         replay = processes.start_replay(
-            env, bag, ['--clock', '100', '--delay', '2.0', '--linger', '3'],
+            env, bag, ['--clock', '100', '--wait-for-subscribers', '30', '--delay', '2.0',
+                       '--linger', '3'],
             log=out / 'replay.log',
             reliable_overrides=processes.reliable_inputs_overrides(out / 'replay_qos.yaml'))
         if replay.wait(timeout=600) != 0:

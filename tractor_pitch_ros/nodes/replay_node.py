@@ -74,6 +74,9 @@ OPTIONS = (
     Option('start_offset', float, 0.0, ('--start-offset',),
            'skip this much bag time from the first message, s'),
     Option('delay', float, 0.0, ('-d', '--delay'), 'wait this long before playing, s'),
+    Option('wait_for_subscribers', float, 0.0, ('--wait-for-subscribers',),
+           'before playing (and the delay), wait up to this long until every played topic '
+           'has a matched subscriber, s; 0: do not wait'),
     Option('playback_duration', float, -1.0, ('--playback-duration',),
            'play this much bag time after the start offset, s; < 0: to the end'),
     Option('start_paused', bool, False, ('-p', '--start-paused'),
@@ -102,6 +105,7 @@ OPTIONS = (
 
 
 METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duration': 'S',
+            'wait_for_subscribers': 'S',
             'linger': 'S', 'wait_for_all_acked': 'MS', 'qos_profile_overrides_path': 'FILE',
             'realtime_priority': 'PRIO',
             'regex': 'REGEX', 'exclude_regex': 'REGEX', 'remap': 'FROM:=TO',
@@ -388,6 +392,7 @@ class ReplayNode(Node):
                 problem = set_realtime_priority(self._priority)
                 if problem:
                     self.get_logger().warning(problem)
+            self._wait_for_subscribers(self._param('wait_for_subscribers'))
             with raw_publishing(self.publishers_by_topic) as publish:
                 self._raw.update(publish)
                 self.player.run()
@@ -396,6 +401,28 @@ class ReplayNode(Node):
             self.error = err
         finally:
             self._finished_at = time.monotonic()
+
+    def _wait_for_subscribers(self, timeout_s: float) -> None:
+        """
+        Wait until every publisher has a matched subscriber, at most ``timeout_s``.
+
+        Discovery between two fresh processes can take longer than a fixed delay on a busy
+        machine, and a volatile writer's first messages are lost to a reader that has not
+        matched yet: a replay that must reach every message waits for the match instead.
+        """
+        if timeout_s <= 0.0:
+            return
+        deadline = time.monotonic() + timeout_s
+        waiting = list(self.publishers_by_topic.values())
+        while True:
+            waiting = [pub for pub in waiting if pub.get_subscription_count() == 0]
+            if not waiting or time.monotonic() >= deadline:
+                break
+            time.sleep(0.01)
+        if waiting:
+            self.get_logger().warning(
+                f'playing without a subscriber on {", ".join(p.topic_name for p in waiting)} '
+                f'after waiting {timeout_s:g} s')
 
     def _wait_for_all_acked(self, timeout_ms: int) -> None:
         """Wait for acknowledgements like ``ros2 bag play --wait-for-all-acked``."""
