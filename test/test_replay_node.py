@@ -218,6 +218,14 @@ def tractor_bag(tmp_path_factory):
                            period_ns=20_000_000)
 
 
+def assert_every_message_arrived(listener, messages) -> None:
+    """Check that every stored message arrived on its topic, in order, byte-identical."""
+    assert listener.wait(lambda: all(len(listener.received[t]) >= len(m)
+                                     for t, m in messages.items()), 5.0)
+    for topic, expected in messages.items():
+        assert listener.payloads(topic) == [padded(raw) for _t, raw in expected], topic
+
+
 def play_everything_and_compare(listener, replay, bag: Path, *options: str) -> None:
     messages = stored(bag)
     with open_bag(bag) as reader:
@@ -227,10 +235,7 @@ def play_everything_and_compare(listener, replay, bag: Path, *options: str) -> N
     proc = start_paused_and_resume(listener, replay, bag, list(messages), *options)
     rc, err = finish(proc)
     assert rc == 0, err
-    assert listener.wait(lambda: all(len(listener.received[t]) >= len(m)
-                                     for t, m in messages.items()), 5.0)
-    for topic, expected in messages.items():
-        assert listener.payloads(topic) == [padded(raw) for _t, raw in expected], topic
+    assert_every_message_arrived(listener, messages)
 
 
 def test_wait_for_subscribers_holds_the_playback_until_a_late_subscriber_matched(
@@ -243,10 +248,7 @@ def test_wait_for_subscribers_holds_the_playback_until_a_late_subscriber_matched
         listener.subscribe(topic, 'sensor_msgs/msg/JointState', latched=topic == '/config')
     rc, err = finish(proc)
     assert rc == 0, err
-    assert listener.wait(lambda: all(len(listener.received[t]) >= len(m)
-                                     for t, m in messages.items()), 5.0)
-    for topic, expected in messages.items():
-        assert listener.payloads(topic) == [padded(raw) for _t, raw in expected], topic
+    assert_every_message_arrived(listener, messages)
 
 
 @pytest.mark.parametrize('bag', FIXTURE_BAGS)
