@@ -451,11 +451,12 @@ class PitchEstimator:
         psd[[em.SR, em.GF, em.GR, em.GWF, em.GWR, em.EF, em.ER]] = s.constant_psd
         psd[[em.CF, em.CR]] = s.compliance_psd
         psd[[em.MBF, em.MBR]] = s.brake_torque_psd
-        self._disc = em.Discretiser(self.model.continuous(), psd, (em.FD, em.MD))
+        a = self.model.continuous()
+        self._disc = em.Discretiser(a, psd, (em.FD, em.MD))
         # The rows of the filter as (indices, entries) of plain Python numbers: the filter
         # assembles one update from many small rows, cheaper from lists than from arrays.
-        phi = self._disc(0.002)[0]
-        self._dyn_rows = np.flatnonzero(np.abs(phi - np.eye(em.N_STATES)).sum(axis=1))
+        # A state whose row of A is zero is a random walk: its row of Phi is the identity's.
+        self._dyn_rows = np.flatnonzero(np.any(a != 0.0, axis=1))
         self._wheel_rows = [_sparse(row) + (gain,) for row, gain in (
             (self.model.front_wheel_torque_row(), em.GWF),
             (self.model.rear_wheel_torque_row(), em.GWR))]
@@ -534,7 +535,6 @@ class PitchEstimator:
         self._pending: list[ImuSample] = []
         self._cov_updates = 0
         self._std_cache: Optional[tuple[Any, ...]] = None
-        self._total_sd = (-1, 0.0)
         self._t_cov: Optional[float] = None
         self._fd_sum = 0.0
         self._tick_period = 0.002
@@ -1183,11 +1183,8 @@ class PitchEstimator:
         mean = [row[0] * z0 + row[1] * z1 + row[2] * z2 for row in self._force_rows]
         b_f, b_r, m_f = mean
         total = b_f + b_r
-        # The total force's std changes at covariance updates only.
-        if self._total_sd[0] != self._cov_updates:
-            self._total_sd = (self._cov_updates,
-                              math.sqrt(max(self.P.item(em.F, em.F), 0.0)) * em.KN)
-        if abs(total) <= max(self._coasting_n, 3.0 * self._total_sd[1]):
+        total_sd = math.sqrt(max(self.P.item(em.F, em.F), 0.0)) * em.KN
+        if abs(total) <= max(self._coasting_n, 3.0 * total_sd):
             regime = 'coasting'
         else:
             regime = 'braking' if total > 0 else 'traction'
