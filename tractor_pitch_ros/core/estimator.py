@@ -102,12 +102,12 @@ class EstimatorSettings:
                                      0.01, 1e4)
     slip_noise: float = num(0.004, '1', 'slip ratio noise per wheel (speed noise and '
                             'tyre model error)', 1e-6, 1.0)
-    hub_model_error_nm: float = num(10.0, 'N m', 'error of the hub torque model (axle '
+    hub_model_error_nm: float = num(1.5, 'N m', 'error of the hub torque model (axle '
                                     'total) at steady state', 0.0, 1e5)
     transient_wheel_torque_s: float = num(10.0, 'N m/(kN/s)', 'further hub torque model '
                                           'error while the forces change, times |dF/dt|',
                                           0.0, 1e5)
-    slip_model_error_rel: float = num(0.1, '1', 'error of the linear slip-force relation, '
+    slip_model_error_rel: float = num(0.12, '1', 'error of the linear slip-force relation, '
                                       'share of the slip (nonlinear tyre curve)', 0.0, 10.0)
     slip_model_error: float = num(5e-4, '1', 'error of the slip-force relation, constant '
                                   'part', 0.0, 1.0)
