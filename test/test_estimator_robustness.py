@@ -114,6 +114,21 @@ def test_out_of_range_values_are_rejected():
     assert health.inputs['ground_speed'].rejected['out of range'] == 1
 
 
+@pytest.mark.parametrize('sample, role, reason', [
+    (BrakeTorqueSample(0.5, np.full(4, np.nan)), 'brake_torque', 'no value'),
+    (WheelTorqueSample(0.5, np.full(4, np.nan), np.full(4, np.nan)), 'wheel_torque',
+     'no value'),
+    # Wheel speeds without hub torques at a standstill: nothing to update, not a gated row.
+    (WheelTorqueSample(0.5, np.full(4, np.nan), np.zeros(4)), 'wheel_torque',
+     'below minimum speed'),
+])
+def test_a_sample_that_gives_no_row_is_rejected_with_its_reason(sample, role, reason):
+    estimator = PitchEstimator(PARAMS)
+    run(estimator, quiet_ticks(0.0) + [sample] + quiet_ticks(0.5))
+    inp = estimator.health().inputs[role]
+    assert (inp.accepted, inp.rejected) == (0, {reason: 1})
+
+
 def test_time_going_backwards_resets_the_filter_cleanly_and_says_so():
     estimator = PitchEstimator(PARAMS)
     samples = synthetic(duration_s=1.0)

@@ -254,7 +254,13 @@ SETTING_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Estima
 
 @dataclass(frozen=True)
 class InputHealth:
-    """Counters of one input role."""
+    """
+    Counters of one input role.
+
+    ``accepted`` counts the samples that passed the checks and entered an update;
+    ``rejected`` counts by reason the samples refused before it and, under ``innovation
+    gate``, the rows of accepted samples that the update's gate then dropped.
+    """
 
     accepted: int
     rejected: dict[str, int]
@@ -359,8 +365,8 @@ def _line_values(*line: float) -> list[float]:
                       q.anti_dive_pct)]
 
 
-_SAMPLE_RATE_HZ = {'wheel_torque': 200.0, 'wheel_slip': 50.0}
-"""Nominal sample rates of the inputs with correlated model errors (:meth:`_per_sample`)."""
+_SAMPLE_RATE_HZ = {'hub_torque': 500.0, 'wheel_speed': 200.0, 'wheel_slip': 50.0}
+"""Standard-profile rates of the signals with correlated model errors (:meth:`_per_sample`)."""
 
 
 def _sparse(row: np.ndarray) -> tuple[tuple[int, ...], list[float]]:
@@ -739,12 +745,13 @@ class PitchEstimator:
         return step
 
     def _update(self, role: str, idx: Sequence[int], jac: Sequence[float], resid: float,
-                var: float, detect: str = '') -> bool:
+                var: float, detect: str = '') -> None:
         """
         Queue one scalar measurement row for the tick's update (see :meth:`_flush`).
 
-        ``role`` '' marks an ungated pseudo-measurement; ``detect`` 'accel' or 'brake' feeds
-        its NIS to the manoeuvre detection.
+        The row is gated there, on its own innovation. ``role`` '' marks an ungated
+        pseudo-measurement; ``detect`` 'accel' or 'brake' feeds its NIS to the manoeuvre
+        detection.
         """
         batch = self._batch
         i = len(batch.resid)
@@ -756,7 +763,6 @@ class PitchEstimator:
         batch.roles.append(role)
         if detect:
             (batch.accel if detect == 'accel' else batch.brake).append(i)
-        return True
 
     def _flush(self) -> None:
         """
@@ -939,8 +945,8 @@ class PitchEstimator:
         s = self.settings
         acc = sample.accel_x_m_s2
         value, idx, jac = em.accel_model(self.model, self._xl, self._lag, self._gyro_rate)
-        ok = self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2, 'accel')
-        return None if ok else 'innovation gate'
+        self._update('imu', idx, jac, acc - value, s.accel_noise_m_s2 ** 2, 'accel')
+        return None
 
     def _imu_valid(self, sample: ImuSample) -> Optional[str]:
         s = self.settings
@@ -958,7 +964,8 @@ class PitchEstimator:
             return 'not finite'
         if _any_above(tq, s.max_torque_nm) or any(v < 0.0 for v in tq):
             return 'out of range'
-        accepted = False
+        if _both_nan(tq[:2]) and _both_nan(tq[2:]):
+            return 'no value'
         for axle, (gain, state) in enumerate(((em.GF, em.MBF), (em.GR, em.MBR))):
             pair = tq[2 * axle:2 * axle + 2]
             if _both_nan(pair):
@@ -969,14 +976,13 @@ class PitchEstimator:
             idx = (state, gain)
             jac = [1.0 + self._xl[gain], self._xl[state]]
             resid = total - (1.0 + self._xl[gain]) * self._xl[state]
-            accepted |= self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2,
-                                     'brake')
+            self._update('brake_torque', idx, jac, resid, (sd / em.KN) ** 2, 'brake')
             if axle == 0:
                 self._brake_front_nm = total * em.KN
         if not self.model.front_brakes:
             self._brake_front_nm = 0.0
         self._brake_seen = True
-        return None if accepted else 'innovation gate'
+        return None
 
     def _meas_wheel_torque(self, sample: WheelTorqueSample) -> Optional[str]:
         s = self.settings
@@ -986,9 +992,7 @@ class PitchEstimator:
             return 'not finite'
         if _any_above(eff, s.max_torque_nm) or _any_above(vel, s.max_speed_m_s / 0.1):
             return 'out of range'
-        used = False
         fd = abs(self._xl[em.FD])
-        per_sample = s.model_error_time_s * 500.0
         self._hub_torque_recent = not _both_nan(eff[:2]) or not _both_nan(eff[2:])
         for axle, (row_idx, row, gain) in enumerate(self._wheel_rows):
             pair = eff[2 * axle:2 * axle + 2]
@@ -1005,26 +1009,30 @@ class PitchEstimator:
             # Model error: the wheels' spin acceleration is taken as v'/R, which the slip
             # build-up violates while the forces change (correlated, see model_error_time_s).
             model = (s.hub_model_error_nm + s.transient_wheel_torque_s * fd) / em.KN
-            used |= self._update('wheel_torque', idx, jac, total + one_g * torque,
-                                 (sd / em.KN) ** 2 + model * model * per_sample)
+            self._update('wheel_torque', idx, jac, total + one_g * torque,
+                         (sd / em.KN) ** 2 + model * model * self._per_sample('hub_torque'))
         self._wheel_speed_recent = not _both_nan(vel[:2]) or not _both_nan(vel[2:])
-        if self._wheel_speed_recent and self._xl[em.V] > s.min_slip_speed_m_s:
-            for axle, front in ((0, True), (1, False)):
-                pair = vel[2 * axle:2 * axle + 2]
-                if _both_nan(pair):
-                    continue
-                value, idx, jac, model = self._row_at_prior('wheel_speed', front)
-                if self._lag:
-                    # The sample is older than the state by the lag: the speed was higher
-                    # by F/m lag then (to first order; idx is (v, F, ...), d/dv = rel/R).
-                    back = em.KN / self.model.mass_kg * self._lag
-                    value += back * self._xl[em.F] * jac[0]
-                    jac = [jac[0], jac[1] + back * jac[0]] + jac[2:]
-                n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
-                used |= self._update('wheel_torque', idx, jac, _mean2(pair) - value,
-                                     s.wheel_speed_noise_rad_s ** 2 / n
-                                     + model * self._per_sample('wheel_torque'))
-        return None if used else 'innovation gate'
+        if not self._wheel_speed_recent:
+            return None if self._hub_torque_recent else 'no value'
+        if self._xl[em.V] <= s.min_slip_speed_m_s:
+            # The hub torques (if any) are used; the wheel speeds need a rolling wheel.
+            return None if self._hub_torque_recent else 'below minimum speed'
+        for axle, front in ((0, True), (1, False)):
+            pair = vel[2 * axle:2 * axle + 2]
+            if _both_nan(pair):
+                continue
+            value, idx, jac, model = self._row_at_prior('wheel_speed', front)
+            if self._lag:
+                # The sample is older than the state by the lag: the speed was higher
+                # by F/m lag then (to first order; idx is (v, F, ...), d/dv = rel/R).
+                back = em.KN / self.model.mass_kg * self._lag
+                value += back * self._xl[em.F] * jac[0]
+                jac = [jac[0], jac[1] + back * jac[0]] + jac[2:]
+            n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
+            self._update('wheel_torque', idx, jac, _mean2(pair) - value,
+                         s.wheel_speed_noise_rad_s ** 2 / n
+                         + model * self._per_sample('wheel_speed'))
+        return None
 
     def _row_at_prior(self, kind: str, front: bool) -> tuple[Any, ...]:
         """
@@ -1056,9 +1064,9 @@ class PitchEstimator:
             kappa = self._xl[em.CR] * (self._xl[em.F] - self._xl[em.BF]) * em.KN / load_r
         return (s.slip_model_error_rel * abs(kappa) + s.slip_model_error) ** 2
 
-    def _per_sample(self, role: str) -> float:
-        """Correlation factor of a model error for one sample of ``role``."""
-        return self.settings.model_error_time_s * _SAMPLE_RATE_HZ[role]
+    def _per_sample(self, signal: str) -> float:
+        """Correlation factor of a model error for one sample of ``signal``."""
+        return self.settings.model_error_time_s * _SAMPLE_RATE_HZ[signal]
 
     def _meas_wheel_slip(self, sample: WheelSlipSample) -> Optional[str]:
         s = self.settings
@@ -1074,16 +1082,15 @@ class PitchEstimator:
             # wheel_slip is computed from the wheel speeds and the radar the filter already
             # has: using it too would count the same information twice.
             return 'redundant with wheel speed and ground speed'
-        used = False
         for axle, front in ((0, True), (1, False)):
             pair = slip[2 * axle:2 * axle + 2]
             if _both_nan(pair):
                 continue
             value, idx, jac, model = self._row_at_prior('slip', front)
             n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
-            used |= self._update('wheel_slip', idx, jac, _mean2(pair) - value,
-                                 s.slip_noise ** 2 / n + model * self._per_sample('wheel_slip'))
-        return None if used else 'innovation gate'
+            self._update('wheel_slip', idx, jac, _mean2(pair) - value,
+                         s.slip_noise ** 2 / n + model * self._per_sample('wheel_slip'))
+        return None
 
     def _meas_ground_speed(self, sample: GroundSpeedSample) -> Optional[str]:
         s = self.settings
@@ -1101,8 +1108,8 @@ class PitchEstimator:
         if self._ticks == 0 or self.P[em.V, em.V] > 4.0:
             # First fix: take the speed directly rather than gating against the prior.
             self._inputs['ground_speed'].gated_run = self.settings.gate_max_consecutive
-        ok = self._update('ground_speed', _RADAR_IDX, jac, v - pred, s.radar_noise_m_s ** 2)
-        return None if ok else 'innovation gate'
+        self._update('ground_speed', _RADAR_IDX, jac, v - pred, s.radar_noise_m_s ** 2)
+        return None
 
     # ----------------------------------------------------------------- outputs
     def _line(self, forces: list[float]) -> list[float]:
