@@ -377,6 +377,10 @@ def _twist_stamped(raw: bytes) -> tuple[TwistStamped, _Layout]:
     return message, (len(raw), raw[12:first], struct.Struct(f'<BBxxiI{first - 12}x6d'), build)
 
 
+_MAX_LAYOUTS = 8
+"""Layouts a stream parser keeps (message lengths, and layouts of one length)."""
+
+
 def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
             fallback: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     """
@@ -407,10 +411,6 @@ def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
         del same_size[_MAX_LAYOUTS:]
         return message
     return parse_stream
-
-
-_MAX_LAYOUTS = 8
-"""Layouts a stream parser keeps (message lengths, and layouts of one length)."""
 
 
 VIEWS: dict[str, Callable[[bytes], tuple[Any, _Layout]]] = {
@@ -589,7 +589,7 @@ class BagReader:
         through :meth:`deserialize` (so its errors are :meth:`deserialize`'s).
         """
         generic = functools.partial(_deserialize_as, self.deserialize, msgtype)
-        return _stream(VIEWS[msgtype], generic) if msgtype in VIEWS else generic
+        return stream_decoder(msgtype, generic) if msgtype in VIEWS else generic
 
     def deserialize(self, rawdata: bytes, msgtype: str) -> Any:
         """Decode one message's CDR bytes into a rosbags dataclass."""

@@ -51,8 +51,7 @@ from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_
 JACOBIAN_TICKS = 10
 """The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
 
-_FORCE_IDX = np.array([em.F, em.BF, em.MBF])
-_FORCE_IDX_LIST = [em.F, em.BF, em.MBF]
+_FORCE_IDX = [em.F, em.BF, em.MBF]
 _RADAR_IDX = (em.V, em.SR, em.F)
 
 ROLE_ORDER = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
@@ -1151,7 +1150,7 @@ class PitchEstimator:
         if cache is not None and cache[0] == self._cov_updates and self._jac is not None:
             return cache
         p = self.P
-        zi = _FORCE_IDX_LIST
+        zi = _FORCE_IDX
         amat = self._force_rows
         if cache is not None and cache[0] == self._cov_updates:
             sub, cov = cache[1], cache[2]
