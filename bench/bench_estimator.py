@@ -7,8 +7,8 @@ A step is everything the filter does for one IMU tick: propagating the mean, for
 (IMU, brake torque, wheel speeds, radar, the pseudo-measurements). CPU time per tick. The
 samples come from a simulated 4x4 -0.5 g braking bag (standard error profile, production
 and instrumented sensor sets), decoded beforehand with the contract's decoders, so only the
-estimator is timed. Also printed: the step without
-forming the estimate (the filter alone) and the CPU time per second of bag.
+estimator is timed. Also printed: the step without forming the estimate (the filter alone)
+and the CPU time per second of bag.
 """
 
 from __future__ import annotations
