@@ -113,7 +113,7 @@ def _draw_region(ax: Any, region: design.Region, to_mm: float) -> None:
 
 def _draw_range(ax: Any, optimum: tuple[float, float], sens: Mapping[str, Any],
                 ll: np.ndarray, hh: np.ndarray, to_mm: float) -> None:
-    """The +10 % ranges through the optimum, clipped to the plotted plane."""
+    """Draw the +10 % ranges through the optimum, clipped to the plotted plane."""
     def clip(values: Any, lo: float, hi: float) -> list[float]:
         return [min(max(lo if v == '-inf' else hi if v == 'inf' else v, lo), hi)
                 for v in values]

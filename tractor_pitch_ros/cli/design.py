@@ -92,8 +92,12 @@ def _read_yaml(path: Path, what: str) -> Any:
 
 
 def _number(value: Any, where: str, *, allow_inf: bool = False) -> float:
-    if isinstance(value, str) and allow_inf and value.strip().lower() in ('inf', '+inf'):
-        return math.inf
+    """Read a YAML number; also '1e5' and 'inf', which YAML 1.1 reads as strings."""
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise OperatingPointError(f'{where} must be a number, got {value!r}')
     value = float(value)
@@ -172,13 +176,13 @@ def read_duty_cycle(path: Path) -> list[PointSpec]:
                          build_up_s=_number(raw.get('build_up_s', build_up),
                                             f'{at}: build_up_s'),
                          changes=_implement(raw.get('implement'), implements, at), where=at)
-        for key, field, choices in (('driveline', 'driveline', DRIVELINES),
-                                    ('brakes', 'brake_location', BRAKE_LOCATIONS)):
+        for key, name, choices in (('driveline', 'driveline', DRIVELINES),
+                                   ('brakes', 'brake_location', BRAKE_LOCATIONS)):
             if key in raw:
                 if raw[key] not in choices:
                     raise OperatingPointError(f'{at}: {key} must be one of '
                                               f'{", ".join(choices)}, got {raw[key]!r}')
-                spec.changes[field] = raw[key]
+                spec.changes[name] = raw[key]
         for key in ('bf_over_br', 'alpha'):
             setattr(spec, key, None if raw.get(key) is None
                     else _number(raw[key], f'{at}: {key}', allow_inf=True))
@@ -219,7 +223,7 @@ def _read_table(path: Path) -> dict[str, list[Any]]:
 
 
 def _cell(value: Any, where: str) -> Optional[float]:
-    """A table cell as a number; empty / NaN / None is 'not known'."""
+    """Read a table cell as a number; empty / NaN / None is 'not known' (None)."""
     if value is None or (isinstance(value, str) and not value.strip()):
         return None
     try:
@@ -350,7 +354,7 @@ def simulated_split(params: TractorParams, accel_g: float, cache_dir: Path
 
 def resolve_point(base: TractorParams, spec: PointSpec, cache_dir: Path
                   ) -> tuple[design.OperatingPoint, str]:
-    """The point's vehicle and forces; the source of its split ('given', '4x2', 'simulator')."""
+    """Resolve the vehicle and forces of a point; return it with its split's source."""
     try:
         params = base.replace(**spec.changes)
     except ParameterError as err:

@@ -96,7 +96,7 @@ class PitchTerms:
 
     @property
     def size(self) -> int:
-        """Number of operating points N."""
+        """Return the number of operating points N."""
         return int(self.weight.size)
 
     def gram(self) -> Array:
@@ -269,7 +269,7 @@ class Region:
         return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
     def edges(self) -> list[tuple[Array, Array]]:
-        """Closed outline's edges as (start, end) vertex pairs (one for a segment, none for a point)."""
+        """Return the edges as (start, end) pairs: one for a segment, none for a point."""
         v = self.vertices
         if len(v) == 1:
             return []
@@ -306,7 +306,7 @@ def _distance_to_segment(x: Array, y: Array, p0: Array, p1: Array) -> Array:
 
 
 def _self_intersecting(v: Array) -> bool:
-    """True if two non-adjacent edges of the closed outline cross."""
+    """Tell whether two non-adjacent edges of the closed outline cross."""
     n = len(v)
     if n < 4:
         return False
@@ -355,7 +355,7 @@ def _nearest_on_segment(p0: Array, p1: Array, target: Array) -> Array:
 def optimal_pole(terms: PitchTerms, region: Region, near: tuple[float, float]
                  ) -> tuple[float, float]:
     """
-    The pole of ``region`` minimising J exactly; ties go to the one nearest ``near``.
+    Return the pole of ``region`` minimising J exactly; ties go to the one nearest ``near``.
 
     J^2 = x^T M x is a convex quadratic in x = (1, 1/l_sf, h_sf/l_sf) (module docstring) and
     region edges are segments in those coordinates too, so the minimum is the unconstrained
@@ -389,7 +389,7 @@ def optimal_pole(terms: PitchTerms, region: Region, near: tuple[float, float]
 
 
 def _interior_minimisers(gram: Array, target: Array) -> list[Array]:
-    """The unconstrained minimiser (u, v > 0 only), or on a line of minimisers the one nearest."""
+    """Return the unconstrained minimiser (u > 0), or of a line of minimisers the nearest one."""
     h, g = gram[1:, 1:], gram[1:, 0]
     eigval, eigvec = np.linalg.eigh(h)
     scale = max(float(eigval[-1]), 1e-300)
@@ -449,7 +449,7 @@ def sensitivity(terms: PitchTerms, l_sf_m: float, h_sf_m: float,
 
 def grid(region: Region, extra: Sequence[tuple[float, float]] = (), n: int = 200,
          margin: float = 0.15) -> tuple[Array, Array]:
-    """A dense n x n grid of poles covering ``region`` and the ``extra`` poles with a margin."""
+    """Return an n x n grid of poles covering ``region`` and the ``extra`` poles, with a margin."""
     l_min, l_max, h_min, h_max = region.bounds
     pts = np.array([(l_min, h_min), (l_max, h_max), *extra], dtype=float)
     l_lo, l_hi = float(pts[:, 0].min()), float(pts[:, 0].max())
