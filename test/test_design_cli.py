@@ -80,29 +80,44 @@ def test_4x4_points_without_a_split_come_from_the_cached_simulator(capsys, tmp_p
 
 
 def events_csv(tmp_path):
+    """An events table with the columns of analyze's *.events.csv (core/events.py)."""
     return write(tmp_path, 'events.csv',
-                 'recording,accel_g,bf_over_br,bf_share,alpha,duration_s\n'
-                 'a,-0.3,1.4564,,1.0290,2.0\n'
-                 'a,-0.5,,0.68076,1.3617,4.0\n'
-                 'b,0.15,1.0,,,3.0\n')
+                 'recording,event,kind,duration_s,mean_accel_g,steady_accel_g,bf_share_mean,'
+                 'alpha_mean,hsf_100_m_mean\n'
+                 'a,1,braking,2.0,-0.28,-0.3,0.59289,1.0290,0.39\n'
+                 'a,2,braking,4.0,-0.47,-0.5,0.68076,1.3617,0.35\n'
+                 'b,1,traction,3.0,0.14,0.15,0.5,,0.5\n')
 
 
 def test_events_table_weights_by_duration(capsys, tmp_path):
     result = design_json(capsys, tmp_path, '--events', events_csv(tmp_path))
     points = result['points']
     assert [p['weight'] for p in points] == [2.0, 4.0, 3.0]
-    assert [p['name'] for p in points] == ['a#1', 'a#2', 'b#3']
+    assert [p['accel_g'] for p in points] == [-0.3, -0.5, 0.15]   # the steady plateau
+    assert [p['name'] for p in points] == ['a event 1', 'a event 2', 'b event 1']
     np.testing.assert_allclose(points[1]['bf_over_br'], 0.68076 / (1 - 0.68076), rtol=1e-9)
+    np.testing.assert_allclose([p['hsf_100_configured_m'] for p in points[:2]],
+                               [0.3877, 0.3500], atol=2e-4)
     assert points[2]['alpha'] == 'inf' and points[2]['split_source'] == 'given'
+
+
+def test_plain_events_columns_are_read_too(capsys, tmp_path):
+    path = write(tmp_path, 'events.csv', 'accel_g,bf_over_br,alpha\n-0.5,2.1362,1.3625\n')
+    (point,) = design_json(capsys, tmp_path, '--events', path)['points']
+    assert point['weight'] == 1.0 and point['name'] == 'event 1'
+    np.testing.assert_allclose(point['hsf_100_configured_m'], 0.3500, atol=1e-4)
 
 
 def test_parquet_events_give_the_same_design_as_the_csv(capsys, tmp_path):
     pa = pytest.importorskip('pyarrow')
     import pyarrow.parquet as pq
     nan = float('nan')
-    table = pa.table({'recording': ['a', 'a', 'b'], 'accel_g': [-0.3, -0.5, 0.15],
-                      'bf_over_br': [1.4564, nan, 1.0], 'bf_share': [nan, 0.68076, nan],
-                      'alpha': [1.0290, 1.3617, None], 'duration_s': [2.0, 4.0, 3.0]})
+    table = pa.table({'recording': ['a', 'a', 'b'], 'event': [1, 2, 1],
+                      'kind': ['braking', 'braking', 'traction'],
+                      'duration_s': [2.0, 4.0, 3.0], 'mean_accel_g': [-0.28, -0.47, 0.14],
+                      'steady_accel_g': [-0.3, -0.5, 0.15],
+                      'bf_share_mean': [0.59289, 0.68076, 0.5],
+                      'alpha_mean': [1.0290, 1.3617, nan], 'hsf_100_m_mean': [0.39, 0.35, 0.5]})
     pq.write_table(table, tmp_path / 'events.parquet')
     from_parquet = design_json(capsys, tmp_path, '--events', str(tmp_path / 'events.parquet'))
     from_csv = design_json(capsys, tmp_path, '--events', events_csv(tmp_path))
@@ -164,7 +179,7 @@ def test_missing_inputs_give_one_line(capsys, tmp_path, args, match):
 def test_events_without_accel_g_name_the_columns(capsys, tmp_path):
     path = write(tmp_path, 'events.csv', 'decel_g,duration_s\n0.3,1\n')
     assert main(['design', '--events', path, '--out', str(tmp_path / 'o')]) == 2
-    assert 'no accel_g column' in capsys.readouterr().err
+    assert 'no acceleration column' in capsys.readouterr().err
 
 
 def test_duty_cycle_and_events_are_exclusive(capsys, tmp_path):

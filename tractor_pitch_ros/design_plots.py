@@ -44,12 +44,14 @@ def plot_pole_plane(terms: design.PitchTerms, region: design.Region,
     j_deg = np.degrees(design.objective_map(terms, ll, hh))
     fig, ax = plt.subplots(figsize=(9.0, 7.0), layout='constrained')
     to_mm = 1000.0
-    top = float(np.percentile(j_deg, 90.0))
-    low = float(j_deg.min())
-    levels = np.linspace(low, max(top, low + 1e-6), 13)
+    # Levels at quantiles of the map: equal areas per band, so that the steep rise near
+    # l_sf -> 0 does not flatten the valley where the optimum lies.
+    levels = np.unique(np.quantile(j_deg, np.linspace(0.0, 0.9, 13)))
+    if levels.size < 2:
+        levels = np.array([levels[0], levels[0] + 1e-6])
     filled = ax.contourf(ll * to_mm, hh * to_mm, np.minimum(j_deg, levels[-1]), levels=levels,
-                         cmap='Greys', alpha=0.55)
-    bar = fig.colorbar(filled, ax=ax, shrink=0.85)
+                         cmap='Greys', alpha=0.8)
+    bar = fig.colorbar(filled, ax=ax, shrink=0.85, format='%.3g')
     bar.set_label(f'objective: {result["objective_kind"]} [deg]')
     j_opt = result['objective']
     if j_opt > 0.0:

@@ -42,8 +42,15 @@ _POINT_KEYS = ('name', 'accel_g', 'weight', 'driveline', 'brakes', 'implement', 
 _IMPLEMENT_KEYS = {'mass_kg': 'implement_mass_kg', 'x_m': 'implement_x_m',
                    'height_m': 'implement_height_m',
                    'pitch_inertia_kg_m2': 'implement_pitch_inertia_kg_m2'}
-EVENT_COLUMNS = ('accel_g', 'bf_over_br', 'bf_share', 'alpha', 'duration_s', 'weight')
-"""Columns read from an events table (others, e.g. ``recording``, are ignored)."""
+EVENT_COLUMNS = {
+    'accel_g': ('steady_accel_g', 'accel_g', 'mean_accel_g'),
+    'bf_share': ('bf_share_mean', 'bf_share'),
+    'bf_over_br': ('bf_over_br',),
+    'alpha': ('alpha_mean', 'alpha'),
+    'weight': ('weight', 'duration_s'),
+}
+"""Columns read from an events table, the first present of each (others are ignored): the
+names of ``tractor-pitch analyze``'s ``*.events.csv`` (core/events.py) first, then plain ones."""
 
 SIM_CACHE_VERSION = 1
 """Bump when the simulator's steady-phase reading changes: older cache entries are ignored."""
@@ -60,8 +67,8 @@ def register(subparsers: Any) -> None:
     source.add_argument('--duty-cycle', type=Path, metavar='FILE.yaml',
                         help='weighted operating points (docs/design.md)')
     source.add_argument('--events', type=Path, metavar='FILE.csv|FILE.parquet',
-                        help='events table of analyze/batch: accel_g, bf_over_br or bf_share, '
-                        'alpha, duration_s (the weight)')
+                        help='events table of analyze/batch: steady_accel_g, bf_share_mean, '
+                        'alpha_mean, duration_s (the weight); see docs/design.md')
     parser.add_argument('--region', type=Path, default=None, metavar='FILE.yaml',
                         help='where the pole may lie: l_sf_m/h_sf_m [min, max] or polygon')
     parser.add_argument('--objective', choices=('steady', 'peak'), default='steady',
@@ -234,35 +241,35 @@ def _cell(value: Any, where: str) -> Optional[float]:
 
 
 def read_events(path: Path) -> list[PointSpec]:
-    """One point per event: accel_g, the measured split and alpha, weight = duration."""
+    """One point per event: its acceleration, the measured split and alpha, weight = duration."""
     columns = _read_table(path)
     where = f'events table {path}'
-    if 'accel_g' not in columns:
-        raise OperatingPointError(f'{where}: no accel_g column (mean acceleration of each '
-                                  f'event, g, negative braking); columns are '
+    chosen = {key: next((c for c in names if c in columns), None)
+              for key, names in EVENT_COLUMNS.items()}
+    if chosen['accel_g'] is None:
+        raise OperatingPointError(f'{where}: no acceleration column (steady_accel_g or '
+                                  f'accel_g: g, negative braking); columns are '
                                   f'{", ".join(columns) or "none"}')
-    weight_key = next((k for k in ('weight', 'duration_s') if k in columns), None)
-    labels = columns.get('recording')
+    recordings, numbers = columns.get('recording'), columns.get('event')
     specs = []
-    for i in range(len(columns['accel_g'])):
+    for i in range(len(columns[chosen['accel_g']])):
         at = f'{where}: row {i + 1}'
-        accel = _cell(columns['accel_g'][i], f'{at}: accel_g')
+
+        def value(key: str) -> Optional[float]:
+            name = chosen[key]
+            return None if name is None else _cell(columns[name][i], f'{at}: {name}')
+        accel, weight = value('accel_g'), value('weight')
         if accel is None:
-            raise OperatingPointError(f'{at}: accel_g is empty')
-        weight = 1.0 if weight_key is None else _cell(columns[weight_key][i],
-                                                      f'{at}: {weight_key}')
-        if weight is None:
-            raise OperatingPointError(f'{at}: {weight_key} is empty')
-        ratio = _cell(columns['bf_over_br'][i], f'{at}: bf_over_br') if (
-            'bf_over_br' in columns) else None
-        if ratio is None and 'bf_share' in columns:
-            share = _cell(columns['bf_share'][i], f'{at}: bf_share')
-            ratio = None if share is None else (math.inf if share == 1.0
-                                                else share / (1.0 - share))
-        alpha = _cell(columns['alpha'][i], f'{at}: alpha') if 'alpha' in columns else None
-        name = f'{labels[i]}#{i + 1}' if labels is not None else f'event {i + 1}'
-        specs.append(PointSpec(name=name, accel_g=accel, weight=weight, where=at,
-                               bf_over_br=ratio, alpha=alpha))
+            raise OperatingPointError(f'{at}: {chosen["accel_g"]} is empty')
+        if chosen['weight'] is not None and weight is None:
+            raise OperatingPointError(f'{at}: {chosen["weight"]} is empty')
+        ratio, share = value('bf_over_br'), value('bf_share')
+        if ratio is None and share is not None:
+            ratio = math.inf if share == 1.0 else share / (1.0 - share)
+        label = f'event {numbers[i] if numbers is not None else i + 1}'
+        name = f'{recordings[i]} {label}' if recordings is not None else label
+        specs.append(PointSpec(name=name, accel_g=accel, weight=1.0 if weight is None else weight,
+                               where=at, bf_over_br=ratio, alpha=value('alpha')))
     if not specs:
         raise OperatingPointError(f'{where} has no events')
     return specs
