@@ -28,13 +28,13 @@ def write(tmp_path, name, text):
 
 
 def test_paper_pair_at_fixed_l_sf_lies_between_its_lines(capsys, tmp_path):
-    region = write(tmp_path, 'region.yaml', 'l_sf_m: [0.5, 0.5]\nh_sf_m: [0.0, 1.0]\n')
     result = design_json(capsys, tmp_path, '--duty-cycle',
-                         str(CONFIG_DIR / 'paper_4x4_pair.yaml'), '--region', region)
+                         str(CONFIG_DIR / 'paper_4x4_pair.yaml'), '--region',
+                         str(CONFIG_DIR / 'region_lsf_0_5.yaml'))
     assert result['l_sf_m'] == 0.5
     assert 0.350 < result['h_sf_m'] < 0.3877
     np.testing.assert_allclose([p['hsf_100_m'] for p in result['points']], [0.3877, 0.3500],
-                               atol=2e-4)
+                               atol=5e-5)
     assert result['objective'] < result['configured']['objective']
     for point in result['points']:
         assert {'pitch_deg', 'pitch_configured_deg', 'hsf_100_m'} <= set(point)
@@ -80,7 +80,7 @@ def test_4x4_points_without_a_split_come_from_the_cached_simulator(capsys, tmp_p
 
 
 def events_csv(tmp_path):
-    """An events table with the columns of analyze's *.events.csv (core/events.py)."""
+    """Write an events table with the columns of analyze's *.events.csv (core/events.py)."""
     return write(tmp_path, 'events.csv',
                  'recording,event,kind,duration_s,mean_accel_g,steady_accel_g,bf_share_mean,'
                  'alpha_mean,hsf_100_m_mean\n'
@@ -187,3 +187,16 @@ def test_duty_cycle_and_events_are_exclusive(capsys, tmp_path):
         main(['design', '--duty-cycle', 'a.yaml', '--events', 'b.csv', '--out', 'o'])
     assert exit_info.value.code == 2
     assert 'not allowed with' in capsys.readouterr().err
+
+
+def test_the_shipped_field_duty_cycle_in_the_shipped_polygon(capsys, tmp_path):
+    result = design_json(capsys, tmp_path, '--duty-cycle', str(CONFIG_DIR / 'field_4x4.yaml'),
+                         '--region', str(CONFIG_DIR / 'region_polygon.yaml'))
+    sources = [p['split_source'] for p in result['points']]
+    assert sources == ['given'] + ['simulator'] * 5
+    assert [p['implement_mass_kg'] for p in result['points']] == [0, 0, 0, 900, 0, 900]
+    vertices = result['region']['vertices']
+    assert len(vertices) == 5
+    assert result['objective'] <= result['configured']['objective']
+    ranges = result['sensitivity']['h_sf_m']
+    assert ranges[0] <= result['h_sf_m'] <= ranges[1]
