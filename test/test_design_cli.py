@@ -200,3 +200,17 @@ def test_the_shipped_field_duty_cycle_in_the_shipped_polygon(capsys, tmp_path):
     assert result['objective'] <= result['configured']['objective']
     ranges = result['sensitivity']['h_sf_m']
     assert ranges[0] <= result['h_sf_m'] <= ranges[1]
+
+
+def test_peak_objective_scales_an_underdamped_suspensions_pitch(capsys, tmp_path):
+    config = write(tmp_path, 'soft.yaml', '/**:\n  ros__parameters:\n    driveline: 4x2\n'
+                   '    front_suspension_damping_n_s_m: 2000.0\n')
+    duty = write(tmp_path, 'duty.yaml', 'points:\n  - {accel_g: -0.3, build_up_s: 0.0}\n')
+    steady = design_json(capsys, tmp_path, '--config', config, '--duty-cycle', duty)
+    peak = design_json(capsys, tmp_path, '--config', config, '--duty-cycle', duty,
+                       '--objective', 'peak')
+    (s,), (p,) = steady['points'], peak['points']
+    assert s['peak_factor'] == 1.0 and 1.6 < p['peak_factor'] < 1.65   # step overshoot
+    np.testing.assert_allclose(p['pitch_configured_deg'],
+                               p['peak_factor'] * s['pitch_configured_deg'])
+    assert 'peak' in peak['objective_kind']

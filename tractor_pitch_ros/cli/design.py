@@ -421,8 +421,6 @@ def build_result(params: TractorParams, points: Sequence[design.OperatingPoint],
     h100_opt = design.hsf_100_m(terms, l_opt)
     h100_cfg = design.hsf_100_m(terms, configured[0])
     sens = design.sensitivity(terms, l_opt, h_opt)
-    gains = [design.peak_factor(p.params, p.build_up_s) if objective == 'peak' else 1.0
-             for p in points]
     rows = []
     for i, (point, source) in enumerate(zip(points, sources)):
         line = anti_dive_line(point.params, point.forces)
@@ -432,7 +430,7 @@ def build_result(params: TractorParams, points: Sequence[design.OperatingPoint],
             'implement_mass_kg': point.params.implement_mass_kg,
             'bf_over_br': _finite(_none_nan(line.bf_over_br)),
             'alpha': _finite(_none_nan(line.alpha)), 'split_source': source,
-            'peak_factor': gains[i],
+            'peak_factor': float(terms.gain[i]),
             'pitch_deg': float(pitch_opt[i]), 'pitch_configured_deg': float(pitch_cfg[i]),
             'hsf_100_m': _finite(float(h100_opt[i])),
             'hsf_100_configured_m': _finite(float(h100_cfg[i])),

@@ -85,7 +85,8 @@ class PitchTerms:
 
     ``offset_rad``, ``inv_lsf_rad_m`` and ``hsf_over_lsf_rad`` are p_i, q_i (rad m) and r_i
     (rad) of the module docstring, shape (N,); ``weight`` sums to 1. ``line`` holds the
-    homogeneous 100 % line coefficients (a_i, b_i, c_i), shape (N, 3), for Eq. (28).
+    homogeneous 100 % line coefficients (a_i, b_i, c_i), shape (N, 3), for Eq. (28);
+    ``gain`` the factor g_i on each suspension pitch (1, or :func:`peak_factor`).
     """
 
     offset_rad: Array
@@ -93,11 +94,7 @@ class PitchTerms:
     hsf_over_lsf_rad: Array
     weight: Array
     line: Array
-
-    @property
-    def size(self) -> int:
-        """Return the number of operating points N."""
-        return int(self.weight.size)
+    gain: Array
 
     def gram(self) -> Array:
         """M = sum_i w_i r_i r_i^T with r_i = (p_i, q_i, r_i): J^2 = x^T M x, x = (1, u, v)."""
@@ -174,7 +171,8 @@ def pitch_terms(points: Sequence[OperatingPoint], *, tyres: bool = False,
     scale = -gain / stiffness_arm
     return PitchTerms(offset_rad=tyre + scale * line[:, 1], inv_lsf_rad_m=scale * line[:, 2],
                       hsf_over_lsf_rad=scale * line[:, 0],
-                      weight=np.array([p.weight for p in points]) / total_weight, line=line)
+                      weight=np.array([p.weight for p in points]) / total_weight, line=line,
+                      gain=gain)
 
 
 def pitch_map(terms: PitchTerms, l_sf_m: ArrayLike, h_sf_m: ArrayLike) -> Array:
