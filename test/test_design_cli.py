@@ -2,6 +2,7 @@
 
 import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -214,3 +215,12 @@ def test_peak_objective_scales_an_underdamped_suspensions_pitch(capsys, tmp_path
     np.testing.assert_allclose(p['pitch_configured_deg'],
                                p['peak_factor'] * s['pitch_configured_deg'])
     assert 'peak' in peak['objective_kind']
+
+
+def test_parquet_without_pyarrow_gives_one_line(capsys, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'pyarrow', None)
+    monkeypatch.setitem(sys.modules, 'pyarrow.parquet', None)
+    path = write(tmp_path, 'events.parquet', 'not read')
+    assert main(['design', '--events', path, '--out', str(tmp_path / 'o')]) == 2
+    err = capsys.readouterr().err
+    assert 'needs pyarrow' in err and err.count('\n') == 1
