@@ -68,7 +68,7 @@ def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage
 
 
 def test_truth_csv_has_the_shared_columns_and_empty_cells_for_undefined_alpha(tmp_path):
-    simulate(tmp_path, '--decel-g', '-0.3')
+    simulate(tmp_path, '--accel-g', '-0.3')
     text = (tmp_path / 'truth.csv').read_text().splitlines()
     assert tuple(text[0].split(',')) == TRUTH_COLUMNS
     assert TRUTH_COLUMNS[:len(SHARED)] == SHARED
@@ -130,12 +130,12 @@ def test_a_bad_parameter_file_is_one_line_naming_the_parameter(tmp_path, capsys)
     assert err.count('\n') == 1 and 'mass_kg' in err
 
 
-def test_decel_g_with_a_manoeuvre_file_is_refused(tmp_path, capsys):
+def test_accel_g_with_a_manoeuvre_file_is_refused(tmp_path, capsys):
     path = write(tmp_path / 'm.yaml', 'initial_speed_m_s: 5\nduration_s: 1\nprofile:\n'
                  '  time_s: [0]\n')
     assert main(['simulate', '--out', str(tmp_path / 'o'), '--manoeuvre', str(path),
-                 '--decel-g', '-0.3']) == 2
-    assert '--decel-g applies to the brake and traction' in capsys.readouterr().err
+                 '--accel-g', '-0.3']) == 2
+    assert '--accel-g applies to the brake and traction' in capsys.readouterr().err
 
 
 def test_a_user_manoeuvre_file_runs(tmp_path):
@@ -156,7 +156,7 @@ def test_an_output_directory_that_is_not_a_bag_is_never_overwritten(tmp_path, ca
 
 
 def test_a_run_plots_with_truth_and_estimate_bands(tmp_path):
-    simulate(tmp_path, '--decel-g', '-0.3', '--plot', str(tmp_path / 'run.png'))
+    simulate(tmp_path, '--accel-g', '-0.3', '--plot', str(tmp_path / 'run.png'))
     png = (tmp_path / 'run.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20_000
     truth = read_truth_csv(tmp_path / 'truth.csv')
@@ -167,3 +167,14 @@ def test_a_run_plots_with_truth_and_estimate_bands(tmp_path):
     assert out.stat().st_size > 20_000
     with pytest.raises(ValueError, match='truth or estimate'):
         plot_run(None, None, tmp_path / 'none.png')
+
+
+@pytest.mark.parametrize('manoeuvre, accel_g, message', [
+    ('brake', '0.3', '--accel-g = 0.3: a braking run needs a negative acceleration'),
+    ('traction', '-0.2', '--accel-g = -0.2: a traction run needs a positive acceleration'),
+])
+def test_accel_g_of_the_wrong_sign_is_refused(tmp_path, capsys, manoeuvre, accel_g, message):
+    assert main(['simulate', '--out', str(tmp_path / 'o'), '--manoeuvre', manoeuvre,
+                 '--accel-g', accel_g]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / 'o').exists()

@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 from typing import Any, Optional
 
-from tractor_pitch_ros.cli.arguments import finite, finite_or_inf
+from tractor_pitch_ros.cli.arguments import add_accel_g, finite, finite_or_inf
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.antidive import (
     AxleForces, anti_dive_line, forces_4x2, forces_from_ratio, total_force_from_decel)
@@ -31,9 +31,9 @@ def register(subparsers: Any) -> None:
         description=__doc__)
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS parameter YAML of the tractor (default: the paper tractor)')
-    parser.add_argument('--decel-g', type=finite, default=-0.5, metavar='A',
-                        help='longitudinal acceleration in g, negative braking (anti-dive), '
-                        'positive traction (anti-lift); default -0.5')
+    add_accel_g(parser, -0.5, 'longitudinal acceleration in g with the paper\'s sign: '
+                'negative braking (anti-dive line), positive traction (anti-lift line); '
+                'default -0.5')
     parser.add_argument('--bf-over-br', type=finite_or_inf, default=None, metavar='R',
                         help='front/rear longitudinal force ratio B_f/B_r (or T_f/T_r); '
                         'required for 4x4')
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     params = load_params(args.config)
     if args.hsf is not None:
         params = params.replace(pole_height_m=args.hsf)
-    forces = operating_forces(params, args.decel_g, args.bf_over_br, args.alpha)
+    forces = operating_forces(params, args.accel_g, args.bf_over_br, args.alpha)
     report = line_report(params, forces)
     if args.json:
         print(json.dumps({k: _json_value(v) for k, v in report.items()}, allow_nan=False))

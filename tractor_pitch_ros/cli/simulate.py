@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from tractor_pitch_ros.bag.writer import STORAGES, write_bag, write_truth_csv
-from tractor_pitch_ros.cli.arguments import finite, non_negative_int
+from tractor_pitch_ros.cli.arguments import add_accel_g, non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
 from tractor_pitch_ros.core.params import BRAKE_LOCATIONS, DRIVELINES
@@ -36,9 +36,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--manoeuvre', default='brake', metavar='brake|traction|FILE.yaml',
                         help='the paper\'s braking run, a traction run, or a YAML torque '
                         'profile (default: brake)')
-    parser.add_argument('--decel-g', type=finite, default=None, metavar='A',
-                        help='longitudinal acceleration in g: negative for brake (default '
-                        '-0.5), positive for traction (default 0.2)')
+    add_accel_g(parser, None, 'longitudinal acceleration in g with the paper\'s sign: '
+                'negative for brake (default -0.5), positive for traction (default 0.2)')
     parser.add_argument('--driveline', choices=DRIVELINES, default=None,
                         help='override the config\'s driveline')
     parser.add_argument('--brakes', choices=BRAKE_LOCATIONS, default=None,
@@ -83,12 +82,12 @@ def run(args: argparse.Namespace) -> int:
     params = params.replace(**changes) if changes else params
     if args.manoeuvre in ('brake', 'traction'):
         manoeuvre: Any = args.manoeuvre
-    elif args.decel_g is not None:
-        raise ManoeuvreError('--decel-g applies to the brake and traction manoeuvres; a '
+    elif args.accel_g is not None:
+        raise ManoeuvreError('--accel-g applies to the brake and traction manoeuvres; a '
                              'manoeuvre file sets its own torques')
     else:
         manoeuvre = load_manoeuvre(args.manoeuvre)
-    result = run_scenario(params, manoeuvre, args.decel_g, profile=args.profile,
+    result = run_scenario(params, manoeuvre, args.accel_g, profile=args.profile,
                           sensor_set=args.sensors, seed=args.seed,
                           rigid_tyres=args.rigid_tyres)
     out: Path = args.out

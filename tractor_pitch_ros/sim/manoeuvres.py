@@ -144,7 +144,7 @@ def paper_braking(params: TractorParams, effective_mass_kg: float, accel_g: floa
                   initial_speed_m_s: float = PAPER_SPEED_M_S) -> Manoeuvre:
     """Build the paper's braking run at ``accel_g`` (-0.3 or -0.5 in Section 4)."""
     if not accel_g < 0.0:
-        raise ManoeuvreError(f'--decel-g = {accel_g}: a braking run needs a negative '
+        raise ManoeuvreError(f'--accel-g = {accel_g}: a braking run needs a negative '
                              f'acceleration, e.g. -0.5')
     front, rear = brake_torque_for(params, effective_mass_kg, accel_g)
     times, shape = _ramp(PAPER_BRAKE_START_S, build_up_s, 1.0)
@@ -163,7 +163,7 @@ def traction(params: TractorParams, effective_mass_kg: float, accel_g: float = 0
              build_up_s: float = BUILD_UP_S) -> Manoeuvre:
     """Build an acceleration run (anti-lift, Section 5): drive from t = 2 s for ``accel_g``."""
     if not accel_g > 0.0:
-        raise ManoeuvreError(f'--decel-g = {accel_g}: a traction run needs a positive '
+        raise ManoeuvreError(f'--accel-g = {accel_g}: a traction run needs a positive '
                              f'acceleration, e.g. 0.2')
     drive = (effective_mass_kg * accel_g * GRAVITY_M_S2 * params.rear_hub_ratio
              * params.rear_wheel_radius_m)
