@@ -59,7 +59,7 @@ def test_unknown_keys_are_refused_in_strict_mode():
 def test_yaml_values_are_coerced_and_checked(tmp_path):
     path = tmp_path / 'tractor.yaml'
     path.write_text('/**:\n  ros__parameters:\n    mass_kg: 3000\n    driveline: 4x2\n'
-                    '    topic_imu: imu\n')
+                    '    frame_id: base_link\n')
     params = load_params(path)
     assert params.mass_kg == 3000.0 and isinstance(params.mass_kg, float)
     path.write_text('/**:\n  ros__parameters:\n    mass_kg: heavy\n')
@@ -70,7 +70,7 @@ def test_yaml_values_are_coerced_and_checked(tmp_path):
 @pytest.mark.parametrize('text, message', [
     ('[1, 2', 'is not valid YAML'),
     ('- a list', 'must map node names'),
-    ('node:\n  other: 1\n', "section 'node' has no ros__parameters"),
+    ('node:\n  other: 1\n', 'node/other: expected a mapping with ros__parameters'),
 ])
 def test_broken_parameter_files_give_a_clear_error(tmp_path, text, message):
     path = tmp_path / 'bad.yaml'

@@ -56,12 +56,13 @@ from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPit
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.params import TractorParams
+from tractor_pitch_ros.node_parameters import ESTIMATOR_NODE, ESTIMATOR_NODE_PARAMETERS
 from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
 from tractor_pitch_ros.nodes.ros_params import (
     changed_values, current_values, declare_fields, parameter_error_text)
 
-NODE_NAME = 'pitch_estimator'
+NODE_NAME = ESTIMATOR_NODE
 
 MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
                  'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
@@ -84,35 +85,7 @@ CLOCK_READ_PERIOD_NS = 10_000_000
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
 
-# The node's own parameters: (name, default, description, read_only, range).
-NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (
-    ('joint_names', list(contract.DEFAULT_JOINT_NAMES),
-     'wheel joint names in the order front left, front right, rear left, rear right; input '
-     'entries are matched by these names', False, None),
-    ('frame_id', 'base_link', 'vehicle frame of the output and the markers (origin at the '
-     'rear axle centre O, x forward, z up)', False, None),
-    ('input_timeout_s', 0.5, 'an input silent for longer than this (wall time) is reported '
-     'stale on /diagnostics [s]', False, (0.001, 3600.0)),
-    ('future_stamp_tolerance_s', 0.5, 'a message stamped further than this ahead of the node '
-     'clock is rejected as a future stamp [s]', False, (0.0, 3600.0)),
-    ('marker_period_s', 0.05, 'minimum input-time interval between two marker updates [s]',
-     False, (0.0, 3600.0)),
-    ('marker_pitch_scale', 20.0, 'factor by which the drawn body pitch exaggerates the '
-     'predicted pitch [1]', False, (0.0, 1000.0)),
-    ('diagnostics_period_s', 1.0, 'period of the /diagnostics report (wall time) [s]', True,
-     (0.01, 3600.0)),
-    ('input_reliability', 'best_effort', 'QoS reliability of the input subscriptions: '
-     'best_effort (sensor-data QoS, for live sensors) or reliable (a lossless replay, with '
-     'a reliable publisher)', True, None),
-    ('qos_depth', 1000, 'history depth of the input subscriptions (sensor-data QoS) and the '
-     'numeric output [messages]', True, (1, 100000)),
-    ('executor', 'events', 'rclpy executor that serves the node: events (rclpy.experimental.'
-     'EventsExecutor, C++ event queue, the lower latency) or single_threaded '
-     '(SingleThreadedExecutor)', True, None),
-    ('realtime_priority', 0, 'run every thread of the node (executor, DDS) under SCHED_FIFO '
-     'at this priority, 1-99 (needs CAP_SYS_NICE): keeps the latency when other processes '
-     'share its core; 0: normal scheduling', True, (0, 99)),
-)
+NODE_PARAMETERS = ESTIMATOR_NODE_PARAMETERS
 NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
 READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
 

@@ -28,7 +28,6 @@ import sys
 import threading
 import time
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
 import rclpy
@@ -51,57 +50,10 @@ from tractor_pitch_ros.bag.player import (
 from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
 from tractor_pitch_ros.bag.reader import BagReader, QosOffer, open_bag
 from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitchError
+from tractor_pitch_ros.node_parameters import REPLAY_NODE, REPLAY_OPTIONS as OPTIONS
 
-NODE_NAME = 'bag_replay'
+NODE_NAME = REPLAY_NODE
 EXIT_USAGE = 2
-
-
-@dataclass(frozen=True)
-class Option:
-    """One option: node parameter name, type, default, command-line flags and help."""
-
-    name: str
-    kind: type
-    default: Any
-    flags: tuple[str, ...]
-    help: str
-
-
-OPTIONS = (
-    Option('bag', str, '', (), 'bag folder (with metadata.yaml) or .mcap/.db3 storage file'),
-    Option('rate', float, 1.0, ('-r', '--rate'), 'playback rate, > 0 (2 plays twice as fast)'),
-    Option('loop', bool, False, ('-l', '--loop'), 'play the bag again and again'),
-    Option('start_offset', float, 0.0, ('--start-offset',),
-           'skip this much bag time from the first message, s'),
-    Option('delay', float, 0.0, ('-d', '--delay'), 'wait this long before playing, s'),
-    Option('wait_for_subscribers', float, 0.0, ('--wait-for-subscribers',),
-           'before playing (and the delay), wait up to this long until every played topic '
-           'has a matched subscriber, s; 0: do not wait'),
-    Option('playback_duration', float, -1.0, ('--playback-duration',),
-           'play this much bag time after the start offset, s; < 0: to the end'),
-    Option('start_paused', bool, False, ('-p', '--start-paused'),
-           'start paused (resume or play_next by service)'),
-    Option('topics', list, [], ('--topics',), 'play only these topics (and --regex ones)'),
-    Option('regex', str, '', ('-e', '--regex'), 'play only topics matching this regex'),
-    Option('exclude_topics', list, [], ('--exclude-topics',), 'do not play these topics'),
-    Option('exclude_regex', str, '', ('-x', '--exclude-regex'),
-           'do not play topics matching this regex'),
-    Option('remap', list, [], ('-m', '--remap'), 'publish topic FROM as TO: FROM:=TO ...'),
-    Option('clock', float, 0.0, ('--clock',),
-           'publish /clock at this frequency, Hz (bare --clock: 40 Hz; 0: off)'),
-    Option('qos_profile_overrides_path', str, '', ('--qos-profile-overrides-path',),
-           'YAML file of per-topic QoS overrides (ros2 bag play format)'),
-    Option('progress', bool, True, ('--no-progress',),
-           'no progress line (by default one is drawn on stderr when it is a terminal)'),
-    Option('linger', float, 0.0, ('--linger',),
-           'stay up this long after the end (latched topics, services), s; < 0: until Ctrl-C'),
-    Option('realtime_priority', int, 0, ('--realtime-priority',),
-           'play from a SCHED_FIFO thread of this priority, 1-99 (needs CAP_SYS_NICE): keeps '
-           'the timing on a busy machine; 0: normal scheduling'),
-    Option('wait_for_all_acked', int, -1, ('--wait-for-all-acked',),
-           'at the end wait this long for reliable subscribers to acknowledge every '
-           'message, ms; 0: without limit; < 0: do not wait'),
-)
 
 
 METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duration': 'S',
