@@ -157,7 +157,8 @@ def test_what_rcl_refuses_is_one_line_naming_the_file_and_line(tmp_path, body, m
     ('/**:\n  ros__parameters:\n    mas_kg: 4000.0\n',
      '/**/ros__parameters/mas_kg: unknown parameter; did you mean mass_kg?'),
     ('pitch_estimator:\n  ros__parameters:\n    rate: 2.0\n',
-     'pitch_estimator/ros__parameters/rate: unknown parameter (a parameter of bag_replay)'),
+     'pitch_estimator/ros__parameters/rate: unknown parameter; bag_replay declares it, '
+     'pitch_estimator does not'),
     ('/**:\n  ros__parameters:\n    zzzz: 1\n',
      '/**/ros__parameters/zzzz: unknown parameter: no node of the suite declares it'),
     ('/**:\n  ros__parameters:\n    accel_noise_m_s: 1.0\n',

@@ -154,11 +154,19 @@ def unknown_hint(name: str, nodes: tuple[str, ...]) -> str:
     """
     Say what ``name`` may have meant, for a name that none of ``nodes`` declares.
 
-    Another node of the suite that declares it is named first; otherwise the closest name
-    of ``nodes`` ("did you mean ..."); an empty string when nothing is close.
+    Another node of the suite that declares it is named first; then the closest name of
+    ``nodes`` ("did you mean ..."), then the closest of another node; an empty string when
+    nothing is close.
     """
-    owners = [n for n in SUITE_NODES if n not in nodes and name in declared_names(n)]
+    others = [n for n in SUITE_NODES if n not in nodes]
+    owners = [n for n in others if name in declared_names(n)]
     if owners:
-        return f' (a parameter of {", ".join(owners)})'
+        return f'; {", ".join(owners)} declares it, {", ".join(nodes)} does not'
     best = closest(name, frozenset().union(*(declared_names(n) for n in nodes)))
-    return f'; did you mean {best}?' if best else ''
+    if best:
+        return f'; did you mean {best}?'
+    for other in others:
+        best = closest(name, declared_names(other))
+        if best:
+            return f'; did you mean {best} (a parameter of {other})?'
+    return ''

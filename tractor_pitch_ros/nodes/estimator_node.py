@@ -56,11 +56,13 @@ from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPit
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.params import TractorParams
-from tractor_pitch_ros.node_parameters import ESTIMATOR_NODE, ESTIMATOR_NODE_PARAMETERS
+from tractor_pitch_ros.node_parameters import (
+    ESTIMATOR_NODE, ESTIMATOR_NODE_PARAMETERS, unknown_hint)
 from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
 from tractor_pitch_ros.nodes.ros_params import (
-    changed_values, current_values, declare_fields, parameter_error_text)
+    changed_values, current_values, declare_fields, descriptor_violation, parameter_error_text,
+    warn_undeclared_overrides)
 
 NODE_NAME = ESTIMATOR_NODE
 
@@ -87,7 +89,6 @@ STARTUP_HOLD_S = 0.1
 
 NODE_PARAMETERS = ESTIMATOR_NODE_PARAMETERS
 NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
-READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
 
 
 @dataclass
@@ -124,6 +125,7 @@ class EstimatorNode(Node):
         self._vehicle_names = declare_fields(self, TractorParams)
         self._filter_names = declare_fields(self, EstimatorSettings)
         self._declare_node_parameters()
+        warn_undeclared_overrides(self, ESTIMATOR_NODE)
         self._config = self._validated({})
         self._lock = threading.Lock()
         self._estimator = PitchEstimator(self._config.params, self._config.settings)
@@ -213,17 +215,26 @@ class EstimatorNode(Node):
                        EstimatorSettings.from_mapping(settings), node)
 
     def _check_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
-        """Validate a change before rclpy's own checks so that every rejection is counted."""
+        """
+        Validate a change before rclpy's own checks so that every rejection is counted.
+
+        A rejected change is counted, logged with its name and reason, and refused by
+        :meth:`_validate_parameters` with that reason. rclpy checks the names only after this
+        callback, and its error for an undeclared name lists none ("undeclared
+        parameter(s): []": it builds the list from a spent generator); so for a change that
+        names an undeclared parameter, a harmless declared one (``frame_id`` at its current
+        value) goes on in its place, to be refused with this reason.
+        """
         changes = {p.name: p.value for p in parameters}
+        undeclared = [p.name for p in parameters if not self.has_parameter(p.name)]
         try:
+            if undeclared:
+                raise ParameterError(f'{undeclared[0]}: undeclared parameter'
+                                     f'{unknown_hint(undeclared[0], (ESTIMATOR_NODE,))}')
             for p in parameters:
-                if p.name in READ_ONLY:
-                    raise ParameterError(f'{p.name} is read-only; it is set at start-up')
-                if self.has_parameter(p.name):
-                    declared = self.get_parameter(p.name).type_
-                    if p.type_ != declared:
-                        raise ParameterError(
-                            f'{p.name} must be of type {declared.name}, got {p.type_.name}')
+                why = descriptor_violation(self, p)
+                if why:
+                    raise ParameterError(why)
             self._pending = self._validated(changes)
             self._pending_error = ''
         except ParameterError as err:
@@ -232,6 +243,8 @@ class EstimatorNode(Node):
             self._param_changes['rejected'] += 1
             self._last_param_rejection = self._pending_error
             self.get_logger().warning(f'parameter change rejected, nothing changed: {err}')
+            if undeclared:
+                return [Parameter('frame_id', value=self.get_parameter('frame_id').value)]
         return parameters
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:

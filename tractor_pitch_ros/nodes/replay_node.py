@@ -51,6 +51,7 @@ from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
 from tractor_pitch_ros.bag.reader import BagReader, QosOffer, open_bag
 from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitchError
 from tractor_pitch_ros.node_parameters import REPLAY_NODE, REPLAY_OPTIONS as OPTIONS
+from tractor_pitch_ros.nodes.ros_params import warn_undeclared_overrides
 
 NODE_NAME = REPLAY_NODE
 EXIT_USAGE = 2
@@ -147,6 +148,7 @@ class ReplayNode(Node):
         self.bag: BagReader | None = None
         try:
             self._declare(cli or argparse.Namespace())
+            warn_undeclared_overrides(self, REPLAY_NODE)
             self.add_on_set_parameters_callback(self._on_set_parameters)
             options, path, overrides_path = self._read_options()
             self.bag = open_bag(path)

@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Optional
 
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType)
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.fields import range_text
+from tractor_pitch_ros.node_parameters import unknown_hint
 
 
 def descriptor(spec: dataclasses.Field, *, read_only: bool = False) -> ParameterDescriptor:
@@ -101,3 +103,47 @@ def current_values(node: Node, names: tuple[str, ...]) -> dict[str, Any]:
 def changed_values(changes: Mapping[str, Any], names: tuple[str, ...]) -> dict[str, Any]:
     """Select the entries of a requested change (name -> value) that belong to ``names``."""
     return {k: v for k, v in changes.items() if k in names}
+
+
+def warn_undeclared_overrides(node: Node, suite_node: str) -> tuple[str, ...]:
+    """
+    Log at WARN, once, every parameter given to ``node`` that it does not declare.
+
+    rclpy keeps what rcl parsed for the node in ``Node._parameter_overrides``: every key of
+    the ``--params-file`` sections that apply to it (``/**``, its name, as rcl matches names
+    with namespaces and wildcards), ``-p NAME:=VALUE`` and the ``parameter_overrides``
+    argument, with rcl's types. It has no public accessor; reading the files named on the
+    command line again would repeat rcl's section matching, so the node reads this one.
+    A ``/**`` file may carry other nodes' keys: they are named, not refused.
+    ``suite_node`` is the node's name in :data:`~tractor_pitch_ros.node_parameters.
+    SUITE_NODES` (its name in the graph may be remapped). Returns the names.
+    """
+    names = tuple(sorted(n for n in node._parameter_overrides if not node.has_parameter(n)))
+    for name in names:
+        node.get_logger().warning(
+            f'undeclared parameter {name} ignored (from --params-file or -p)'
+            f'{unknown_hint(name, (suite_node,))}')
+    return names
+
+
+def descriptor_violation(node: Node, parameter: Parameter) -> Optional[str]:
+    """
+    Say why the declared parameter's descriptor refuses a change (read-only, type, range).
+
+    The same checks rclpy makes after a node's pre-set callback, so that the callback sees
+    (and counts) every rejection; a NaN is outside every range. None when it passes.
+    """
+    name, value = parameter.name, parameter.value
+    desc = node.describe_parameter(name)
+    if desc.read_only:
+        return f'{name} is read-only; it is set at start-up'
+    declared = node.get_parameter(name).type_
+    if parameter.type_ != declared and not desc.dynamic_typing:
+        return f'{name} must be of type {declared.name}, got {parameter.type_.name}'
+    ranges = (desc.floating_point_range if parameter.type_ == Parameter.Type.DOUBLE
+              else desc.integer_range if parameter.type_ == Parameter.Type.INTEGER else ())
+    for allowed in ranges:
+        low, high = sorted((allowed.from_value, allowed.to_value))
+        if not low <= value <= high:
+            return f'{name} = {value} is out of range: allowed [{low:g}, {high:g}]'
+    return None
