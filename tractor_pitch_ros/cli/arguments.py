@@ -44,8 +44,7 @@ DECEL_G_REPLACED = ("--decel-g was replaced by --accel-g with the paper's sign: 
 class _Withdrawn(argparse.Action):
     """A withdrawn flag, hidden from ``--help``: using it is a one-line usage error."""
 
-    def __init__(self, option_strings: list[str], dest: str, *, message: str,
-                 **kwargs: object) -> None:
+    def __init__(self, option_strings: list[str], dest: str, *, message: str) -> None:
         super().__init__(option_strings, dest, nargs='?', help=argparse.SUPPRESS)
         self.message = message
 

@@ -87,8 +87,7 @@ CLOCK_READ_PERIOD_NS = 10_000_000
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
 
-NODE_PARAMETERS = ESTIMATOR_NODE_PARAMETERS
-NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
+NODE_PARAMETER_NAMES = tuple(p[0] for p in ESTIMATOR_NODE_PARAMETERS)
 
 
 @dataclass
@@ -176,7 +175,7 @@ class EstimatorNode(Node):
     # --- parameters -----------------------------------------------------------------------
 
     def _declare_node_parameters(self) -> None:
-        for name, default, doc, read_only, bounds in NODE_PARAMETERS:
+        for name, default, doc, read_only, bounds in ESTIMATOR_NODE_PARAMETERS:
             desc = ParameterDescriptor(name=name, description=doc, read_only=read_only)
             if isinstance(default, list):
                 desc.type = ParameterType.PARAMETER_STRING_ARRAY
