@@ -56,12 +56,15 @@ from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPit
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.params import TractorParams
+from tractor_pitch_ros.node_parameters import (
+    ESTIMATOR_NODE, ESTIMATOR_NODE_PARAMETERS, unknown_hint)
 from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
 from tractor_pitch_ros.nodes.ros_params import (
-    changed_values, current_values, declare_fields, parameter_error_text)
+    changed_values, current_values, declare_fields, descriptor_violation, parameter_error_text,
+    warn_undeclared_overrides)
 
-NODE_NAME = 'pitch_estimator'
+NODE_NAME = ESTIMATOR_NODE
 
 MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
                  'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
@@ -84,37 +87,7 @@ CLOCK_READ_PERIOD_NS = 10_000_000
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
 
-# The node's own parameters: (name, default, description, read_only, range).
-NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (
-    ('joint_names', list(contract.DEFAULT_JOINT_NAMES),
-     'wheel joint names in the order front left, front right, rear left, rear right; input '
-     'entries are matched by these names', False, None),
-    ('frame_id', 'base_link', 'vehicle frame of the output and the markers (origin at the '
-     'rear axle centre O, x forward, z up)', False, None),
-    ('input_timeout_s', 0.5, 'an input silent for longer than this (wall time) is reported '
-     'stale on /diagnostics [s]', False, (0.001, 3600.0)),
-    ('future_stamp_tolerance_s', 0.5, 'a message stamped further than this ahead of the node '
-     'clock is rejected as a future stamp [s]', False, (0.0, 3600.0)),
-    ('marker_period_s', 0.05, 'minimum input-time interval between two marker updates [s]',
-     False, (0.0, 3600.0)),
-    ('marker_pitch_scale', 20.0, 'factor by which the drawn body pitch exaggerates the '
-     'predicted pitch [1]', False, (0.0, 1000.0)),
-    ('diagnostics_period_s', 1.0, 'period of the /diagnostics report (wall time) [s]', True,
-     (0.01, 3600.0)),
-    ('input_reliability', 'best_effort', 'QoS reliability of the input subscriptions: '
-     'best_effort (sensor-data QoS, for live sensors) or reliable (a lossless replay, with '
-     'a reliable publisher)', True, None),
-    ('qos_depth', 1000, 'history depth of the input subscriptions (sensor-data QoS) and the '
-     'numeric output [messages]', True, (1, 100000)),
-    ('executor', 'events', 'rclpy executor that serves the node: events (rclpy.experimental.'
-     'EventsExecutor, C++ event queue, the lower latency) or single_threaded '
-     '(SingleThreadedExecutor)', True, None),
-    ('realtime_priority', 0, 'run every thread of the node (executor, DDS) under SCHED_FIFO '
-     'at this priority, 1-99 (needs CAP_SYS_NICE): keeps the latency when other processes '
-     'share its core; 0: normal scheduling', True, (0, 99)),
-)
-NODE_PARAMETER_NAMES = tuple(p[0] for p in NODE_PARAMETERS)
-READ_ONLY = frozenset(p[0] for p in NODE_PARAMETERS if p[3])
+NODE_PARAMETER_NAMES = tuple(p[0] for p in ESTIMATOR_NODE_PARAMETERS)
 
 
 @dataclass
@@ -151,6 +124,7 @@ class EstimatorNode(Node):
         self._vehicle_names = declare_fields(self, TractorParams)
         self._filter_names = declare_fields(self, EstimatorSettings)
         self._declare_node_parameters()
+        warn_undeclared_overrides(self, ESTIMATOR_NODE)
         self._config = self._validated({})
         self._lock = threading.Lock()
         self._estimator = PitchEstimator(self._config.params, self._config.settings)
@@ -201,7 +175,7 @@ class EstimatorNode(Node):
     # --- parameters -----------------------------------------------------------------------
 
     def _declare_node_parameters(self) -> None:
-        for name, default, doc, read_only, bounds in NODE_PARAMETERS:
+        for name, default, doc, read_only, bounds in ESTIMATOR_NODE_PARAMETERS:
             desc = ParameterDescriptor(name=name, description=doc, read_only=read_only)
             if isinstance(default, list):
                 desc.type = ParameterType.PARAMETER_STRING_ARRAY
@@ -240,17 +214,26 @@ class EstimatorNode(Node):
                        EstimatorSettings.from_mapping(settings), node)
 
     def _check_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
-        """Validate a change before rclpy's own checks so that every rejection is counted."""
+        """
+        Validate a change before rclpy's own checks so that every rejection is counted.
+
+        A rejected change is counted, logged with its name and reason, and refused by
+        :meth:`_validate_parameters` with that reason. rclpy checks the names only after this
+        callback, and its error for an undeclared name lists none ("undeclared
+        parameter(s): []": it builds the list from a spent generator); so for a change that
+        names an undeclared parameter, a harmless declared one (``frame_id`` at its current
+        value) goes on in its place, to be refused with this reason.
+        """
         changes = {p.name: p.value for p in parameters}
+        undeclared = [p.name for p in parameters if not self.has_parameter(p.name)]
         try:
+            if undeclared:
+                raise ParameterError(f'{undeclared[0]}: undeclared parameter'
+                                     f'{unknown_hint(undeclared[0], (ESTIMATOR_NODE,))}')
             for p in parameters:
-                if p.name in READ_ONLY:
-                    raise ParameterError(f'{p.name} is read-only; it is set at start-up')
-                if self.has_parameter(p.name):
-                    declared = self.get_parameter(p.name).type_
-                    if p.type_ != declared:
-                        raise ParameterError(
-                            f'{p.name} must be of type {declared.name}, got {p.type_.name}')
+                why = descriptor_violation(self, p)
+                if why:
+                    raise ParameterError(why)
             self._pending = self._validated(changes)
             self._pending_error = ''
         except ParameterError as err:
@@ -259,6 +242,8 @@ class EstimatorNode(Node):
             self._param_changes['rejected'] += 1
             self._last_param_rejection = self._pending_error
             self.get_logger().warning(f'parameter change rejected, nothing changed: {err}')
+            if undeclared:
+                return [Parameter('frame_id', value=self.get_parameter('frame_id').value)]
         return parameters
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
