@@ -174,6 +174,12 @@ def test_a_key_no_node_of_the_suite_declares_is_refused_with_the_closest_name(
         load_ros_parameters(path)
 
 
+def test_a_section_of_a_node_outside_the_suite_is_skipped(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    mass_kg: 2.5e3\n'
+                 'robot_state_publisher:\n  ros__parameters:\n    publish_frequency: 50.0\n')
+    assert load_ros_parameters(path) == {'mass_kg': 2500.0}
+
+
 def test_every_node_of_the_suite_reads_its_sections_of_one_file(tmp_path):
     path = write(tmp_path, '/**:\n  ros__parameters:\n    mass_kg: 2.5e3\n    use_sim_time: true\n'
                  '/tractor/pitch_estimator:\n  ros__parameters:\n    mass_kg: 3e3\n'

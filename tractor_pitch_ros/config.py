@@ -276,18 +276,22 @@ def section_nodes(section: Section) -> tuple[str, ...]:
 
 def check_sections(path: str | Path, sections: list[Section]) -> None:
     """
-    Refuse a section no node of the suite reads and a key no node it applies to declares.
+    Refuse a key that no node of the suite it applies to declares.
 
-    The error is one line naming the file, the key's path and the closest known name.
+    The error is one line naming the file, the key's path and the closest known name. A
+    whole-stack parameter file carries other nodes' sections too: a section for a node
+    outside the suite is skipped, unless its name is so close to a suite node's that it is
+    taken for a misspelling of it (``pitch_estimater``).
     """
     for section in sections:
         nodes = section_nodes(section)
         if not nodes:
             best = closest(section.node, SUITE_NODES)
-            raise ParameterError(
-                f'{path}: {section.name}: no node of the suite has this name (they are '
-                f'{", ".join(SUITE_NODES)}, or /** for all)'
-                + (f'; did you mean {best}?' if best else ''))
+            if best:
+                raise ParameterError(
+                    f'{path}: {section.name}: no node of the suite has this name (they are '
+                    f'{", ".join(SUITE_NODES)}, or /** for all); did you mean {best}?')
+            continue
         unknown = undeclared(list(section.values), nodes)
         if unknown:
             hint = unknown_hint(unknown[0], nodes) or ': no node of the suite declares it'
