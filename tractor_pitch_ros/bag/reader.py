@@ -60,6 +60,7 @@ from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
+from tractor_pitch_ros.bag.salvage import Damage, damage_report, refuse, salvage
 from tractor_pitch_ros.core.errors import BagError
 
 LOGGER = logging.getLogger('tractor_pitch_ros.bag')
@@ -435,16 +436,19 @@ def stream_decoder(msgtype: str, fallback: Callable[[bytes], Any]) -> Callable[[
 class BagReader:
     """An open rosbag2 bag; see the module docstring for the API."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, strict: bool = False) -> None:
         self.path = Path(path)
+        self.strict = strict
         self.topics: dict[str, TopicInfo] = {}
         self.unknown_types: dict[str, str] = {}
         self.start_ns = 0
         self.end_ns = 0
         self.message_count = 0
         self.storage = ''
-        self._reader: Reader | None = None
-        self._storage_connections: list[Connection] = []
+        self.damage: tuple[Damage, ...] = ()
+        # Each part: an open reader (rosbags, or the salvage of a damaged file) and the
+        # storage file's own connections (see the reader pitfall above).
+        self._parts: list[tuple[Any, list[Connection]]] = []
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
 
     @property
@@ -455,55 +459,103 @@ class BagReader:
     def _fail(self, problem: str) -> BagError:
         return BagError(f'bag {self.path}: {problem}')
 
+    def _storage_files(self) -> list[Path]:
+        """The storage files of the bag: the file itself, or a folder's, in name order."""
+        if not self.path.is_dir():
+            return [self.path]
+        return sorted(p for p in self.path.iterdir() if p.suffix in STORAGE_SUFFIXES)
+
     def _check_path(self) -> None:
         if not self.path.exists():
             raise self._fail('no such file or directory')
         if self.path.is_dir():
-            if not (self.path / 'metadata.yaml').is_file():
-                storage = sorted(p.name for p in self.path.iterdir()
-                                 if p.suffix in STORAGE_SUFFIXES)
-                hint = (f'; pass the storage file itself ({storage[0]})' if storage else
-                        ' and no .mcap or .db3 storage file')
-                raise self._fail(f'folder has no metadata.yaml{hint}')
+            if not (self.path / 'metadata.yaml').is_file() and not self._storage_files():
+                raise self._fail('folder has no metadata.yaml and no .mcap or .db3 storage '
+                                 'file')
         elif self.path.suffix not in STORAGE_SUFFIXES:
             raise self._fail(f'not a rosbag2 bag: expected a folder with metadata.yaml or a '
                              f'.mcap/.db3 storage file, got {self.path.suffix or "no suffix"!r}')
 
     def open(self) -> BagReader:
-        """Open the bag, read its topics and register the types it carries."""
+        """
+        Open the bag, read its topics and register the types it carries.
+
+        A bag rosbags cannot open (a recording cut short, a folder without metadata.yaml)
+        is read file by file, each damaged file by the salvage scanners
+        (:mod:`tractor_pitch_ros.bag.salvage`): :attr:`damage` says what was found, and
+        :meth:`damage_report` in one line; with ``strict`` the damage is an error.
+        """
         self._check_path()
         try:
-            reader = Reader(self.path)
-            reader.open()
-        except Exception as err:  # rosbags, sqlite (apsw), yaml and struct errors alike
-            raise self._fail(f'cannot be read (truncated or corrupt?): {err}') from err
-        self._reader = reader
-        try:
-            self._load(reader)
+            try:
+                self._parts = [self._rosbags(self.path)]
+            except Exception as err:  # rosbags, sqlite (apsw), yaml and struct errors alike
+                self._open_files(err)
+            self._load()
+            if self.damage and self.strict:
+                raise refuse(self.path, self.damage, self.message_count, self.start_ns)
         except BaseException:
             self.close()
             raise
         return self
 
-    def _load(self, reader: Reader) -> None:
+    @staticmethod
+    def _rosbags(path: Path) -> tuple[Reader, list[Connection]]:
+        reader = Reader(path)
+        reader.open()
         storages = getattr(reader.storage, 'storages', None)
         if storages is None:  # a single storage file
-            self.storage = STORAGE_SUFFIXES[self.path.suffix]
-            self._storage_connections = list(reader.connections)
-        else:  # a folder: the files' own connections (see the reader pitfall above)
-            self._storage_connections = [c for s in storages for c in s.connections]
-            self.storage = next((name for name, plugin in reader.storage.STORAGE_PLUGINS.items()
-                                 if storages and isinstance(storages[0], plugin)), '')
-        if reader.message_count <= 0:
+            return reader, list(reader.connections)
+        return reader, [c for s in storages for c in s.connections]
+
+    def _open_files(self, error: Exception) -> None:
+        """Open the storage files one by one, salvaging those rosbags refuses."""
+        files = self._storage_files()
+        damage = []
+        if self.path.is_dir() and not (self.path / 'metadata.yaml').is_file():
+            damage.append(Damage(self.path, 'no metadata.yaml (the recorder stopped before '
+                                 'writing it): read from the storage files alone'))
+        if not files:
+            raise self._fail(f'cannot be read (truncated or corrupt?): {error}') from error
+        for file in files:
+            try:
+                self._parts.append(self._rosbags(file))
+                continue
+            except Exception as err:
+                error = err
+            try:
+                part = salvage(file)
+            except BagError as err:
+                where = '' if file == self.path else f'{file.name}: '
+                raise self._fail(f'{where}cannot be read (truncated or corrupt?): {err} '
+                                 f'(rosbags: {error})') from err
+            self._parts.append((part, part.connections))
+            damage.append(part.damage or Damage(
+                file, f'unreadable by rosbags ({error}), read record by record', 0,
+                file.stat().st_size, part.message_count))
+        self.damage = tuple(damage)
+
+    def _load(self) -> None:
+        readers = [reader for reader, _ in self._parts]
+        first = readers[0]
+        storages = getattr(getattr(first, 'storage', None), 'storages', None)
+        if storages:
+            self.storage = next((name for name, plugin in first.storage.STORAGE_PLUGINS.items()
+                                 if isinstance(storages[0], plugin)), '')
+        else:
+            self.storage = STORAGE_SUFFIXES.get(self._storage_files()[0].suffix, '')
+        self.message_count = sum(r.message_count for r in readers)
+        if self.message_count <= 0:
             raise self._fail('contains no messages')
-        self.message_count = reader.message_count
-        self.start_ns = reader.start_time
-        self.end_ns = reader.end_time - 1  # rosbags' end is one past the last message
+        self.start_ns = min(r.start_time for r in readers if r.message_count)
+        # rosbags' end is one past the last message
+        self.end_ns = max(r.end_time for r in readers if r.message_count) - 1
 
         by_topic: dict[str, list[Connection]] = {}
-        for conn in reader.connections:
-            by_topic.setdefault(conn.topic, []).append(conn)
-        stored = {c.topic: c for c in self._storage_connections}
+        for reader in readers:
+            for conn in reader.connections:
+                by_topic.setdefault(conn.topic, []).append(conn)
+        stored = {c.topic: c for _, conns in self._parts for c in conns}
         for name in sorted(by_topic):
             conns = by_topic[name]
             msgtype = conns[0].msgtype
@@ -520,6 +572,12 @@ class BagReader:
                 self.unknown_types[name] = msgtype
         if self.unknown_types:
             LOGGER.warning('%s', self.unknown_report())
+
+    def damage_report(self) -> str:
+        """One line on the damage found and the messages recovered, or ``''``."""
+        if not self.damage:
+            return ''
+        return damage_report(self.path, self.damage, self.message_count, self.start_ns)
 
     def _register(self, msgtype: str, msgdef: Any) -> bool:
         """Make ``msgtype`` decodable from the definition the bag carries; report success."""
@@ -552,12 +610,13 @@ class BagReader:
 
     def close(self) -> None:
         """Close the storage files (idempotent)."""
-        reader, self._reader = self._reader, None
-        if reader is not None and reader.is_open:
-            reader.close()
+        parts, self._parts = self._parts, []
+        for reader, _ in parts:
+            if reader.is_open:
+                reader.close()
 
     def __enter__(self) -> BagReader:
-        return self if self._reader is not None else self.open()
+        return self if self._parts else self.open()
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
@@ -566,19 +625,19 @@ class BagReader:
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
                  stop_ns: int | None = None) -> Iterator[tuple[str, str, int, bytes]]:
         """Yield ``(topic, msgtype, timestamp_ns, rawdata)`` in timestamp order."""
-        if self._reader is None:
+        if not self._parts:
             raise self._fail('is not open')
-        conns = self._storage_connections
-        if topics is not None:
-            wanted = set(topics)
-            conns = [c for c in conns if c.topic in wanted]
-            if not conns:
-                return
-        try:
-            for conn, timestamp, data in self._reader.messages(conns, start_ns, stop_ns):
-                yield conn.topic, conn.msgtype, timestamp, bytes(data)
-        except Exception as err:
-            raise self._fail(f'cannot be read (truncated or corrupt?): {err}') from err
+        wanted = None if topics is None else set(topics)
+        for reader, conns in self._parts:
+            if wanted is not None:
+                conns = [c for c in conns if c.topic in wanted]
+                if not conns:
+                    continue
+            try:
+                for conn, timestamp, data in reader.messages(conns, start_ns, stop_ns):
+                    yield conn.topic, conn.msgtype, timestamp, bytes(data)
+            except Exception as err:
+                raise self._fail(f'cannot be read (truncated or corrupt?): {err}') from err
 
     def decoder(self, msgtype: str) -> Callable[[bytes], Any]:
         """
@@ -607,6 +666,11 @@ def _deserialize_as(deserialize: Callable[[bytes, str], Any], msgtype: str,
     return deserialize(rawdata, msgtype)
 
 
-def open_bag(path: str | Path) -> BagReader:
-    """Open a rosbag2 bag (folder with metadata.yaml, or a .mcap/.db3 file) for reading."""
-    return BagReader(path).open()
+def open_bag(path: str | Path, strict: bool = False) -> BagReader:
+    """
+    Open a rosbag2 bag (folder with metadata.yaml, or a .mcap/.db3 file) for reading.
+
+    A damaged recording is read as far as it is whole (:attr:`BagReader.damage`); with
+    ``strict`` it is a :class:`~tractor_pitch_ros.core.errors.DamagedBagError`.
+    """
+    return BagReader(path, strict).open()

@@ -37,3 +37,7 @@ class ManoeuvreError(TractorPitchError, ValueError):
 
 class BagError(TractorPitchError, OSError):
     """A rosbag2 bag is missing, truncated, unreadable or carries no usable topic."""
+
+
+class DamagedBagError(BagError):
+    """A recording is damaged (cut short, no metadata) and damage was not to be tolerated."""
