@@ -3,7 +3,8 @@ Faster-than-real-time ratio of ``tractor-pitch simulate`` with every sensor at 5
 
 One paper braking run (4x4, brakes on the hubs, -0.5 g and -0.3 g), instrumented sensor set
 with every topic at 500 Hz, the whole pipeline in process: truth model integration, truth
-columns (with the core's line functions), sensor models, mcap bag writing and truth.csv.
+columns (with the core's line functions), sensor models, mcap bag writing (also timed on its
+own) and truth.csv.
 Imports are excluded (they are paid once per process). The first run of a process also pays
 rosbags' one-off serialiser generation (reported as "cold"); the others are "warm".
 Target (issue 3): at least 20x real time.
@@ -30,8 +31,8 @@ RATE_HZ = 500.0
 REPEATS = 5
 
 
-def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int]:
-    """Run the pipeline once: simulated seconds, wall and CPU seconds, message count."""
+def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int, float]:
+    """Run the pipeline once: simulated seconds, wall and CPU s, messages, bag writing s."""
     params = load_params()
     profile = dataclasses.replace(PROFILES['standard'], imu_rate_hz=RATE_HZ,
                                   brake_rate_hz=RATE_HZ, hub_rate_hz=RATE_HZ,
@@ -45,19 +46,22 @@ def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int]:
     truth = sim_run.truth_table(params, traj)
     angles = np.stack([traj.state('th_f'), traj.state('th_r')], axis=1)
     sensors = simulate_sensors(params, truth, angles, profile, errors, 'instrumented', rng)
+    writing = time.perf_counter()
     count = write_bag(out / 'bag', sensors, 'mcap')
+    writing = time.perf_counter() - writing
     write_truth_csv(out / 'truth.csv', truth)
     return (float(traj.t_s[-1]), time.perf_counter() - started, time.process_time() - cpu,
-            count)
+            count, writing)
 
 
 def main() -> int:
     """Print the cold and warm ratios of both paper runs."""
     with tempfile.TemporaryDirectory() as tmp:
         for accel_g in (-0.5, -0.3):
-            ratios, cpu_ratios = [], []
+            ratios, cpu_ratios, writes = [], [], []
             for k in range(REPEATS):
-                sim_s, wall_s, cpu_s, count = one_run(Path(tmp), accel_g)
+                sim_s, wall_s, cpu_s, count, write_s = one_run(Path(tmp), accel_g)
+                writes.append(write_s)
                 ratios.append(sim_s / wall_s)
                 cpu_ratios.append(sim_s / cpu_s)
                 if k == 0:
@@ -69,6 +73,9 @@ def main() -> int:
             print(f'  warm: median {statistics.median(warm):.1f}x, best {max(warm):.1f}x '
                   f'real time over {len(warm)} runs ({statistics.median(warm_cpu):.1f}x on '
                   f'CPU time; target >= 20x)')
+            write_s = statistics.median(writes[1:])
+            print(f'  bag writing (mcap, rosbags public Writer API): median {write_s:.3f} s '
+                  f'= {1e6 * write_s / count:.1f} us a message')
     print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (others slow the '
           f'wall-clock figures; CPU time counts this process only)')
     return 0

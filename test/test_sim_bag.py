@@ -40,23 +40,24 @@ def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage
     efforts = orientations = 0
     with Reader(bag) as reader:
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            role: spec.msgtype for role, spec in INPUT_TOPICS.items()}
+            f'/{role}': spec.msgtype for role, spec in INPUT_TOPICS.items()}
         for conn in reader.connections:
             (qos,) = conn.ext.offered_qos_profiles
             assert (qos.reliability.name, qos.durability.name) == ('BEST_EFFORT', 'VOLATILE')
         for conn, timestamp, raw in reader.messages():
             msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
-            sample = decoder(conn.topic)(msg)
+            role = conn.topic[1:]
+            sample = decoder(role)(msg)
             assert round(sample.stamp_s * 1e9) == timestamp
-            counts[conn.topic] = counts.get(conn.topic, 0) + 1
-            if conn.topic in ('wheel_torque', 'brake_torque', 'wheel_slip'):
+            counts[role] = counts.get(role, 0) + 1
+            if role in ('wheel_torque', 'brake_torque', 'wheel_slip'):
                 assert list(msg.name) == list(DEFAULT_JOINT_NAMES)
-            if conn.topic == 'wheel_torque':
+            if role == 'wheel_torque':
                 efforts += len(msg.effort) > 0
-            if conn.topic == 'imu':
+            if role == 'imu':
                 orientations += msg.orientation_covariance[0] != -1.0
                 assert msg.header.frame_id == 'base_link'
-        assert counts == {c.topic: c.msgcount for c in reader.connections}
+        assert counts == {c.topic[1:]: c.msgcount for c in reader.connections}
     duration = meta['duration']['nanoseconds'] * 1e-9
     assert counts['imu'] == pytest.approx(500 * duration, abs=2)
     assert counts['ground_speed'] == pytest.approx(50 * duration, abs=2)
@@ -92,9 +93,9 @@ def test_noise_free_sensors_read_the_truth(tmp_path):
     truth = read_truth_csv(tmp_path / 'truth.csv')
     with Reader(tmp_path / 'bag') as reader:
         imu = [decoder('imu')(TYPESTORE.deserialize_cdr(raw, c.msgtype))
-               for c, _, raw in reader.messages() if c.topic == 'imu']
+               for c, _, raw in reader.messages() if c.topic == '/imu']
         radar = [decoder('ground_speed')(TYPESTORE.deserialize_cdr(raw, c.msgtype))
-                 for c, _, raw in reader.messages() if c.topic == 'ground_speed']
+                 for c, _, raw in reader.messages() if c.topic == '/ground_speed']
     t = np.array([s.stamp_s for s in radar])
     np.testing.assert_allclose([s.speed_m_s for s in radar],
                                np.interp(t, truth['time_s'], truth['speed_m_s']), atol=1e-6)

@@ -47,23 +47,22 @@ class Damage:
     recovered: int = 0
     last_ns: int | None = None
 
-    def describe(self, start_ns: int) -> str:
-        """One clause: problem, byte offset and the time of the last recovered message."""
+    def describe(self) -> str:
+        """One clause: the file, the problem and the byte where the damage starts."""
         where = '' if self.offset is None else f' at byte {self.offset:,} of {self.size:,}'
-        text = f'{self.path.name}: {self.problem}{where}'
-        if self.offset is not None:
-            text += f', {self.recovered} messages recovered'
-            if self.last_ns is not None:
-                text += (f' up to {(self.last_ns - start_ns) / 1e9:.3f} s after the first '
-                         f'(stamp {self.last_ns} ns)')
-        return text
+        return f'{self.path.name}: {self.problem}{where}'
 
 
 def damage_report(bag: Path, damage: Collection[Damage], message_count: int,
                   start_ns: int) -> str:
-    """One line for the user: the bag, the messages recovered, every damage found."""
-    return (f'bag {bag}: damaged recording, {message_count} complete messages recovered; '
-            + '; '.join(d.describe(start_ns) for d in damage))
+    """One line for the user: the bag, every damage found, the messages recovered."""
+    text = (f'bag {bag}: damaged recording ({"; ".join(d.describe() for d in damage)}): '
+            f'{message_count} complete messages recovered')
+    last = max((d.last_ns for d in damage if d.last_ns is not None), default=None)
+    if last is not None:
+        text += (f', the last of the damaged file {(last - start_ns) / 1e9:.3f} s after the '
+                 f'first message (stamp {last} ns)')
+    return text
 
 
 def refuse(bag: Path, damage: Collection[Damage], message_count: int,

@@ -24,7 +24,8 @@ from tractor_pitch_ros.core.errors import BagError
 
 MAGIC = b'\x89MCAP0\r\n'
 
-HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, DATA_END = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x0F
+HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+DATA_END = 0x0F
 _NAMES = {HEADER: 'Header', FOOTER: 'Footer', SCHEMA: 'Schema', CHANNEL: 'Channel',
           MESSAGE: 'Message', CHUNK: 'Chunk', 0x07: 'MessageIndex', 0x08: 'ChunkIndex',
           0x09: 'Attachment', 0x0A: 'AttachmentIndex', 0x0B: 'Statistics', 0x0C: 'Metadata',

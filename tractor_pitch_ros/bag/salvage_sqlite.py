@@ -108,7 +108,7 @@ class _Pages:
         if at is None or self.buf[at[0]] != _LEAF:
             return
         head, base = at
-        buf, usable = self.buf, self.usable
+        buf = self.buf
         (count,) = _U16.unpack_from(buf, head + 3)
         for k in range(count):
             (cell,) = _U16.unpack_from(buf, head + 8 + 2 * k)
@@ -193,7 +193,6 @@ class Sqlite3Scan:
             self._read_topics(pages)
             firsts: list[tuple[int, int]] = []
             last_ns: int | None = None
-            last_id = -1
             for number in range(1, pages.pages + 1):
                 rows = self._message_rows(pages, number)
                 if rows:
@@ -205,8 +204,7 @@ class Sqlite3Scan:
                 self.topics[topic_id].count += 1
                 self.start_ns = min(self.start_ns, timestamp)
                 self.end_ns = max(self.end_ns, timestamp)
-                if rowid > last_id:
-                    last_id, last_ns = rowid, timestamp
+                last_ns = timestamp  # rows come in id order
             lost = sorted(n for n in pages.missing if n > pages.pages)
             if pages.pages < pages.expected_pages or lost or size % pages.page_size:
                 first = min([pages.pages + 1] + lost)

@@ -4,7 +4,7 @@ Write simulated topics as a rosbag2 bag (rosbags, Jazzy typestore) and the truth
 The bag is what ``ros2 bag record`` of the tractor's sensor topics would leave: metadata
 version 9, the mcap storage plugin by default (sqlite3 on request), one connection per input
 topic of :mod:`tractor_pitch_ros.bag.contract` with its Jazzy message type and definition hash,
-receive timestamps equal to the header stamps, and the offered QoS as the Jazzy recorder
+under its absolute name (``/imu``, as the recorder stores names), receive timestamps equal to the header stamps, and the offered QoS as the Jazzy recorder
 writes it for a sensor-data publisher discovered over DDS: best effort, volatile, history
 ``unknown`` with depth 0 (DDS discovery does not carry them) and infinite
 deadline/lifespan/lease (``sec: 9223372036, nsec: 854775807``).
@@ -14,7 +14,8 @@ sample, or a JointState with four velocities and no effort) has the same CDR byt
 stamp and values, so one template is serialised with rosbags and the stamps and float64
 values of all messages are written into copies of it with numpy at the offsets rosbags put
 them (found by serialising sentinels). This is exact CDR (the round-trip test decodes every
-message with rosbags) and an order of magnitude faster than building each message.
+message with rosbags) and an order of magnitude faster than building each message. The bag
+itself is written through rosbags' public API only (``Writer.add_connection``, ``write``).
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ import numpy as np
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_typestore
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS
@@ -216,7 +216,8 @@ def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
     """
     Write every topic of ``data`` to a new bag folder ``path``; returns the message count.
 
-    ``topic_names`` maps input roles to topic names (default: the roles themselves);
+    ``topic_names`` maps input roles to topic names (default: the roles as absolute names,
+    ``/imu``, as ``ros2 bag record`` stores them);
     ``custom_data`` goes to the metadata's ``custom_data`` map (string values).
     """
     if storage not in STORAGES:
@@ -242,91 +243,27 @@ def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
         raise BagError(f'cannot create bag {path}: {err}') from err
     count = 0
     try:
-        connections = [writer.add_connection(names.get(role, role), INPUT_TOPICS[role].msgtype,
+        connections = [writer.add_connection(names.get(role, f'/{role}'),
+                                             INPUT_TOPICS[role].msgtype,
                                              typestore=_TYPESTORE,
                                              offered_qos_profiles=[SENSOR_QOS])
                        for role, _, _ in streams]
-        cids, stamps, raws = _merged([conn.id for conn in connections],
+        cids, stamps, raws = _merged(list(range(len(connections))),
                                      [stamps for _, stamps, _ in streams],
                                      [raw for _, _, raw in streams])
-        if isinstance(writer.storage, McapWriter):
-            _write_mcap_batch(writer, cids, stamps, raws)
-        else:
-            by_id = {conn.id: conn for conn in connections}
-            write = writer.write
-            for cid, stamp, raw in zip(cids, stamps, raws):
-                write(by_id[cid], stamp, raw)
+        write = writer.write
+        for cid, stamp, raw in zip(cids, stamps, raws):
+            write(connections[cid], stamp, raw)
         count = len(raws)
     finally:
         writer.close()
     return count
 
 
-_MCAP_MESSAGE_DTYPE = np.dtype([
-    ('op', 'u1'), ('length', '<u8'), ('cid', '<u2'), ('sequence', '<u4'),
-    ('log_time', '<u8'), ('publish_time', '<u8')])
-"""Header of an mcap Message record (opcode, record length, then the record's fields)."""
-_MCAP_CHUNK_BYTES = 2**20
-
-
-def _write_mcap_batch(writer: Writer, cids: list[int], stamps: list[int],
-                      raws: list[bytes]) -> None:
-    """
-    Append time-ordered messages to rosbags' mcap storage as its ``write`` does, in bulk.
-
-    rosbags' McapWriter.write builds each Message record (opcode 0x05: channel id, sequence
-    0, log and publish time, data) in its own BytesIO, indexes it in the pending chunk and
-    closes the chunk beyond 1 MiB; this does exactly that for a whole batch, without the
-    per-call overhead (rosbags is pinned; the round-trip tests read every message back with
-    rosbags' reader).
-    """
-    storage: Any = writer.storage
-    n = len(raws)
-    sizes = np.fromiter((len(raw) for raw in raws), dtype=np.int64, count=n)
-    head = np.zeros(n, dtype=_MCAP_MESSAGE_DTYPE)
-    head['op'], head['length'], head['cid'] = 0x05, 22 + sizes, cids
-    head['log_time'] = head['publish_time'] = stamps
-    head_raw = head.tobytes()
-    heads = [head_raw[i:i + 31] for i in range(0, 31 * n, 31)]
-    chunk = storage.chunk
-    parts: list[bytes] = []
-    pos = chunk.bio.tell()
-    begin = 0
-
-    def flush(end: int) -> None:
-        chunk.bio.write(b''.join(parts))
-        parts.clear()
-        if end > begin:
-            chunk.message_start_time = min(chunk.message_start_time, stamps[begin])
-            chunk.message_end_time = max(chunk.message_end_time, stamps[end - 1])
-
-    for i, (cid, stamp, raw, header) in enumerate(zip(cids, stamps, raws, heads)):
-        chunk.msgs[cid].append((stamp, pos))
-        parts.append(header)
-        parts.append(raw)
-        pos += 31 + len(raw)
-        if pos > _MCAP_CHUNK_BYTES:
-            flush(i + 1)
-            storage.close_chunk()
-            chunk = storage.chunk
-            pos = chunk.bio.tell()
-            begin = i + 1
-    flush(len(raws))
-    if stamps:
-        storage.message_start_time = min(storage.message_start_time, stamps[0])
-        storage.message_end_time = max(storage.message_end_time, stamps[-1])
-        writer.min_timestamp = min(writer.min_timestamp, stamps[0])
-        writer.max_timestamp = max(writer.max_timestamp, stamps[-1])
-    ids, counts = np.unique(np.asarray(cids, dtype=np.int64), return_counts=True)
-    for cid, n in zip(ids.tolist(), counts.tolist()):
-        storage.channel_stats[cid] += n
-        writer.counts[cid] += n
-
-
 def _merged(ids: Sequence[int], stamps: Sequence[np.ndarray], raws: Sequence[list[bytes]]
             ) -> tuple[list[int], list[int], list[bytes]]:
     """
-    Merge all streams into receive-time order: connection ids, stamps, messages.
+    Merge all streams into receive-time order: stream indices, stamps, messages.
 
     Ties keep the stream order, so a bag is byte-for-byte reproducible.
     """

@@ -75,6 +75,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--joints', type=_joints, default=DEFAULT_JOINT_NAMES,
                         metavar='FL,FR,RL,RR', help='wheel joint names (default: '
                         f'{",".join(DEFAULT_JOINT_NAMES)})')
+    parser.add_argument('--strict', action='store_true',
+                        help='refuse a damaged recording (cut short, no metadata.yaml): by '
+                        'default its complete messages are analysed and the damage is '
+                        'reported on stderr')
     parser.add_argument('--no-progress', action='store_true',
                         help='no progress bar (it is shown only on a terminal anyway)')
     parser.set_defaults(handler=run)
@@ -162,8 +166,8 @@ class _Progress:
 
 def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                bad: Optional[dict[str, int]] = None, progress: bool = False
-                ) -> Iterator[Sample]:
+                bad: Optional[dict[str, int]] = None, progress: bool = False,
+                strict: bool = False) -> Iterator[Sample]:
     """
     Decode the samples of a bag's input topics, in the bag's order (contract decoders).
 
@@ -171,7 +175,9 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
     role and skipped, as the node does.
     """
     bad = {} if bad is None else bad
-    with open_bag(bag_path) as bag:
+    with open_bag(bag_path, strict) as bag:
+        if bag.damage:
+            print(f'analyze: {bag.damage_report()}', file=sys.stderr)
         chosen = select_topics(bag.topics, remaps)
         # Per topic, resolved once: its role, the CDR parser and the contract decoder.
         routes: dict[str, tuple[str, Callable[[bytes], Any], Callable[[Any], Sample]]] = {
@@ -196,7 +202,8 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
 def analyze_bag(bag_path: Path, estimator: PitchEstimator,
                 remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                progress: bool = False) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+                progress: bool = False, strict: bool = False
+                ) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     """
     Estimates of the whole bag as CSV columns, and the count of undecodable messages by role.
 
@@ -208,7 +215,7 @@ def analyze_bag(bag_path: Path, estimator: PitchEstimator,
     keys: Sequence[str] = ()
     bad: dict[str, int] = {}
     process = estimator.process
-    for sample in bag_samples(bag_path, remaps, joint_names, bad, progress):
+    for sample in bag_samples(bag_path, remaps, joint_names, bad, progress, strict):
         estimate = process(sample)
         if estimate is not None:
             row = estimate.as_row()
@@ -239,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
     estimator = PitchEstimator(params, settings)
     start = time.perf_counter()
     columns, bad = analyze_bag(args.bag, estimator, args.topic, args.joints,
-                               progress=not args.no_progress)
+                               progress=not args.no_progress, strict=args.strict)
     if not columns:
         raise BagError(f'{args.bag}: no estimate: the bag carries no usable imu (or '
                        f'wheel_torque) sample')

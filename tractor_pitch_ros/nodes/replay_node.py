@@ -98,6 +98,9 @@ OPTIONS = (
     Option('realtime_priority', int, 0, ('--realtime-priority',),
            'play from a SCHED_FIFO thread of this priority, 1-99 (needs CAP_SYS_NICE): keeps '
            'the timing on a busy machine; 0: normal scheduling'),
+    Option('strict', bool, False, ('--strict',),
+           'refuse a damaged recording (cut short, no metadata.yaml): by default its complete '
+           'messages play and the damage is logged'),
     Option('wait_for_all_acked', int, -1, ('--wait-for-all-acked',),
            'at the end wait this long for reliable subscribers to acknowledge every '
            'message, ms; 0: without limit; < 0: do not wait'),
@@ -197,7 +200,9 @@ class ReplayNode(Node):
             self._declare(cli or argparse.Namespace())
             self.add_on_set_parameters_callback(self._on_set_parameters)
             options, path, overrides_path = self._read_options()
-            self.bag = open_bag(path)
+            self.bag = open_bag(path, strict=self._param('strict'))
+            if self.bag.damage:
+                self.get_logger().warning(self.bag.damage_report())
             self._setup(self.bag, options, overrides_path)
         except (ParameterException, NameValidationException) as err:
             self._close_bag()
