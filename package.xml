@@ -27,7 +27,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-filterpy-pip</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- the same rosbags as requirements.txt: the reader and writer are tested with it -->
+  <exec_depend version_eq="0.11.9">python3-rosbags-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

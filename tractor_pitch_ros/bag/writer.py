@@ -4,10 +4,11 @@ Write simulated topics as a rosbag2 bag (rosbags, Jazzy typestore) and the truth
 The bag is what ``ros2 bag record`` of the tractor's sensor topics would leave: metadata
 version 9, the mcap storage plugin by default (sqlite3 on request), one connection per input
 topic of :mod:`tractor_pitch_ros.bag.contract` with its Jazzy message type and definition hash,
-under its absolute name (``/imu``, as the recorder stores names), receive timestamps equal to the header stamps, and the offered QoS as the Jazzy recorder
-writes it for a sensor-data publisher discovered over DDS: best effort, volatile, history
-``unknown`` with depth 0 (DDS discovery does not carry them) and infinite
-deadline/lifespan/lease (``sec: 9223372036, nsec: 854775807``).
+under its absolute name (``/imu``, as the recorder stores names), receive timestamps equal
+to the header stamps, and the offered QoS as the Jazzy recorder writes it for a sensor-data
+publisher discovered over DDS: best effort, volatile, history ``unknown`` with depth 0 (DDS
+discovery does not carry them) and infinite deadline/lifespan/lease
+(``sec: 9223372036, nsec: 854775807``).
 
 Messages are serialised by patching a template: every message of one layout (e.g. an IMU
 sample, or a JointState with four velocities and no effort) has the same CDR bytes except its
