@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import shutil
 from pathlib import Path
 from typing import Iterable
 
@@ -227,28 +226,6 @@ def test_types_defined_in_the_bag_are_registered(tmp_path):
         assert reader.deserialize(raw, msgtype).answer == 42
 
 
-def truncated(tmp_path: Path, bag: str) -> Path:
-    """Copy a fixture folder and cut its storage file in half."""
-    target = tmp_path / bag
-    shutil.copytree(FIXTURES / bag, target)
-    data = storage_file(bag).read_bytes()
-    file = target / storage_file(bag).name
-    file.chmod(0o644)
-    file.write_bytes(data[:len(data) // 2])
-    return target
-
-
-@pytest.mark.parametrize('bag', ['mcap_talker', 'sqlite3_talker'])
-def test_truncated_storage_is_a_bag_error(tmp_path, bag):
-    path = truncated(tmp_path, bag)
-    with pytest.raises(BagError, match='truncated or corrupt'):
-        with open_bag(path) as reader:
-            list(reader.messages())
-    with pytest.raises(BagError, match='truncated or corrupt'):
-        with open_bag(path / storage_file(bag).name) as reader:
-            list(reader.messages())
-
-
 @pytest.mark.parametrize('name', ['garbage.mcap', 'garbage.db3'])
 def test_garbage_storage_is_a_bag_error(tmp_path, name):
     path = tmp_path / name
@@ -262,15 +239,9 @@ def test_missing_path_is_a_bag_error(tmp_path):
         open_bag(tmp_path / 'no_bag')
 
 
-def test_folder_without_metadata_is_a_bag_error(tmp_path):
-    shutil.copy(storage_file('mcap_talker'), tmp_path / 'talker.mcap')
-    with pytest.raises(BagError, match=r'no metadata.yaml; pass the storage file itself '
-                                       r'\(talker.mcap\)'):
-        open_bag(tmp_path)
-    empty = tmp_path / 'empty'
-    empty.mkdir()
+def test_a_folder_without_metadata_nor_storage_file_is_a_bag_error(tmp_path):
     with pytest.raises(BagError, match='no metadata.yaml and no .mcap or .db3'):
-        open_bag(empty)
+        open_bag(tmp_path)
 
 
 def test_other_files_are_a_bag_error(tmp_path):

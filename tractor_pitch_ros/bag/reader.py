@@ -516,7 +516,8 @@ class BagReader:
             damage.append(Damage(self.path, 'no metadata.yaml (the recorder stopped before '
                                  'writing it): read from the storage files alone'))
         if not files:
-            raise self._fail(f'cannot be read (truncated or corrupt?): {error}') from error
+            raise self._fail(f'cannot be read and has no .mcap or .db3 storage file to read '
+                             f'alone (rosbags: {error})') from error
         for file in files:
             try:
                 self._parts.append(self._rosbags(file))
@@ -527,8 +528,8 @@ class BagReader:
                 part = salvage(file)
             except BagError as err:
                 where = '' if file == self.path else f'{file.name}: '
-                raise self._fail(f'{where}cannot be read (truncated or corrupt?): {err} '
-                                 f'(rosbags: {error})') from err
+                raise self._fail(f'{where}cannot be read (truncated or corrupt?): '
+                                 f'{err}') from err
             self._parts.append((part, part.connections))
             damage.append(part.damage or Damage(
                 file, f'unreadable by rosbags ({error}), read record by record', 0,

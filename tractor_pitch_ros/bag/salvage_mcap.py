@@ -145,7 +145,8 @@ class McapScan:
                 cid, _seq, log_time, _pub = _MESSAGE.unpack_from(buf, start)
                 if cid not in self.topics:
                     raise _Damaged(offset(pos), f'a Message of unknown channel {cid}')
-                yield cid, log_time, bytes(buf[start + _MESSAGE.size:stop])
+                # the index pass needs no data: no copy of it
+                yield cid, log_time, b'' if index else bytes(buf[start + _MESSAGE.size:stop])
             elif op == CHUNK:
                 yield from self._chunk(buf, pos, start, min(stop, end), stop > end, index)
             elif stop > end:
