@@ -5,7 +5,7 @@ API (stable; replay and ``tractor-pitch analyze`` build on it)::
 
     from tractor_pitch_ros.bag.reader import open_bag
 
-    with open_bag('path/to/bag') as bag:        # folder with metadata.yaml, or .db3 / .mcap
+    with open_bag('path/to/bag') as bag:        # a bag folder, or a .db3 / .mcap file
         bag.topics                              # {name: TopicInfo}, sorted by name
         bag.start_ns, bag.end_ns, bag.duration_ns, bag.message_count
         bag.unknown_types                       # {topic: msgtype} the typestore cannot decode
@@ -13,8 +13,17 @@ API (stable; replay and ``tractor-pitch analyze`` build on it)::
             msg = bag.deserialize(rawdata, msgtype)   # rosbags dataclass (Jazzy typestore)
         decode = bag.decoder(msgtype)           # the fastest decoding of one type
 
-- ``open_bag(path) -> BagReader`` is a context manager; ``BagReader(path)`` with
-  ``open()``/``close()`` works too.
+- ``open_bag(path, strict=False) -> BagReader`` is a context manager; ``BagReader(path)``
+  with ``open()``/``close()`` works too.
+- Damaged recordings (a recorder killed, the power lost): a storage file rosbags refuses
+  (mcap without summary or footer, a chunk cut mid-record, an sqlite3 file cut short) is
+  read by the salvage scanners of :mod:`tractor_pitch_ros.bag.salvage` as far as it is
+  whole, and a folder without ``metadata.yaml`` from its storage files alone.
+  ``bag.damage`` lists what was found (:class:`~tractor_pitch_ros.bag.salvage.Damage`:
+  file, problem, byte offset, messages recovered, last stamp), ``bag.damage_report()`` says
+  it in one line; with ``strict`` the damage is a
+  :class:`~tractor_pitch_ros.core.errors.DamagedBagError`. Undamaged bags go through
+  rosbags alone.
 - ``TopicInfo``: ``name``, ``msgtype``, ``count`` (messages recorded), ``qos``
   (tuple of :class:`QosOffer`, the publishers' offered profiles as recorded), ``msgdef``
   (the message definition the bag carries, ``''`` if none) and ``known`` (decodable).
@@ -31,8 +40,9 @@ API (stable; replay and ``tractor-pitch analyze`` build on it)::
   times faster than rosbags; for any other type, or bytes that are not regular
   little-endian CDR, ``deserialize``.
 - Every failure is a :class:`~tractor_pitch_ros.core.errors.BagError` with a one-line message
-  naming the bag: missing path, folder without ``metadata.yaml``, unsupported file, truncated
-  or corrupt storage, a bag without any message, an undecodable message.
+  naming the bag: missing path, folder with neither ``metadata.yaml`` nor a storage file,
+  unsupported file, a storage file with no complete message left (empty, garbage, cut in its
+  header), a bag without any message, an undecodable message.
 
 Topics whose type the typestore does not know (and whose definition the bag does not carry
 in a usable form) are reported once, on open, as one warning of the ``tractor_pitch_ros.bag``
