@@ -470,7 +470,7 @@ class BagReader:
         return BagError(f'bag {self.path}: {problem}')
 
     def _storage_files(self) -> list[Path]:
-        """The storage files of the bag: the file itself, or a folder's, in name order."""
+        """Return the storage files of the bag: the file itself, or a folder's, in name order."""
         if not self.path.is_dir():
             return [self.path]
         return sorted(p for p in self.path.iterdir() if p.suffix in STORAGE_SUFFIXES)

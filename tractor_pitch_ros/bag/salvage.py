@@ -67,7 +67,7 @@ def damage_report(bag: Path, damage: Collection[Damage], message_count: int,
 
 def refuse(bag: Path, damage: Collection[Damage], message_count: int,
            start_ns: int) -> DamagedBagError:
-    """The error of ``--strict``: damage is not tolerated."""
+    """Return the error of ``--strict``, which does not tolerate damage."""
     return DamagedBagError(damage_report(bag, damage, message_count, start_ns)
                            + ' (--strict refuses damaged recordings)')
 

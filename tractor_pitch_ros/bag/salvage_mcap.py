@@ -1,7 +1,7 @@
-"""
+r"""
 Recover the complete messages of an mcap file cut short (no footer, no summary, a torn chunk).
 
-An mcap file is the magic ``\\x89MCAP0\\r\\n`` and a sequence of records, each an opcode
+An mcap file is the magic ``\x89MCAP0\r\n`` and a sequence of records, each an opcode
 (uint8), a content length (uint64) and the content; rosbag2 puts Schema, Channel and
 Message records in Chunk records (optionally zstd or lz4 compressed) and ends the file with
 a summary and a Footer (https://mcap.dev/spec). rosbags reads the summary first, so a file
@@ -55,7 +55,7 @@ def _string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
 
 
 def _decompressor(compression: str) -> Callable[[bytes], bytes]:
-    """Decoding of as much of a (possibly cut) compressed chunk as is whole."""
+    """Return a decoder of as much of a (possibly cut) compressed chunk as is whole."""
     if compression == '':
         return bytes
     if compression == 'zstd':

@@ -35,7 +35,7 @@ _INT = {1: 1, 2: 2, 3: 3, 4: 4, 5: 6, 6: 8}  # serial type -> big-endian integer
 
 
 def _varint(buf: bytes | memoryview, pos: int) -> tuple[int, int]:
-    """SQLite's varint at ``pos`` (1-9 bytes, big-endian, 7 bits a byte, the 9th whole)."""
+    """Read the SQLite varint at ``pos`` (1-9 bytes, big-endian, 7 bits a byte, the 9th whole)."""
     value = 0
     for i in range(8):
         byte = buf[pos + i]
@@ -122,7 +122,7 @@ class _Pages:
                 yield rowid, payload
 
     def _payload(self, pos: int, size: int) -> bytes | None:
-        """A cell's payload, following its overflow pages; None if one is missing."""
+        """Return a cell's payload, following its overflow pages; None if one is missing."""
         usable = self.usable
         if size <= usable - 35:
             return self.buf[pos:pos + size]
