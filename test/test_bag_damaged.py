@@ -229,6 +229,18 @@ def test_a_folder_without_metadata_is_read_from_its_storage_file(sim_bags, tmp_p
     assert 'no metadata.yaml' in problems[0] and 'cut short' in problems[1]
 
 
+def test_a_folder_with_a_truncated_metadata_yaml_is_read_from_its_storage_file(
+        sim_bags, tmp_path):
+    folder = tmp_path / 'bag'
+    shutil.copytree(sim_bags['mcap'], folder)
+    meta = folder / 'metadata.yaml'
+    meta.write_text(meta.read_text()[:300])
+    with open_bag(folder) as bag:
+        assert bag.message_count == 5014
+        report = bag.damage_report()
+    assert 'metadata.yaml unusable' in report and '\n' not in report
+
+
 # --- real recorder bags: absolute names, Unix-epoch stamps ---------------------------------
 
 @pytest.mark.parametrize('storage', SUFFIX)

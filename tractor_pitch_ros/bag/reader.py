@@ -527,7 +527,7 @@ class BagReader:
                                  'writing it): read from the storage files alone'))
         if not files:
             raise self._fail(f'cannot be read and has no .mcap or .db3 storage file to read '
-                             f'alone (rosbags: {error})') from error
+                             f'alone (rosbags: {_first_line(error)})') from error
         for file in files:
             try:
                 self._parts.append(self._rosbags(file))
@@ -542,8 +542,10 @@ class BagReader:
                                  f'{err}') from err
             self._parts.append((part, part.connections))
             damage.append(part.damage or Damage(
-                file, f'unreadable by rosbags ({error}), read record by record', 0,
-                file.stat().st_size, part.message_count))
+                file, f'unreadable by rosbags ({_first_line(error)}), read record by record'))
+        if not damage:  # every file reads: the folder's metadata.yaml is what rosbags refused
+            damage.append(Damage(self.path, f'metadata.yaml unusable ({_first_line(error)}): '
+                                 f'read from the storage files alone'))
         self.damage = tuple(damage)
 
     def _load(self) -> None:
@@ -670,6 +672,10 @@ class BagReader:
             return self._typestore.deserialize_cdr(rawdata, msgtype)
         except Exception as err:
             raise self._fail(f'a {msgtype} message does not decode: {err}') from err
+
+
+def _first_line(error: Exception) -> str:
+    return str(error).strip().split('\n', 1)[0]
 
 
 def _deserialize_as(deserialize: Callable[[bytes, str], Any], msgtype: str,

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Collection, Iterator, Protocol
 
-import yaml
 from rosbags.interfaces import (
     Connection, ConnectionExtRosbag2, MessageDefinition, MessageDefinitionFormat, Qos,
     QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
@@ -137,12 +136,11 @@ class SalvagedStorage:
 
 def salvage(path: Path) -> SalvagedStorage:
     """Recover the complete messages of the damaged storage file ``path`` (.mcap or .db3)."""
+    # Imported here: undamaged bags never need them.
     if path.suffix == '.mcap':
         from tractor_pitch_ros.bag.salvage_mcap import McapScan as scanner
-    elif path.suffix == '.db3':
-        from tractor_pitch_ros.bag.salvage_sqlite import Sqlite3Scan as scanner
     else:
-        raise BagError(f'{path}: no salvage for storage files of suffix {path.suffix!r}')
+        from tractor_pitch_ros.bag.salvage_sqlite import Sqlite3Scan as scanner
     if path.stat().st_size == 0:
         raise BagError('empty file (0 bytes)')
     storage = SalvagedStorage(scanner(path))
@@ -169,6 +167,7 @@ def _time(value: Any) -> QosTime:
 
 def qos_profiles(text: str) -> list[Qos]:
     """Parse rosbag2's ``offered_qos_profiles`` YAML; ``[]`` if empty or unreadable."""
+    import yaml  # only damaged recordings need it
     try:
         items = yaml.safe_load(text) if text.strip() else []
     except yaml.YAMLError:
