@@ -86,6 +86,7 @@ class McapScan:
         self.start_ns = 2**63 - 1
         self.end_ns = 0
         self.damage: Damage | None = None
+        self._damage_at: tuple[int, str] | None = None  # set by the index pass
         last_ns: int | None = None
         for cid, timestamp, _ in self._walk(index=True):
             self.count += 1
@@ -95,7 +96,8 @@ class McapScan:
             last_ns = timestamp
         if self._damage_at is not None:
             offset, problem = self._damage_at
-            self.damage = Damage(path, problem, offset, self._size, self.count, last_ns)
+            self.damage = Damage(path, problem, offset, path.stat().st_size, self.count,
+                                 last_ns)
 
     def messages(self) -> Iterator[tuple[int, int, bytes]]:
         """Yield ``(channel id, log time ns, rawdata)`` in file order, each chunk by time."""
@@ -108,8 +110,6 @@ class McapScan:
         with self.path.open('rb') as file:
             size = self.path.stat().st_size
             with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-                self._size = size
-                self._damage_at: tuple[int, str] | None = None
                 if buf[:8] != MAGIC:
                     if size < 8 and MAGIC.startswith(buf[:size]):
                         raise BagError(f'cut short inside the mcap magic ({size} bytes)')

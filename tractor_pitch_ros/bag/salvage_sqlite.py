@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import mmap
 import struct
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -199,35 +200,26 @@ class Sqlite3Scan:
                     firsts.append((rows[0][0], number))
             firsts.sort()
             self._leaves = [number for _, number in firsts]
-            for rowid, topic_id, timestamp, _ in self._rows(pages):
+            for _rowid, topic_id, timestamp, _ in self._rows(pages):
                 self.count += 1
                 self.topics[topic_id].count += 1
                 self.start_ns = min(self.start_ns, timestamp)
                 self.end_ns = max(self.end_ns, timestamp)
                 last_ns = timestamp  # rows come in id order
-            lost = sorted(n for n in pages.missing if n > pages.pages)
-            if pages.pages < pages.expected_pages or lost or size % pages.page_size:
-                first = min([pages.pages + 1] + lost)
-                missing = max(pages.expected_pages, max(lost, default=0)) - pages.pages
-                problem = (f'cut short, {max(missing, 0)} of {pages.expected_pages} pages '
-                           f'missing' if missing > 0 else 'cut short inside a page')
-                self.damage = Damage(path, problem, (first - 1) * pages.page_size, size,
+            total = pages.expected_pages
+            if total > pages.pages or pages.missing or size % pages.page_size:
+                problem = (f'cut short, {total - pages.pages} of {total} pages missing'
+                           if total > pages.pages else
+                           'b-tree pages beyond the end of the file' if pages.missing else
+                           'cut short inside a page')
+                self.damage = Damage(path, problem, pages.pages * pages.page_size, size,
                                      self.count, last_ns)
 
-    def _mapped(self) -> Any:
-        path = self.path
-
-        class _Mapped:
-            def __enter__(self) -> _Pages:
-                self.file = path.open('rb')
-                size = path.stat().st_size
-                self.buf = mmap.mmap(self.file.fileno(), 0, access=mmap.ACCESS_READ)
-                return _Pages(self.buf, size)
-
-            def __exit__(self, *exc: object) -> None:
-                self.buf.close()
-                self.file.close()
-        return _Mapped()
+    @contextmanager
+    def _mapped(self) -> Iterator[_Pages]:
+        with self.path.open('rb') as file:
+            with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                yield _Pages(buf, self.path.stat().st_size)
 
     def _read_topics(self, pages: _Pages) -> None:
         roots = {values[1]: values[3] for _, values in pages.table(1)
