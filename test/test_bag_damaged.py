@@ -35,7 +35,7 @@ EPOCH_NS = 1_765_000_000_000_000_000  # a Unix-epoch stamp of December 2025, as 
 
 @pytest.fixture(scope='module')
 def sim_bags(tmp_path_factory) -> dict[str, Path]:
-    """One simulated bag folder per storage (5 s, 5014 messages, topics /imu, ...)."""
+    """One simulated bag folder per storage (the default braking run, topics /imu, ...)."""
     bags = {}
     for storage in SUFFIX:
         out = tmp_path_factory.mktemp(storage)
@@ -196,6 +196,20 @@ def test_compressed_chunks_are_read_and_a_torn_one_as_far_as_it_decodes(
     assert got == every[:len(got)]
 
 
+@pytest.mark.parametrize('missing', [1, 100, 4095])
+def test_an_sqlite3_file_cut_inside_its_last_page_is_damaged_not_zero_filled(
+        sim_bags, tmp_path, missing):
+    intact = storage_of(sim_bags['sqlite3'])
+    size = intact.stat().st_size - missing
+    ends = ends_sqlite(intact)
+    with open_bag(cut_copy(intact, tmp_path / 'cut.db3', size)) as bag:
+        got = [(t, d, r) for t, _, d, r in bag.messages()]
+        (damage,) = bag.damage
+    assert got == all_messages(intact)[:sum(1 for end in ends if end <= size)]
+    pages = (size + missing) // 4096  # simulate's bags use SQLite's default page size
+    assert damage.problem == f'cut short, 1 of {pages} pages missing'
+
+
 def test_a_torn_uncompressed_chunk_gives_the_byte_of_its_first_torn_message(
         sim_bags, tmp_path):
     intact = storage_of(sim_bags['mcap'])
@@ -225,7 +239,7 @@ def test_a_folder_without_metadata_is_read_from_its_storage_file(sim_bags, tmp_p
     file.write_bytes(file.read_bytes()[:file.stat().st_size // 2])  # and cut short too
     with open_bag(folder) as bag:
         problems = [d.problem for d in bag.damage]
-        assert 0 < bag.message_count < 5014
+        assert 0 < bag.message_count < len(all_messages(sim_bags[storage]))
     assert 'no metadata.yaml' in problems[0] and 'cut short' in problems[1]
 
 
@@ -236,7 +250,7 @@ def test_a_folder_with_a_truncated_metadata_yaml_is_read_from_its_storage_file(
     meta = folder / 'metadata.yaml'
     meta.write_text(meta.read_text()[:300])
     with open_bag(folder) as bag:
-        assert bag.message_count == 5014
+        assert bag.message_count == len(all_messages(sim_bags['mcap']))
         report = bag.damage_report()
     assert 'metadata.yaml unusable' in report and '\n' not in report
 
@@ -295,7 +309,9 @@ def test_analyze_reports_the_damage_and_writes_the_estimates_before_it(
     rows = out.read_text().splitlines()
     header = rows[0].split(',')
     times = np.array([float(r.split(',')[header.index('time_s')]) for r in rows[1:]])
-    assert len(rows) > 1000 and 2.4 < times[-1] - times[0] < 2.8  # half of a 5 s run
+    with open_bag(cut) as bag:
+        span_s = bag.duration_ns / 1e9
+    assert len(rows) > 1000 and times[-1] - times[0] == pytest.approx(span_s, abs=0.02)
 
     out.unlink()
     assert main(['analyze', str(cut), '--out', str(out), '--strict']) == 2

@@ -71,6 +71,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from tractor_pitch_ros.bag.salvage import Damage, damage_report, refuse, salvage
+from tractor_pitch_ros.bag.salvage_sqlite import cut_short as sqlite_cut_short
 from tractor_pitch_ros.core.errors import BagError
 
 LOGGER = logging.getLogger('tractor_pitch_ros.bag')
@@ -498,6 +499,10 @@ class BagReader:
         self._check_path()
         try:
             try:
+                cut = [f.name for f in self._storage_files()
+                       if f.suffix == '.db3' and f.is_file() and sqlite_cut_short(f)]
+                if cut:  # SQLite would read the lost tail of a page as zeros
+                    raise BagError(f'{", ".join(cut)} shorter than its header says')
                 self._parts = [self._rosbags(self.path)]
             except Exception as err:  # rosbags, sqlite (apsw), yaml and struct errors alike
                 self._open_files(err)
@@ -529,11 +534,12 @@ class BagReader:
             raise self._fail(f'cannot be read and has no .mcap or .db3 storage file to read '
                              f'alone (rosbags: {_first_line(error)})') from error
         for file in files:
-            try:
-                self._parts.append(self._rosbags(file))
-                continue
-            except Exception as err:
-                error = err
+            if not (file.suffix == '.db3' and sqlite_cut_short(file)):
+                try:
+                    self._parts.append(self._rosbags(file))
+                    continue
+                except Exception as err:
+                    error = err
             try:
                 part = salvage(file)
             except BagError as err:

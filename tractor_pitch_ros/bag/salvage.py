@@ -136,14 +136,12 @@ class SalvagedStorage:
 
 def salvage(path: Path) -> SalvagedStorage:
     """Recover the complete messages of the damaged storage file ``path`` (.mcap or .db3)."""
-    # Imported here: undamaged bags never need them.
-    if path.suffix == '.mcap':
-        from tractor_pitch_ros.bag.salvage_mcap import McapScan as scanner
-    else:
-        from tractor_pitch_ros.bag.salvage_sqlite import Sqlite3Scan as scanner
+    # Imported here: the scanners import this module.
+    from tractor_pitch_ros.bag.salvage_mcap import McapScan
+    from tractor_pitch_ros.bag.salvage_sqlite import Sqlite3Scan
     if path.stat().st_size == 0:
         raise BagError('empty file (0 bytes)')
-    storage = SalvagedStorage(scanner(path))
+    storage = SalvagedStorage(McapScan(path) if path.suffix == '.mcap' else Sqlite3Scan(path))
     if storage.message_count == 0:
         damage = storage.damage
         where = f' (damage at byte {damage.offset:,}: {damage.problem})' if damage else ''

@@ -168,6 +168,22 @@ class _Pages:
                 stack.extend(reversed(children + [right]))
 
 
+def cut_short(path: Path) -> bool:
+    """
+    Return whether an SQLite file is shorter than the page count its header states.
+
+    SQLite reads the missing tail of a last page as zeros without an error, so a file cut
+    inside its last page can pass for whole; the header (when its count is up to date) says.
+    """
+    with path.open('rb') as file:
+        header = file.read(100)
+    if len(header) < 100 or not header.startswith(MAGIC) or header[24:28] != header[92:96]:
+        return False  # not SQLite, or no valid count: SQLite's own checks decide
+    (page_size,) = _U16.unpack_from(header, 16)
+    (pages,) = _U32.unpack_from(header, 28)
+    return path.stat().st_size < pages * (65536 if page_size == 1 else page_size)
+
+
 def _is_message(values: list[Any], topics: dict[int, Topic]) -> bool:
     return (len(values) == 4 and values[0] is None and isinstance(values[1], int)
             and isinstance(values[2], int) and isinstance(values[3], bytes)
