@@ -32,7 +32,7 @@ REPEATS = 5
 
 
 def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int, float]:
-    """Run the pipeline once: simulated seconds, wall and CPU s, messages, bag writing s."""
+    """Run the pipeline once: simulated seconds, wall and CPU s, messages, bag writing CPU s."""
     params = load_params()
     profile = dataclasses.replace(PROFILES['standard'], imu_rate_hz=RATE_HZ,
                                   brake_rate_hz=RATE_HZ, hub_rate_hz=RATE_HZ,
@@ -46,9 +46,9 @@ def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int, float]
     truth = sim_run.truth_table(params, traj)
     angles = np.stack([traj.state('th_f'), traj.state('th_r')], axis=1)
     sensors = simulate_sensors(params, truth, angles, profile, errors, 'instrumented', rng)
-    writing = time.perf_counter()
+    writing = time.process_time()
     count = write_bag(out / 'bag', sensors, 'mcap')
-    writing = time.perf_counter() - writing
+    writing = time.process_time() - writing
     write_truth_csv(out / 'truth.csv', truth)
     return (float(traj.t_s[-1]), time.perf_counter() - started, time.process_time() - cpu,
             count, writing)
@@ -75,7 +75,7 @@ def main() -> int:
                   f'CPU time; target >= 20x)')
             write_s = statistics.median(writes[1:])
             print(f'  bag writing (mcap, rosbags public Writer API): median {write_s:.3f} s '
-                  f'= {1e6 * write_s / count:.1f} us a message')
+                  f'CPU = {1e6 * write_s / count:.1f} us a message')
     print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (others slow the '
           f'wall-clock figures; CPU time counts this process only)')
     return 0
