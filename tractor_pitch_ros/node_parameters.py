@@ -101,6 +101,9 @@ REPLAY_OPTIONS = (
     Option('realtime_priority', int, 0, ('--realtime-priority',),
            'play from a SCHED_FIFO thread of this priority, 1-99 (needs CAP_SYS_NICE): keeps '
            'the timing on a busy machine; 0: normal scheduling'),
+    Option('strict', bool, False, ('--strict',),
+           'refuse a damaged recording (cut short, no metadata.yaml): by default its complete '
+           'messages play and the damage is logged'),
     Option('wait_for_all_acked', int, -1, ('--wait-for-all-acked',),
            'at the end wait this long for reliable subscribers to acknowledge every '
            'message, ms; 0: without limit; < 0: do not wait'),

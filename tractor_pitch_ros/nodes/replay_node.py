@@ -151,7 +151,9 @@ class ReplayNode(Node):
             warn_undeclared_overrides(self, REPLAY_NODE)
             self.add_on_set_parameters_callback(self._on_set_parameters)
             options, path, overrides_path = self._read_options()
-            self.bag = open_bag(path)
+            self.bag = open_bag(path, strict=self._param('strict'))
+            if self.bag.damage:
+                self.get_logger().warning(self.bag.damage_report())
             self._setup(self.bag, options, overrides_path)
         except (ParameterException, NameValidationException) as err:
             self._close_bag()
