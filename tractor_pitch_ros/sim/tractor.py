@@ -70,7 +70,8 @@ from typing import Sequence
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.fields import num, validate
-from tractor_pitch_ros.sim.tyres import ASPHALT, TyreParams
+from tractor_pitch_ros.sim.tyres import (
+    ASPHALT, TyreParams, effective_rolling_radius_m, longitudinal_force_n)
 
 STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
                'd_r', 'd_r_rate', 'd_f')
@@ -86,7 +87,6 @@ torques on the wheels: ``front_wheel_torque_nm`` is M_f of Eq. 20)."""
 # wheel does not reverse: dry friction opposes the sliding direction.
 _BRAKE_SLIDE_RAD_S = 0.5
 _MIN_SPEED_M_S = 0.1
-_RE_DEFLECTION = 1.0 / 3.0
 
 
 @dataclass(frozen=True)
@@ -194,14 +194,11 @@ class TractorModel:
 
     def _constants(self) -> tuple[float, ...]:
         """Every constant the right-hand side needs, in one tuple (one lookup per call)."""
-        tyre = self.tyre
         return (self.tau_f, self.tau_r, self.r_f, self.r_r, self.coupling, self.i_eq, self.i_f,
                 self.i_r, self.wheelbase, self.l_sf, self.h, self.h_sf, self.k_f, self.c_f,
                 self.k_tf2, self.k_tr2, self.c_tf2, self.c_tr2, self.j, self.j_o, self.m,
                 self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r,
-                tyre.friction, tyre.friction_load_sensitivity, tyre.slip_stiffness_per_load,
-                tyre.slip_stiffness_load_sensitivity, tyre.shape_factor, tyre.curvature_factor,
-                1.0 / tyre.relaxation_length_m)
+                1.0 / self.tyre.relaxation_length_m)
 
     def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
                     m_drive: float) -> tuple[list[float], tuple[float, ...]]:
@@ -214,8 +211,8 @@ class TractorModel:
         """
         x, v, w_f, w_r, _, _, b_f, b_r, phi, dphi, d_r, dd_r, d_f = y
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
-         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r, mu0, p_mu, k_x, p_k,
-         shape, curv, inv_sigma) = self._const
+         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r, inv_sigma) = self._const
+        tyre = self.tyre
         # Dry friction brakes lose their torque only at sliding standstill.
         sat_f = min(1.0, max(-1.0, w_f / _BRAKE_SLIDE_RAD_S))
         sat_r = min(1.0, max(-1.0, w_r / _BRAKE_SLIDE_RAD_S))
@@ -255,24 +252,12 @@ class TractorModel:
         fz_f = fz_f0 + dz_f
         fz_r = fz_r0 + dz_r
         speed = max(abs(v), _MIN_SPEED_M_S)
-        # A tyre's effective rolling radius shrinks by about a third of its extra deflection
-        # (Pacejka 2002, Section 8.2): load transfer makes the front wheels effectively slower.
-        slip_f = (w_f * (re_f - _RE_DEFLECTION * d_f) - v) / speed
-        slip_r = (w_r * (re_r - _RE_DEFLECTION * d_r) - v) / speed
+        slip_f = (w_f * effective_rolling_radius_m(re_f, d_f) - v) / speed
+        slip_r = (w_r * effective_rolling_radius_m(re_r, d_r) - v) / speed
         scale = self.stiffness_scale(x) if self.variation else 1.0
-        # Magic Formula per axle (two tyres, each at half the axle load), inlined for speed:
-        # the same as -2 * tyres.longitudinal_force_n(...) (test_sim_model checks it).
-        bf_ss = br_ss = 0.0
-        if fz_f > 0.0:
-            dfz = (fz_f - fz_f0) / fz_f0
-            d = mu0 * (1.0 + p_mu * dfz) * fz_f
-            bk = k_x * (1.0 + p_k * dfz) * fz_f * scale / (shape * d) * slip_f
-            bf_ss = -d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk))))
-        if fz_r > 0.0:
-            dfz = (fz_r - fz_r0) / fz_r0
-            d = mu0 * (1.0 + p_mu * dfz) * fz_r
-            bk = k_x * (1.0 + p_k * dfz) * fz_r * scale / (shape * d) * slip_r
-            br_ss = -d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk))))
+        # Two tyres per axle, each at half the axle load and half its nominal load.
+        bf_ss = -2.0 * longitudinal_force_n(tyre, slip_f, 0.5 * fz_f, 0.5 * fz_f0, scale)
+        br_ss = -2.0 * longitudinal_force_n(tyre, slip_r, 0.5 * fz_r, 0.5 * fz_r0, scale)
         rate = speed * inv_sigma
         accel_x = -(b_f + b_r) / m
         deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (bf_ss - b_f), rate * (br_ss - b_r),

@@ -70,6 +70,15 @@ FIELD_SOIL = TyreParams(friction=0.65, slip_stiffness_per_load=4.0, shape_factor
 PRESETS = {'asphalt': ASPHALT, 'field-soil': FIELD_SOIL}
 """Surface presets by name."""
 
+ROLLING_RADIUS_DEFLECTION_SHARE = 1.0 / 3.0
+"""Share of a tyre's extra radial deflection by which its effective rolling radius shrinks
+(Pacejka 2002, Section 8.2): load transfer makes the loaded wheels effectively slower."""
+
+
+def effective_rolling_radius_m(unloaded_radius_m: float, extra_deflection_m: float) -> float:
+    """Effective rolling radius R_e of a tyre compressed ``extra_deflection_m`` beyond static."""
+    return unloaded_radius_m - ROLLING_RADIUS_DEFLECTION_SHARE * extra_deflection_m
+
 
 def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_load_n: float,
                          stiffness_scale: float = 1.0) -> float:
