@@ -33,9 +33,11 @@ def register(subparsers: Any) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS parameter YAML of the tractor (default: the paper tractor)')
-    parser.add_argument('--manoeuvre', default='brake', metavar='brake|traction|FILE.yaml',
-                        help='the paper\'s braking run, a traction run, or a YAML torque '
-                        'profile (default: brake)')
+    parser.add_argument('--manoeuvre', default='brake',
+                        metavar='brake|traction|day|FILE.yaml',
+                        help='the paper\'s braking run, a traction run, a stop-and-go day '
+                        '(10 braking and traction events over 3 min), or a YAML file: a '
+                        'torque profile or a day (docs/simulator.md; default: brake)')
     parser.add_argument('--decel-g', type=finite, default=None, metavar='A',
                         help='longitudinal acceleration in g: negative for brake (default '
                         '-0.5), positive for traction (default 0.2)')
@@ -85,7 +87,10 @@ def run(args: argparse.Namespace) -> int:
         manoeuvre: Any = args.manoeuvre
     elif args.decel_g is not None:
         raise ManoeuvreError('--decel-g applies to the brake and traction manoeuvres; a '
-                             'manoeuvre file sets its own torques')
+                             'day or a manoeuvre file sets its own torques')
+    elif args.manoeuvre == 'day':
+        manoeuvre = 'day'
+
     else:
         manoeuvre = load_manoeuvre(args.manoeuvre)
     result = run_scenario(params, manoeuvre, args.decel_g, profile=args.profile,

@@ -49,7 +49,8 @@ PAPER_BRAKE_START_S = 2.0
 BUILD_UP_S = 0.3
 """Duration of the brake torque build-up (half-cosine), s; quick, as in Fig. 5."""
 
-MAX_DURATION_S = 600.0
+MAX_DURATION_S = 8 * 3600.0
+"""Longest manoeuvre, s: a working day."""
 _PROFILE_KEYS = ('time_s', 'front_brake_nm', 'rear_brake_nm', 'drive_nm')
 _TOP_KEYS = ('name', 'initial_speed_m_s', 'duration_s', 'stop_speed_m_s', 'profile')
 
@@ -69,10 +70,10 @@ class Manoeuvre:
 
     def __post_init__(self) -> None:
         """Validate limits and knots; every message names the offending field."""
-        _check_number('initial_speed_m_s', self.initial_speed_m_s, 0.5, 60.0)
+        _check_number('initial_speed_m_s', self.initial_speed_m_s, 0.0, 60.0)
         _check_number('duration_s', self.duration_s, 0.0, MAX_DURATION_S, low_open=True)
         _check_number('stop_speed_m_s', self.stop_speed_m_s, 0.0, self.initial_speed_m_s,
-                      high_open=True)
+                      high_open=self.initial_speed_m_s > 0.0)
         n = len(self.time_s)
         if n < 1:
             raise ManoeuvreError('profile.time_s needs at least one knot')
@@ -158,6 +159,12 @@ def paper_braking(params: TractorParams, effective_mass_kg: float, accel_g: floa
         rear_brake_nm=tuple(rear * s for s in shape), drive_nm=tuple(0.0 for _ in shape))
 
 
+def drive_torque_for(params: TractorParams, effective_mass_kg: float, accel_g: float) -> float:
+    """Drive torque at the rear hub inputs giving ``accel_g`` (> 0) on rigid wheels, N m."""
+    return (effective_mass_kg * accel_g * GRAVITY_M_S2 * params.rear_hub_ratio
+            * params.rear_wheel_radius_m)
+
+
 def traction(params: TractorParams, effective_mass_kg: float, accel_g: float = 0.2, *,
              initial_speed_m_s: float = 3.0, duration_s: float = 6.0,
              build_up_s: float = BUILD_UP_S) -> Manoeuvre:
@@ -165,8 +172,7 @@ def traction(params: TractorParams, effective_mass_kg: float, accel_g: float = 0
     if not accel_g > 0.0:
         raise ManoeuvreError(f'--decel-g = {accel_g}: a traction run needs a positive '
                              f'acceleration, e.g. 0.2')
-    drive = (effective_mass_kg * accel_g * GRAVITY_M_S2 * params.rear_hub_ratio
-             * params.rear_wheel_radius_m)
+    drive = drive_torque_for(params, effective_mass_kg, accel_g)
     times, shape = _ramp(PAPER_BRAKE_START_S, build_up_s, drive)
     times, shape = [0.0] + times + [duration_s], [0.0] + shape + [drive]
     zeros = tuple(0.0 for _ in times)
@@ -175,11 +181,140 @@ def traction(params: TractorParams, effective_mass_kg: float, accel_g: float = 0
                      front_brake_nm=zeros, rear_brake_nm=zeros, drive_nm=tuple(shape))
 
 
-def manoeuvre_from_mapping(doc: Mapping[str, Any], where: str = 'manoeuvre') -> Manoeuvre:
-    """Build a manoeuvre from the YAML structure of the module docstring."""
+@dataclass(frozen=True)
+class WorkingDay:
+    """
+    A stop-and-go day: ``events`` braking and traction events over ``minutes``, with stops.
+
+    The day starts at rest with the brakes on and is a sequence of ``events / 2`` equal
+    cycles: 1 s at rest, the brakes released while the drive torque builds up (pulling away:
+    a traction event at ``traction_g`` up to about ``speed_m_s``), the drive released, 3 s of
+    rolling, then the brakes applied for ``brake_g`` and held through the stop and the
+    standstill until the cycle ends. The i-th cycle takes the i-th entry of each list
+    (cycling through it). Torques are the rigid-wheel feedforward of :func:`brake_torque_for`
+    and :func:`drive_torque_for`; the speeds reached are within a few per cent of the targets.
+    """
+
+    minutes: float = 3.0
+    events: int = 10
+    brake_g: tuple[float, ...] = (-0.3, -0.5, -0.2)
+    traction_g: tuple[float, ...] = (0.15, 0.25)
+    speed_m_s: tuple[float, ...] = (6.0, 10.0, 8.0)
+
+    def __post_init__(self) -> None:
+        """Validate the counts and levels; every message names the offending field."""
+        _check_number('day.minutes', self.minutes, 0.0, MAX_DURATION_S / 60.0, low_open=True)
+        if (isinstance(self.events, bool) or not isinstance(self.events, int)
+                or self.events < 2 or self.events % 2):
+            raise ManoeuvreError(f'day.events = {self.events!r}: an even number >= 2 (each '
+                                 f'pull-away is followed by a stop)')
+        for key, low, high in (('brake_g', -1.0, 0.0), ('traction_g', 0.0, 0.6),
+                               ('speed_m_s', 0.0, 30.0)):
+            values = getattr(self, key)
+            if not values:
+                raise ManoeuvreError(f'day.{key} needs at least one value')
+            for value in values:
+                _check_number(f'day.{key}', value, low, high, low_open=key != 'brake_g',
+                              high_open=key == 'brake_g')
+
+
+_DAY_KEYS = tuple(f.name for f in WorkingDay.__dataclass_fields__.values())
+_REST_BEFORE_S = 1.0
+_ROLL_S = 3.0
+_MIN_STANDSTILL_S = 3.0
+
+
+def working_day(params: TractorParams, effective_mass_kg: float,
+                day: WorkingDay = WorkingDay()) -> Manoeuvre:
+    """Build the torque histories of ``day`` for this tractor (see :class:`WorkingDay`)."""
+    cycles = day.events // 2
+    cycle_s = 60.0 * day.minutes / cycles
+    times: list[float] = [0.0]
+    front: list[float] = []
+    rear: list[float] = []
+    drive: list[float] = []
+    held = brake_torque_for(params, effective_mass_kg, day.brake_g[0])
+    front.append(held[0])
+    rear.append(held[1])
+    drive.append(0.0)
+
+    def add(t_s: float, f_nm: float, r_nm: float, d_nm: float) -> None:
+        times.append(t_s)
+        front.append(f_nm)
+        rear.append(r_nm)
+        drive.append(d_nm)
+
+    for i in range(cycles):
+        start = i * cycle_s
+        brake_g = day.brake_g[i % len(day.brake_g)]
+        accel_g = day.traction_g[i % len(day.traction_g)]
+        speed = day.speed_m_s[i % len(day.speed_m_s)]
+        brake = brake_torque_for(params, effective_mass_kg, brake_g)
+        torque = drive_torque_for(params, effective_mass_kg, accel_g)
+        accel_s = speed / (accel_g * GRAVITY_M_S2)
+        need = (_REST_BEFORE_S + 3 * BUILD_UP_S + accel_s + _ROLL_S
+                + speed / (-brake_g * GRAVITY_M_S2) + _MIN_STANDSTILL_S)
+        if need > cycle_s:
+            raise ManoeuvreError(
+                f'day: cycle {i + 1} needs {need:.1f} s (pull away to {speed:g} m/s at '
+                f'{accel_g:g} g, {_ROLL_S:g} s rolling, stop at {brake_g:g} g, '
+                f'{_MIN_STANDSTILL_S:g} s at rest) but has {cycle_s:.1f} s of '
+                f'{day.minutes:g} min / {cycles}; give more minutes or fewer events')
+        t = start + _REST_BEFORE_S
+        ramp_t, ramp = _ramp(t, BUILD_UP_S, 1.0)
+        for tk, share in zip(ramp_t, ramp):   # brakes released as the drive builds up
+            add(tk, held[0] * (1.0 - share), held[1] * (1.0 - share), torque * share)
+        t = ramp_t[-1] + accel_s
+        ramp_t, ramp = _ramp(t, BUILD_UP_S, 1.0)
+        for tk, share in zip(ramp_t, ramp):
+            add(tk, 0.0, 0.0, torque * (1.0 - share))
+        t = ramp_t[-1] + _ROLL_S
+        ramp_t, ramp = _ramp(t, BUILD_UP_S, 1.0)
+        for tk, share in zip(ramp_t, ramp):
+            add(tk, brake[0] * share, brake[1] * share, 0.0)
+        held = brake
+    duration = 60.0 * day.minutes
+    add(duration, held[0], held[1], 0.0)
+    return Manoeuvre(name=f'day {day.minutes:g} min, {day.events} events',
+                     initial_speed_m_s=0.0, duration_s=duration, stop_speed_m_s=0.0,
+                     time_s=tuple(times), front_brake_nm=tuple(front),
+                     rear_brake_nm=tuple(rear), drive_nm=tuple(drive))
+
+
+def _day_from_mapping(doc: Mapping[str, Any], where: str) -> WorkingDay:
+    """A :class:`WorkingDay` from a file's ``day`` section (and optional ``name``)."""
+    unknown = sorted(set(doc) - {'name', 'day'})
+    if unknown:
+        raise ManoeuvreError(f'{where}: unknown field(s) {", ".join(unknown)} beside day '
+                             f'(a day file has name and day only)')
+    section = doc['day']
+    if not isinstance(section, Mapping):
+        raise ManoeuvreError(f'{where}: day must be a mapping of {", ".join(_DAY_KEYS)}')
+    unknown = sorted(set(section) - set(_DAY_KEYS))
+    if unknown:
+        raise ManoeuvreError(f'{where}: unknown field(s) day.{", day.".join(unknown)}; '
+                             f'expected {", ".join(_DAY_KEYS)}')
+    fields: dict[str, Any] = {}
+    for key, value in section.items():
+        if key in ('brake_g', 'traction_g', 'speed_m_s'):
+            value = value if isinstance(value, list) else [value]
+            fields[key] = tuple(value)
+        else:
+            fields[key] = value
+    try:
+        return WorkingDay(**fields)
+    except ManoeuvreError as err:
+        raise ManoeuvreError(f'{where}: {err}') from err
+
+
+def manoeuvre_from_mapping(doc: Mapping[str, Any], where: str = 'manoeuvre'
+                           ) -> Manoeuvre | WorkingDay:
+    """Build a manoeuvre (or a working day) from the YAML structure of the module docstring."""
     if not isinstance(doc, Mapping):
         raise ManoeuvreError(f'{where}: the file must be a mapping with initial_speed_m_s, '
-                             f'duration_s and profile')
+                             f'duration_s and profile, or with day')
+    if 'day' in doc:
+        return _day_from_mapping(doc, where)
     unknown = sorted(set(doc) - set(_TOP_KEYS))
     if unknown:
         raise ManoeuvreError(f'{where}: unknown field(s) {", ".join(unknown)}; expected '
@@ -215,7 +350,7 @@ def manoeuvre_from_mapping(doc: Mapping[str, Any], where: str = 'manoeuvre') -> 
         raise ManoeuvreError(f'{where}: {err}') from err
 
 
-def load_manoeuvre(path: str | Path) -> Manoeuvre:
+def load_manoeuvre(path: str | Path) -> Manoeuvre | WorkingDay:
     """Read a manoeuvre YAML file (see the module docstring)."""
     path = Path(path)
     try:

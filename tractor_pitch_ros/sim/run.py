@@ -28,7 +28,8 @@ from tractor_pitch_ros.core.antidive import AxleForces, anti_dive_line
 from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.pitch import steady_pitch_rad, tyre_pitch_rad
-from tractor_pitch_ros.sim.manoeuvres import Manoeuvre, paper_braking, traction
+from tractor_pitch_ros.sim.manoeuvres import (
+    Manoeuvre, WorkingDay, paper_braking, traction, working_day)
 from tractor_pitch_ros.sim.sensors import (
     PROFILES, SENSOR_SETS, RunErrors, SensorData, draw_errors, simulate_sensors)
 from tractor_pitch_ros.sim.tractor import AUX_NAMES, STATE_NAMES, SimParams, TractorModel
@@ -38,6 +39,10 @@ DEFAULT_STEP_S = 0.004
 """Integration step, s: 250 Hz truth rows; the 500 Hz sensors interpolate between them."""
 
 _IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+
+
+class DivergenceError(ManoeuvreError):
+    """The integration left the physical range: a non-finite or runaway state."""
 _AUX = {name: i for i, name in enumerate(AUX_NAMES)}
 
 
@@ -60,10 +65,9 @@ class Trajectory:
         return self.aux[:, _AUX[name]]
 
 
-def _actuators(model: TractorModel, torques: np.ndarray) -> np.ndarray:
-    """(front, rear, drive) -> (hub, body, rear, drive) for the configured brake location."""
-    hub_body = np.array([model.split_front_brake(1.0)])
-    front = torques[:, :1] * hub_body
+def _actuators(hub_body: tuple[float, float], torques: np.ndarray) -> np.ndarray:
+    """(front, rear, drive) -> (hub, body, rear, drive); ``hub_body``: the front split."""
+    front = torques[:, :1] * np.array([hub_body])
     return np.hstack([front, torques[:, 1:]])
 
 
@@ -108,36 +112,74 @@ def initial_state(model: TractorModel, speed_m_s: float, u0: tuple[float, ...]) 
     return fill(solution)
 
 
+# A state beyond these magnitudes is a diverged (runaway) run, whatever the manoeuvre:
+# ten times the fastest tractor, wheel spin of 100 m/s, forces of ten times the weight of a
+# 50 t vehicle, 30 degrees of pitch, 0.5 m of tyre compression.
+_RUNAWAY = {'v': 100.0, 'w_f': 250.0, 'w_r': 250.0, 'B_f': 5.0e6, 'B_r': 5.0e6, 'phi': 0.5,
+            'phi_rate': 20.0, 'd_r': 0.5, 'd_r_rate': 50.0, 'd_f': 0.5}
+_CHECKED = [(i, name, _RUNAWAY[name]) for i, name in enumerate(STATE_NAMES) if name in _RUNAWAY]
+_BLOCK_STEPS = 2500
+
+
+def _check_state(t_s: float, y: list[float]) -> None:
+    """Refuse a non-finite or runaway state, naming the time and the state entry."""
+    for i, name, limit in _CHECKED:
+        if not -limit < y[i] < limit:   # also False for NaN
+            raise DivergenceError(f'the simulation diverged at t = {t_s:.3f} s: state {name} '
+                                  f'= {y[i]:.6g} (limit {limit:g}); no output written')
+
+
 def simulate(model: TractorModel, manoeuvre: Manoeuvre,
              step_s: float = DEFAULT_STEP_S) -> Trajectory:
-    """Integrate ``manoeuvre`` on ``model`` with RK4; one row per step (and the initial one)."""
+    """
+    Integrate ``manoeuvre`` on ``model`` with RK4; one row per step (and the initial one).
+
+    Raises :class:`DivergenceError` at the first non-finite or runaway state.
+    """
     if not 0.0 < step_s <= 0.01:
         raise ParameterError(f'integration step {step_s} s is out of range (0, 0.01] s')
     manoeuvre.check_for(model.params)
     steps = int(math.floor(manoeuvre.duration_s / step_s + 1e-9))
-    half = np.arange(2 * steps + 1) * (0.5 * step_s)
-    u_half = _actuators(model, manoeuvre.torques(half))
-    u_list = u_half.tolist()
-    y = initial_state(model, manoeuvre.initial_speed_m_s, tuple(u_list[0]))
-    states: list[list[float]] = []
-    aux: list[tuple[float, ...]] = []
+    hub_body = model.split_front_brake(1.0)
+    y = initial_state(model, manoeuvre.initial_speed_m_s,
+                      tuple(_actuators(hub_body, manoeuvre.torques(np.zeros(1)))[0].tolist()))
+    _check_state(0.0, y)
+    blocks: list[tuple[np.ndarray, ...]] = []
     f = model.derivatives
     stop = manoeuvre.stop_speed_m_s
     h, h2, h6 = step_s, 0.5 * step_s, step_s / 6.0
-    for k in range(steps + 1):
-        k1, a1 = f(y, *u_list[2 * k])
-        states.append(y)
-        aux.append(a1)
-        if k == steps or y[1] <= stop:
+    done = False
+    for first in range(0, steps + 1, _BLOCK_STEPS):
+        last = min(first + _BLOCK_STEPS, steps + 1)
+        u_half = _actuators(hub_body, manoeuvre.torques(
+            np.arange(2 * first, 2 * last + 1) * (0.5 * step_s)))
+        u_list = u_half.tolist()
+        states: list[list[float]] = []
+        aux: list[tuple[float, ...]] = []
+        for k in range(last - first):
+            k1, a1 = f(y, *u_list[2 * k])
+            states.append(y)
+            aux.append(a1)
+            if first + k == steps or (stop > 0.0 and y[1] <= stop):
+                done = True
+                break
+            ua, ub = u_list[2 * k + 1], u_list[2 * k + 2]
+            try:
+                k2, _ = f([a + h2 * b for a, b in zip(y, k1)], *ua)
+                k3, _ = f([a + h2 * b for a, b in zip(y, k2)], *ua)
+                k4, _ = f([a + h * b for a, b in zip(y, k3)], *ub)
+                y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
+            except (ArithmeticError, ValueError) as err:   # math domain errors, overflow
+                raise DivergenceError(f'the simulation diverged at t = {(first + k) * h:.3f} s '
+                                      f'({err}); no output written') from err
+            _check_state((first + k + 1) * h, y)
+        n = len(states)
+        blocks.append((np.array(states), np.array(aux), u_half[:2 * n:2]))
+        if done:
             break
-        ua, ub = u_list[2 * k + 1], u_list[2 * k + 2]
-        k2, _ = f([a + h2 * b for a, b in zip(y, k1)], *ua)
-        k3, _ = f([a + h2 * b for a, b in zip(y, k2)], *ua)
-        k4, _ = f([a + h * b for a, b in zip(y, k3)], *ub)
-        y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
-    n = len(states)
-    return Trajectory(t_s=np.arange(n) * step_s, states=np.array(states), aux=np.array(aux),
-                      torques=u_half[:2 * n:2])
+    states_all, aux_all, torques = (np.concatenate(part) for part in zip(*blocks))
+    return Trajectory(t_s=np.arange(len(states_all)) * step_s, states=states_all, aux=aux_all,
+                      torques=torques)
 
 
 def _cell(value: float | None) -> float:
@@ -197,14 +239,26 @@ Forces and torques are axle totals in the paper's braking-positive sense; brake 
 brakes; slips ISO 8855 (negative braking); ``decel_g`` = -accel/g."""
 
 
+STANDSTILL_M_S = 0.1
+"""Below this speed the tractor is at rest: the line is undefined (no deceleration)."""
+
+LINE_COLUMNS = ('bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
+                'anti_dive_pct')
+"""Truth columns of the 100 % line, empty at rest (the pitch columns stay: a 4x4 at rest
+with its brakes on keeps the driveline's wind-up forces and the pitch they give)."""
+
+
 def truth_table(params: TractorParams, traj: Trajectory) -> dict[str, np.ndarray]:
-    """Every column of :data:`TRUTH_COLUMNS` for the trajectory ``traj``."""
-    b_f, b_r = traj.state('B_f'), traj.state('B_r')
+    """Every column of :data:`TRUTH_COLUMNS` for the trajectory ``traj`` (line empty at rest)."""
+    b_f, b_r = traj.signal('B_f_n'), traj.signal('B_r_n')
     mf_prime = traj.signal('mf_prime_nm')
     front_brake = traj.torques[:, 0] + traj.torques[:, 1]
     braking = (front_brake + traj.torques[:, 2]) > 0.0
     table = {'time_s': traj.t_s}
     table.update(line_truth(params, b_f, b_r, mf_prime, traj.signal('mbrk_nm'), braking))
+    at_rest = np.abs(traj.state('v')) < STANDSTILL_M_S
+    for key in LINE_COLUMNS:
+        table[key][at_rest] = math.nan
     accel = traj.signal('accel_x_m_s2')
     table.update({
         'pitch_deg': np.degrees(traj.state('phi')),
@@ -257,7 +311,7 @@ def build_model(params: TractorParams, profile: str = 'standard',
     return TractorModel(params, sim, TYRE_PRESETS[SURFACES[profile]])
 
 
-def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre = 'brake',
+def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
                  accel_g: float | None = None, *, profile: str = 'standard',
                  sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                  step_s: float = DEFAULT_STEP_S) -> RunResult:
@@ -265,7 +319,8 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre = 'brake',
     Simulate one run end to end: draw the errors, integrate, derive truth and sensors.
 
     ``manoeuvre`` is ``'brake'`` (the paper's run, ``accel_g`` default -0.5), ``'traction'``
-    (``accel_g`` default 0.2) or a :class:`Manoeuvre`.
+    (``accel_g`` default 0.2), ``'day'`` (the default :class:`WorkingDay`), a
+    :class:`WorkingDay` or a :class:`Manoeuvre`.
     """
     if sensor_set not in SENSOR_SETS:
         raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
@@ -282,10 +337,14 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre = 'brake',
                                -0.5 if accel_g is None else accel_g)
     elif manoeuvre == 'traction':
         chosen = traction(params, model.effective_mass_kg, 0.2 if accel_g is None else accel_g)
+    elif manoeuvre == 'day' or isinstance(manoeuvre, WorkingDay):
+        day = manoeuvre if isinstance(manoeuvre, WorkingDay) else WorkingDay()
+        chosen = working_day(params, model.effective_mass_kg, day)
     elif isinstance(manoeuvre, Manoeuvre):
         chosen = manoeuvre
     else:
-        raise ManoeuvreError(f'unknown manoeuvre {manoeuvre!r}: brake, traction or a file')
+        raise ManoeuvreError(f'unknown manoeuvre {manoeuvre!r}: brake, traction, day or a '
+                             f'file')
     traj = simulate(model, chosen, step_s)
     truth = truth_table(params, traj)
     angles = np.stack([traj.state('th_f'), traj.state('th_r')], axis=1)

@@ -45,6 +45,9 @@ import numpy as np
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.fields import num, validate
 
+SLIP_MIN_SPEED_M_S = 0.1
+"""Below this radar speed ``wheel_slip`` carries NaN (the slip ratio is singular at rest)."""
+
 SENSOR_SETS = ('production', 'instrumented')
 """Production tractor sensors, or those plus hub torque transducers and an orientation."""
 
@@ -301,7 +304,8 @@ def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles
     radius = np.array([params.front_wheel_radius_m] * 2 + [params.rear_wheel_radius_m] * 2)
     with np.errstate(divide='ignore', invalid='ignore'):
         slip = (speeds[latest] * radius - radar[:, None]) / np.abs(radar)[:, None]
-    slip[~np.isfinite(slip)] = np.nan
+    # A controller reports no slip near rest, where the ratio is singular (NaN: not measured).
+    slip[~np.isfinite(slip) | (np.abs(radar) < SLIP_MIN_SPEED_M_S)[:, None]] = np.nan
     slip_stream = JointStream(_to_ns(t_radar), position=slip)
     return SensorData(wheel, brake_stream, slip_stream, SpeedStream(_to_ns(t_radar), radar),
                       imu)

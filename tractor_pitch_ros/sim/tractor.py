@@ -71,7 +71,8 @@ from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.fields import num, validate
 from tractor_pitch_ros.sim.tyres import (
-    ASPHALT, TyreParams, effective_rolling_radius_m, longitudinal_force_n)
+    ASPHALT, TyreParams, axle_braking_force_rate_n_s, effective_rolling_radius_m,
+    low_speed_damping_n_s_m)
 
 STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
                'd_r', 'd_r_rate', 'd_f')
@@ -79,13 +80,15 @@ STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi
 
 AUX_NAMES = ('mf_prime_nm', 'mbrk_nm', 'load_front_n', 'load_rear_n', 'slip_front',
              'slip_rear', 'accel_x_m_s2', 'accel_up_m_s2', 'front_wheel_torque_nm',
-             'rear_wheel_torque_nm', 'w_f_rate', 'w_r_rate')
+             'rear_wheel_torque_nm', 'w_f_rate', 'w_r_rate', 'B_f_n', 'B_r_n')
 """Signals the model evaluates alongside the derivatives (axle totals, braking-positive
 torques on the wheels: ``front_wheel_torque_nm`` is M_f of Eq. 20)."""
 
-# Below this spin rate (rad/s) a friction brake's torque falls linearly to zero, so a locked
-# wheel does not reverse: dry friction opposes the sliding direction.
-_BRAKE_SLIDE_RAD_S = 0.5
+# Brakes stick (static friction) while the spin is within this band, rad/s, and a held spin
+# decays with this time constant, s (Karnopp's stick-slip model for fixed-step integration).
+_STICK_RAD_S = 0.1
+_STICK_TIME_S = 0.02
+# Below this speed the slip ratio is not reported (undefined at rest), m/s.
 _MIN_SPEED_M_S = 0.1
 
 
@@ -197,8 +200,7 @@ class TractorModel:
         return (self.tau_f, self.tau_r, self.r_f, self.r_r, self.coupling, self.i_eq, self.i_f,
                 self.i_r, self.wheelbase, self.l_sf, self.h, self.h_sf, self.k_f, self.c_f,
                 self.k_tf2, self.k_tr2, self.c_tf2, self.c_tr2, self.j, self.j_o, self.m,
-                self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r,
-                1.0 / self.tyre.relaxation_length_m)
+                self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r)
 
     def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
                     m_drive: float) -> tuple[list[float], tuple[float, ...]]:
@@ -209,22 +211,30 @@ class TractorModel:
         rear brake torque; ``m_drive``: drive torque at the rear hub inputs (all axle totals,
         N m, at the brakes, ahead of the hub reductions).
         """
-        x, v, w_f, w_r, _, _, b_f, b_r, phi, dphi, d_r, dd_r, d_f = y
+        x, v, w_f, w_r, _, _, bs_f, bs_r, phi, dphi, d_r, dd_r, d_f = y
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
-         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r, inv_sigma) = self._const
+         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r) = self._const
         tyre = self.tyre
-        # Dry friction brakes lose their torque only at sliding standstill.
-        sat_f = min(1.0, max(-1.0, w_f / _BRAKE_SLIDE_RAD_S))
-        sat_r = min(1.0, max(-1.0, w_r / _BRAKE_SLIDE_RAD_S))
-        hub, onbody, rear = m_hub * sat_f, m_body * sat_f, m_rear * sat_r
+        slide_f = w_f * effective_rolling_radius_m(re_f, d_f) - v
+        slide_r = w_r * effective_rolling_radius_m(re_r, d_r) - v
+        # The braking forces on the road: the relaxing states plus the low-speed damping.
+        b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slide_f
+        b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slide_r
+        drive = m_drive / tau_r
         if self.four_wd:
-            wd_r = (r_r * b_r + c * r_f * b_f - (rear - m_drive) / tau_r
-                    - c * (hub + onbody) / tau_f) / i_eq
+            ext = r_r * b_r + c * r_f * b_f + drive
+            held = _brake_share(w_r, ext, m_rear / tau_r + c * (m_hub + m_body) / tau_f)
+            wd_r = (ext - held[1]) / i_eq - held[2]
             wd_f = c * wd_r
+            hub, onbody = m_hub * held[0], m_body * held[0]
             mf_prime = tau_f * (r_f * b_f - hub / tau_f - i_f * wd_f)
         else:
-            wd_f = (r_f * b_f - (hub + onbody) / tau_f) / i_f
-            wd_r = (r_r * b_r - (rear - m_drive) / tau_r) / i_r
+            ext_f, ext_r = r_f * b_f, r_r * b_r + drive
+            held_f = _brake_share(w_f, ext_f, (m_hub + m_body) / tau_f)
+            held_r = _brake_share(w_r, ext_r, m_rear / tau_r)
+            wd_f = (ext_f - held_f[1]) / i_f - held_f[2]
+            wd_r = (ext_r - held_r[1]) / i_r - held_r[2]
+            hub, onbody = m_hub * held_f[0], m_body * held_f[0]
             mf_prime = onbody
         m_f = r_f * b_f - i_f * wd_f
         m_r = r_r * b_r - i_r * wd_r
@@ -251,17 +261,40 @@ class TractorModel:
             drdd = -accel_up - l_r * phidd
         fz_f = fz_f0 + dz_f
         fz_r = fz_r0 + dz_r
-        speed = max(abs(v), _MIN_SPEED_M_S)
-        slip_f = (w_f * effective_rolling_radius_m(re_f, d_f) - v) / speed
-        slip_r = (w_r * effective_rolling_radius_m(re_r, d_r) - v) / speed
         scale = self.stiffness_scale(x) if self.variation else 1.0
-        # Two tyres per axle, each at half the axle load and half its nominal load.
-        bf_ss = -2.0 * longitudinal_force_n(tyre, slip_f, 0.5 * fz_f, 0.5 * fz_f0, scale)
-        br_ss = -2.0 * longitudinal_force_n(tyre, slip_r, 0.5 * fz_r, 0.5 * fz_r0, scale)
-        rate = speed * inv_sigma
         accel_x = -(b_f + b_r) / m
-        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (bf_ss - b_f), rate * (br_ss - b_r),
+        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r,
+                 axle_braking_force_rate_n_s(tyre, bs_f, slide_f, v, fz_f, fz_f0, scale),
+                 axle_braking_force_rate_n_s(tyre, bs_r, slide_r, v, fz_r, fz_r0, scale),
                  dphi, phidd, dd_r, drdd, dd_f]
+        speed = abs(v)
+        slip_f, slip_r = ((slide_f / speed, slide_r / speed) if speed >= _MIN_SPEED_M_S
+                          else (math.nan, math.nan))
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
-               wd_f, wd_r)
+               wd_f, wd_r, b_f, b_r)
         return deriv, aux
+
+
+def _brake_share(spin_rad_s: float, other_nm: float, capacity_nm: float
+                 ) -> tuple[float, float, float]:
+    """
+    Dry friction brakes on one spin equation, with static friction (Karnopp's model).
+
+    ``other_nm`` is every other torque on the spin, ``capacity_nm`` (>= 0) the brakes' full
+    torque, both referred to the spin. Returns the share of its full torque each brake gives
+    (-1..1, + opposing forward spin), that torque on the spin, and an extra spin deceleration:
+    a sliding brake gives its full torque against the spin; a wheel inside the sticking band
+    whose other torques the brakes can hold stays held (the brakes give exactly those torques
+    and the residual spin decays with ``_STICK_TIME_S``); otherwise the brakes slip against
+    the other torques.
+    """
+    if spin_rad_s >= _STICK_RAD_S:
+        return 1.0, capacity_nm, 0.0
+    if spin_rad_s <= -_STICK_RAD_S:
+        return -1.0, -capacity_nm, 0.0
+    if capacity_nm <= 0.0:
+        return 0.0, 0.0, 0.0
+    if abs(other_nm) <= capacity_nm:
+        return other_nm / capacity_nm, other_nm, spin_rad_s / _STICK_TIME_S
+    share = math.copysign(1.0, other_nm)
+    return share, share * capacity_nm, 0.0

@@ -12,6 +12,22 @@ with the slip ratio k = (omega R_e - v)/|v| (ISO 8855; negative in braking, so F
 the paper's braking force is B = -F_x). The force builds up with the tyre's longitudinal
 relaxation length sigma (Pacejka 2002, Section 7.2): dF/dt = (|v|/sigma)(F_ss - F).
 
+Low speed. The slip ratio is singular at rest, and so is the relaxation written with it.
+Written with the slip velocity V_sx = omega R_e - v, the build-up |v| F_ss(V_sx/|v|) is
+-K_x V_sx in the linear range for any speed: the tyre is a longitudinal spring of stiffness
+K_x/sigma between rim and road (Pacejka 2002, Section 7.2, the transient slip kappa' with
+sigma dkappa'/dt + |v| kappa' = V_sx). Below the speed V_low (MF-Tyre's VXLOW) the slip inside
+F_ss is taken at the floor V_low, so
+
+    sigma dB/dt = max(|v|, V_low) B_ss(V_sx / max(|v|, V_low)) - |v| B
+
+which is the model above at |v| >= V_low and the linear spring near rest; the force does not
+grow beyond the friction limit D (the contact slides there). As Pacejka's low-speed
+correction (Section 8.4, the damping k_Vlow that fades out with a half cosine up to V_low), a
+damping force -k_Vlow V_sx acts below V_low, so that the tyre springs do not leave the body
+and the wheels oscillating at rest. With the brakes holding the wheels (the simulator's
+static friction brakes), the tractor comes to rest and stays there.
+
 The presets are representative values, not a fit of the paper's tyre: the paper's
 multibody model used tyres measured on dry asphalt with an instrumented hub (its refs. [14],
 [15]), whose coefficients are not published. ``ASPHALT`` takes Pacejka's typical shape factor
@@ -54,6 +70,12 @@ class TyreParams:
     curvature_factor: float = num(0.0, '1', 'Magic Formula curvature factor E', -10.0, 1.0)
     relaxation_length_m: float = num(0.3, 'm', 'longitudinal relaxation length sigma',
                                      0.0, 5.0, low_open=True)
+    low_speed_m_s: float = num(1.0, 'm/s', 'V_low: below it the slip is taken at this speed '
+                               'floor and the low-speed damping acts (MF-Tyre VXLOW)',
+                               0.0, 5.0, low_open=True)
+    low_speed_damping_s_m: float = num(1.5, 's/m', 'k_Vlow0 / F_z: low-speed damping at rest '
+                                       'per unit static load (about half the critical '
+                                       'damping of the body on the tyres)', 0.0, 10.0)
 
     def __post_init__(self) -> None:
         """Validate every coefficient against its range (ParameterError naming it)."""
@@ -99,3 +121,50 @@ def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_l
     bk = b * slip
     e = tyre.curvature_factor
     return d * math.sin(c * math.atan(bk - e * (bk - math.atan(bk))))
+
+
+def axle_braking_force_rate_n_s(tyre: TyreParams, force_n: float, slip_velocity_m_s: float,
+                                speed_m_s: float, load_n: float, nominal_load_n: float,
+                                stiffness_scale: float = 1.0) -> float:
+    """
+    dB/dt of one axle's relaxing braking force ``force_n`` (two tyres, B = -2 F_x), N/s.
+
+    ``slip_velocity_m_s`` is V_sx = omega R_e - v, ``load_n`` and ``nominal_load_n`` the axle's.
+    At |v| >= V_low this is (|v|/sigma)(B_ss(kappa) - B); below it the low-speed form of the
+    module docstring, regular at rest.
+    """
+    speed = abs(speed_m_s)
+    inv_sigma = 1.0 / tyre.relaxation_length_m
+    if speed >= tyre.low_speed_m_s:
+        target = -2.0 * longitudinal_force_n(tyre, slip_velocity_m_s / speed, 0.5 * load_n,
+                                             0.5 * nominal_load_n, stiffness_scale)
+        return speed * inv_sigma * (target - force_n)
+    floor = tyre.low_speed_m_s
+    target = -2.0 * longitudinal_force_n(tyre, slip_velocity_m_s / floor, 0.5 * load_n,
+                                         0.5 * nominal_load_n, stiffness_scale)
+    rate = (floor * target - speed * force_n) * inv_sigma
+    if rate * force_n > 0.0 and abs(force_n) >= peak_force_n(tyre, load_n, nominal_load_n):
+        return 0.0
+    return rate
+
+
+def peak_force_n(tyre: TyreParams, load_n: float, nominal_load_n: float) -> float:
+    """Friction limit D = mu F_z of a load ``load_n`` (any number of tyres sharing it), N."""
+    if load_n <= 0.0:
+        return 0.0
+    dfz = (load_n - nominal_load_n) / nominal_load_n
+    return tyre.friction * (1.0 + tyre.friction_load_sensitivity * dfz) * load_n
+
+
+def low_speed_damping_n_s_m(tyre: TyreParams, speed_m_s: float, static_load_n: float) -> float:
+    """
+    k_Vlow of an axle at ``speed_m_s``: the damping of its slip velocity below V_low, N s/m.
+
+    k_Vlow = k_Vlow0 (1 + cos(pi |v| / V_low)) / 2 (Pacejka 2002, Section 8.4), zero above V_low;
+    k_Vlow0 is ``low_speed_damping_s_m`` times the static load.
+    """
+    speed = abs(speed_m_s)
+    if speed >= tyre.low_speed_m_s:
+        return 0.0
+    return (0.5 * tyre.low_speed_damping_s_m * static_load_n
+            * (1.0 + math.cos(math.pi * speed / tyre.low_speed_m_s)))
