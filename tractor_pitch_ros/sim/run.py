@@ -39,11 +39,11 @@ DEFAULT_STEP_S = 0.004
 """Integration step, s: 250 Hz truth rows; the 500 Hz sensors interpolate between them."""
 
 _IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+_AUX = {name: i for i, name in enumerate(AUX_NAMES)}
 
 
 class DivergenceError(ManoeuvreError):
     """The integration left the physical range: a non-finite or runaway state."""
-_AUX = {name: i for i, name in enumerate(AUX_NAMES)}
 
 
 @dataclass(frozen=True)
