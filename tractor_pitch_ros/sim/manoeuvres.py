@@ -251,7 +251,8 @@ def working_day(params: TractorParams, effective_mass_kg: float,
         speed = day.speed_m_s[i % len(day.speed_m_s)]
         brake = brake_torque_for(params, effective_mass_kg, brake_g)
         torque = drive_torque_for(params, effective_mass_kg, accel_g)
-        accel_s = speed / (accel_g * GRAVITY_M_S2)
+        # The two half-cosine ramps of the drive torque add one build-up time at full torque.
+        accel_s = max(0.0, speed / (accel_g * GRAVITY_M_S2) - BUILD_UP_S)
         need = (_REST_BEFORE_S + 3 * BUILD_UP_S + accel_s + _ROLL_S
                 + speed / (-brake_g * GRAVITY_M_S2) + _MIN_STANDSTILL_S)
         if need > cycle_s:
