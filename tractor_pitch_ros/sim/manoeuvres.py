@@ -283,7 +283,7 @@ def working_day(params: TractorParams, effective_mass_kg: float,
 
 
 def _day_from_mapping(doc: Mapping[str, Any], where: str) -> WorkingDay:
-    """A :class:`WorkingDay` from a file's ``day`` section (and optional ``name``)."""
+    """Build a :class:`WorkingDay` from a file's ``day`` section (and optional ``name``)."""
     unknown = sorted(set(doc) - {'name', 'day'})
     if unknown:
         raise ManoeuvreError(f'{where}: unknown field(s) {", ".join(unknown)} beside day '
