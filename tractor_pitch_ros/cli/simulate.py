@@ -63,6 +63,28 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=run)
 
 
+TRUTH_ROWS_PER_PART = 25_000
+"""Rows of truth.csv formatted at a time (100 s of truth): the text of a long day is never
+held whole."""
+
+
+def write_truth_in_parts(path: Path, truth: dict[str, Any]) -> None:
+    """Write ``truth.csv`` part by part with :func:`write_truth_csv` (the same bytes)."""
+    part_path = path.with_name(path.name + '.part')
+    rows = len(truth['time_s'])
+    try:
+        with path.open('w', encoding='utf-8') as out:
+            for start in range(0, max(rows, 1), TRUTH_ROWS_PER_PART):
+                write_truth_csv(part_path, {key: column[start:start + TRUTH_ROWS_PER_PART]
+                                            for key, column in truth.items()})
+                text = part_path.read_text(encoding='utf-8')
+                out.write(text if start == 0 else text.split('\n', 1)[1])
+    except OSError as err:
+        raise BagError(f'cannot write {path}: {err.strerror}') from err
+    finally:
+        part_path.unlink(missing_ok=True)
+
+
 def describe(args: argparse.Namespace, params: Any, result: Any) -> dict[str, Any]:
     """Describe the run: options, vehicle configuration, the per-run sensor errors."""
     return {
@@ -104,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     count = write_bag(out / 'bag', result.sensors, args.storage,
                       custom_data={'tractor_pitch_ros.simulation': json.dumps(describe(
                           args, params, result))})
-    write_truth_csv(out / 'truth.csv', result.truth)
+    write_truth_in_parts(out / 'truth.csv', result.truth)
     if args.plot is not None:
         from tractor_pitch_ros.plots import plot_run
         plot_run(result.truth, None, args.plot, pole_height_m=params.pole_height_m,
