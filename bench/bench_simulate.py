@@ -7,13 +7,21 @@ columns (with the core's line functions), sensor models, mcap bag writing and tr
 Imports are excluded (they are paid once per process). The first run of a process also pays
 rosbags' one-off serialiser generation (reported as "cold"); the others are "warm".
 Target (issue 3): at least 20x real time.
+
+Then stop-and-go days (issue 11): ``tractor-pitch simulate --manoeuvre`` of a day file (the
+default production sensors), each in its own process so that its wall and CPU time and its
+maximum resident memory are its own: a 1-minute day (4 events) and a longer one
+(``--day-minutes``, default 3 with 10 events, the ``day`` default; three events per minute
+for longer days), and the memory each extra simulated minute costs.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -51,8 +59,42 @@ def one_run(out: Path, accel_g: float) -> tuple[float, float, float, int]:
             count)
 
 
+def day_run(out: Path, minutes: float, events: int) -> tuple[float, float, float]:
+    """Simulate a day in a child process: wall s, CPU s (user + system), max RSS MB."""
+    day_file = out / f'day_{minutes:g}.yaml'
+    day_file.write_text(f'day:\n  minutes: {minutes}\n  events: {events}\n')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               OPENBLAS_NUM_THREADS='1')
+    started = time.perf_counter()
+    child = subprocess.Popen([sys.executable, '-m', 'tractor_pitch_ros.cli', 'simulate',
+                              '--manoeuvre', str(day_file), '--out', str(out / 'day')],
+                             env=env, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - started
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f'the {minutes:g}-minute day failed')
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
+
+
+def days(minutes: float) -> None:
+    """Print the speed and memory of a 1-minute day and of a ``minutes`` one."""
+    events = 10 if minutes == 3.0 else max(2, 2 * round(1.5 * minutes))
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [(m, n, day_run(Path(tmp), m, n)) for m, n in ((1.0, 4), (minutes, events))]
+    for m, n, (wall, cpu, rss) in runs:
+        print(f'day {m:g} min, {n} events: {60 * m / wall:.1f}x real time wall '
+              f'({wall:.1f} s), {60 * m / cpu:.1f}x on CPU time, max RSS {rss:.0f} MB')
+    (m1, _, (_, _, rss1)), (m2, _, (_, _, rss2)) = runs
+    if m2 > m1:
+        print(f'  memory per extra simulated minute: {(rss2 - rss1) / (m2 - m1):.1f} MB')
+
+
 def main() -> int:
-    """Print the cold and warm ratios of both paper runs."""
+    """Print the cold and warm ratios of both paper runs, then the days' figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--day-minutes', type=float, default=3.0,
+                        help='length of the longer day (default 3)')
+    args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for accel_g in (-0.5, -0.3):
             ratios, cpu_ratios = [], []
@@ -69,6 +111,7 @@ def main() -> int:
             print(f'  warm: median {statistics.median(warm):.1f}x, best {max(warm):.1f}x '
                   f'real time over {len(warm)} runs ({statistics.median(warm_cpu):.1f}x on '
                   f'CPU time; target >= 20x)')
+    days(args.day_minutes)
     print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (others slow the '
           f'wall-clock figures; CPU time counts this process only)')
     return 0

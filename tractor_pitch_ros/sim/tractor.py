@@ -58,7 +58,11 @@ m (d_r'' + l_r phi'') = -(dZ_r + F_f + F_zf). Vertical loads are F_z = F_z,stati
 
 Longitudinal: m v' = -(B_f + B_r) (no rolling resistance or drag, as the paper's validation
 model, Section 4). Tyres: slip k = (w R_e - v)/|v| with the true effective rolling radius
-R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|.
+R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|, regular at
+rest (:mod:`tractor_pitch_ros.sim.tyres`: the states B_f, B_r are the relaxing forces; the
+forces on the road add the low-speed damping, ``B_f_n``, ``B_r_n`` of :data:`AUX_NAMES`).
+Brakes are dry friction with static friction (:func:`_brake_share`): the tractor stops and
+stays at rest with its brakes on, and pulls away when they are released under drive torque.
 """
 
 from __future__ import annotations
