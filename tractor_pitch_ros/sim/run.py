@@ -8,7 +8,8 @@ near 10-15 Hz) and gives 250 Hz truth rows; halving it changes no output by more
 (``test/test_sim_model.py``), and the sensors interpolate the states between rows. The run
 starts from the steady rolling state at the initial speed (solved, so a 4x4 with lead starts
 with its circulating torque already built up, Fig. 8), and stops after the manoeuvre's
-duration or below its stop speed.
+duration or below its stop speed (with a stop speed of 0 it runs the whole duration, through
+standstill). A non-finite or runaway state raises :class:`DivergenceError`.
 
 The 100 % line quantities of the truth are computed from the true forces with the core's
 own functions (:func:`~tractor_pitch_ros.core.antidive.anti_dive_line`,
@@ -32,7 +33,8 @@ from tractor_pitch_ros.sim.manoeuvres import (
     Manoeuvre, WorkingDay, paper_braking, traction, working_day)
 from tractor_pitch_ros.sim.sensors import (
     PROFILES, SENSOR_SETS, RunErrors, SensorData, draw_errors, simulate_sensors)
-from tractor_pitch_ros.sim.tractor import AUX_NAMES, STATE_NAMES, SimParams, TractorModel
+from tractor_pitch_ros.sim.tractor import (
+    AUX_NAMES, STANDSTILL_M_S, STATE_NAMES, SimParams, TractorModel)
 from tractor_pitch_ros.sim.tyres import PRESETS as TYRE_PRESETS
 
 DEFAULT_STEP_S = 0.004
@@ -238,9 +240,6 @@ TRUTH_COLUMNS = (
 Forces and torques are axle totals in the paper's braking-positive sense; brake torques at the
 brakes; slips ISO 8855 (negative braking); ``decel_g`` = -accel/g."""
 
-
-STANDSTILL_M_S = 0.1
-"""Below this speed the tractor is at rest: the line is undefined (no deceleration)."""
 
 LINE_COLUMNS = ('bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
                 'anti_dive_pct')

@@ -82,6 +82,9 @@ STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi
                'd_r', 'd_r_rate', 'd_f')
 """Names of the state vector entries, in order."""
 
+STANDSTILL_M_S = 0.1
+"""Below this speed the tractor is at rest, m/s: its slip ratio (and line) are undefined."""
+
 AUX_NAMES = ('mf_prime_nm', 'mbrk_nm', 'load_front_n', 'load_rear_n', 'slip_front',
              'slip_rear', 'accel_x_m_s2', 'accel_up_m_s2', 'front_wheel_torque_nm',
              'rear_wheel_torque_nm', 'w_f_rate', 'w_r_rate', 'B_f_n', 'B_r_n')
@@ -92,8 +95,6 @@ torques on the wheels: ``front_wheel_torque_nm`` is M_f of Eq. 20)."""
 # decays with this time constant, s (Karnopp's stick-slip model for fixed-step integration).
 _STICK_RAD_S = 0.1
 _STICK_TIME_S = 0.02
-# Below this speed the slip ratio is not reported (undefined at rest), m/s.
-_MIN_SPEED_M_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -272,7 +273,7 @@ class TractorModel:
                  axle_braking_force_rate_n_s(tyre, bs_r, slide_r, v, fz_r, fz_r0, scale),
                  dphi, phidd, dd_r, drdd, dd_f]
         speed = abs(v)
-        slip_f, slip_r = ((slide_f / speed, slide_r / speed) if speed >= _MIN_SPEED_M_S
+        slip_f, slip_r = ((slide_f / speed, slide_r / speed) if speed >= STANDSTILL_M_S
                           else (math.nan, math.nan))
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
                wd_f, wd_r, b_f, b_r)
