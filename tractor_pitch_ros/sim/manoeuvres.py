@@ -229,14 +229,8 @@ def working_day(params: TractorParams, effective_mass_kg: float,
     """Build the torque histories of ``day`` for this tractor (see :class:`WorkingDay`)."""
     cycles = day.events // 2
     cycle_s = 60.0 * day.minutes / cycles
-    times: list[float] = [0.0]
-    front: list[float] = []
-    rear: list[float] = []
-    drive: list[float] = []
     held = brake_torque_for(params, effective_mass_kg, day.brake_g[0])
-    front.append(held[0])
-    rear.append(held[1])
-    drive.append(0.0)
+    times, front, rear, drive = [0.0], [held[0]], [held[1]], [0.0]
 
     def add(t_s: float, f_nm: float, r_nm: float, d_nm: float) -> None:
         times.append(t_s)

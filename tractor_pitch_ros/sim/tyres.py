@@ -23,7 +23,7 @@ F_ss is taken at the floor V_low, so
 
 which is the model above at |v| >= V_low and the linear spring near rest; the force does not
 grow beyond the friction limit D (the contact slides there). As Pacejka's low-speed
-correction (Section 8.4, the damping k_Vlow that fades out with a half cosine up to V_low), a
+correction (Chapter 8, the damping k_Vlow that fades out with a half cosine up to V_low), a
 damping force -k_Vlow V_sx acts below V_low, so that the tyre springs do not leave the body
 and the wheels oscillating at rest. With the brakes holding the wheels (the simulator's
 static friction brakes), the tractor comes to rest and stays there.
@@ -113,7 +113,7 @@ def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_l
     if load_n <= 0.0:
         return 0.0
     dfz = (load_n - nominal_load_n) / nominal_load_n
-    d = tyre.friction * (1.0 + tyre.friction_load_sensitivity * dfz) * load_n
+    d = peak_force_n(tyre, load_n, nominal_load_n)
     k = (tyre.slip_stiffness_per_load * (1.0 + tyre.slip_stiffness_load_sensitivity * dfz)
          * load_n * stiffness_scale)
     c = tyre.shape_factor
@@ -160,7 +160,7 @@ def low_speed_damping_n_s_m(tyre: TyreParams, speed_m_s: float, static_load_n: f
     """
     k_Vlow of an axle at ``speed_m_s``: the damping of its slip velocity below V_low, N s/m.
 
-    k_Vlow = k_Vlow0 (1 + cos(pi |v| / V_low)) / 2 (Pacejka 2002, Section 8.4), zero above V_low;
+    k_Vlow = k_Vlow0 (1 + cos(pi |v| / V_low)) / 2 (Pacejka 2002, Chapter 8), zero above V_low;
     k_Vlow0 is ``low_speed_damping_s_m`` times the static load.
     """
     speed = abs(speed_m_s)
