@@ -108,6 +108,18 @@ def test_the_line_is_defined_in_every_braking_event(day):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason='estimator: after a pull-away from rest and the '
+                   'coasting before a braking event, the front share of that event is '
+                   '0.09-0.12 too high with production sensors (0.680 vs 0.559 at -0.3 g, '
+                   '0.747 vs 0.655 at -0.5 g); the paper run from 15 m/s is within 0.01')
+def test_the_share_is_right_in_every_braking_event(day):
+    est, truth = day['est'], day['truth']
+    for rows in braking_windows(day):
+        true = np.interp(est['time_s'][rows], truth['time_s'], truth['bf_share'])
+        assert np.nanmean(est['bf_share'][rows]) == pytest.approx(np.mean(true), abs=0.05)
+
+
+@pytest.mark.slow
 def test_the_line_is_undefined_at_rest(day):
     est = day['est']
     for rows in rest_windows(day):
