@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tractor_pitch_ros.bag.writer import STORAGES, write_bag, write_truth_csv
+from tractor_pitch_ros.bag.writer import STORAGES, prepare_bag_dir, write_bag, write_truth_csv
 from tractor_pitch_ros.cli.arguments import finite, non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
@@ -112,7 +112,6 @@ def run(args: argparse.Namespace) -> int:
                              'day or a manoeuvre file sets its own torques')
     elif args.manoeuvre == 'day':
         manoeuvre = 'day'
-
     else:
         manoeuvre = load_manoeuvre(args.manoeuvre)
     result = run_scenario(params, manoeuvre, args.decel_g, profile=args.profile,
@@ -123,17 +122,19 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise BagError(f'cannot create output directory {out}: {err.strerror}') from err
-    count = write_bag(out / 'bag', result.sensors, args.storage,
-                      custom_data={'tractor_pitch_ros.simulation': json.dumps(describe(
-                          args, params, result))})
+    prepare_bag_dir(out / 'bag')   # refuse a foreign folder before anything is written
+    # The truth first, so that only the sensor topics are held while the bag is rendered.
     write_truth_in_parts(out / 'truth.csv', result.truth)
+    name, duration = result.manoeuvre.name, float(result.truth['time_s'][-1])
     if args.plot is not None:
         from tractor_pitch_ros.plots import plot_run
         plot_run(result.truth, None, args.plot, pole_height_m=params.pole_height_m,
-                 title=f'{result.manoeuvre.name}, {params.driveline}, brakes '
-                 f'{params.brake_location} (truth)')
-    duration = float(result.truth['time_s'][-1])
-    print(f'{result.manoeuvre.name}: {duration:.2f} s simulated, {count} messages -> '
+                 title=f'{name}, {params.driveline}, brakes {params.brake_location} (truth)')
+    record, sensors = describe(args, params, result), result.sensors
+    del result
+    count = write_bag(out / 'bag', sensors, args.storage,
+                      custom_data={'tractor_pitch_ros.simulation': json.dumps(record)})
+    print(f'{name}: {duration:.2f} s simulated, {count} messages -> '
           f'{out / "bag"} ({args.storage}), truth -> {out / "truth.csv"} '
           f'({time.perf_counter() - started:.2f} s)')
     return 0
