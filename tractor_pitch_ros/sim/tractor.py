@@ -220,11 +220,11 @@ class TractorModel:
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
          c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r) = self._const
         tyre = self.tyre
-        slide_f = w_f * effective_rolling_radius_m(re_f, d_f) - v
-        slide_r = w_r * effective_rolling_radius_m(re_r, d_r) - v
+        slip_velocity_f = w_f * effective_rolling_radius_m(re_f, d_f) - v
+        slip_velocity_r = w_r * effective_rolling_radius_m(re_r, d_r) - v
         # The braking forces on the road: the relaxing states plus the low-speed damping.
-        b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slide_f
-        b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slide_r
+        b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slip_velocity_f
+        b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slip_velocity_r
         drive = m_drive / tau_r
         if self.four_wd:
             ext = r_r * b_r + c * r_f * b_f + drive
@@ -269,12 +269,12 @@ class TractorModel:
         scale = self.stiffness_scale(x) if self.variation else 1.0
         accel_x = -(b_f + b_r) / m
         deriv = [v, accel_x, wd_f, wd_r, w_f, w_r,
-                 axle_braking_force_rate_n_s(tyre, bs_f, slide_f, v, fz_f, fz_f0, scale),
-                 axle_braking_force_rate_n_s(tyre, bs_r, slide_r, v, fz_r, fz_r0, scale),
+                 axle_braking_force_rate_n_s(tyre, bs_f, slip_velocity_f, v, fz_f, fz_f0, scale),
+                 axle_braking_force_rate_n_s(tyre, bs_r, slip_velocity_r, v, fz_r, fz_r0, scale),
                  dphi, phidd, dd_r, drdd, dd_f]
         speed = abs(v)
-        slip_f, slip_r = ((slide_f / speed, slide_r / speed) if speed >= STANDSTILL_M_S
-                          else (math.nan, math.nan))
+        slip_f, slip_r = ((slip_velocity_f / speed, slip_velocity_r / speed)
+                          if speed >= STANDSTILL_M_S else (math.nan, math.nan))
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
                wd_f, wd_r, b_f, b_r)
         return deriv, aux
