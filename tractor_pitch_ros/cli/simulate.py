@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tractor_pitch_ros.bag.writer import STORAGES, write_bag, write_truth_csv
+from tractor_pitch_ros.bag.writer import STORAGES, prepare_bag_dir, write_bag, write_truth_csv
 from tractor_pitch_ros.cli.arguments import add_accel_g, non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
@@ -33,9 +33,11 @@ def register(subparsers: Any) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS parameter YAML of the tractor (default: the paper tractor)')
-    parser.add_argument('--manoeuvre', default='brake', metavar='brake|traction|FILE.yaml',
-                        help='the paper\'s braking run, a traction run, or a YAML torque '
-                        'profile (default: brake)')
+    parser.add_argument('--manoeuvre', default='brake',
+                        metavar='brake|traction|day|FILE.yaml',
+                        help='the paper\'s braking run, a traction run, a stop-and-go day '
+                        '(10 braking and traction events over 3 min), or a YAML file: a '
+                        'torque profile or a day (docs/simulator.md; default: brake)')
     add_accel_g(parser, None, 'longitudinal acceleration in g with the paper\'s sign: '
                 'negative for brake (default -0.5), positive for traction (default 0.2)')
     parser.add_argument('--driveline', choices=DRIVELINES, default=None,
@@ -58,6 +60,28 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
                         help='also plot the truth like the paper\'s Figs. 8-10')
     parser.set_defaults(handler=run)
+
+
+TRUTH_ROWS_PER_PART = 25_000
+"""Rows of truth.csv formatted at a time (100 s of truth): the text of a long day is never
+held whole."""
+
+
+def write_truth_in_parts(path: Path, truth: dict[str, Any]) -> None:
+    """Write ``truth.csv`` part by part with :func:`write_truth_csv` (the same bytes)."""
+    part_path = path.with_name(path.name + '.part')
+    rows = len(truth['time_s'])
+    try:
+        with path.open('w', encoding='utf-8') as out:
+            for start in range(0, max(rows, 1), TRUTH_ROWS_PER_PART):
+                write_truth_csv(part_path, {key: column[start:start + TRUTH_ROWS_PER_PART]
+                                            for key, column in truth.items()})
+                text = part_path.read_text(encoding='utf-8')
+                out.write(text if start == 0 else text.split('\n', 1)[1])
+    except OSError as err:
+        raise BagError(f'cannot write {path}: {err.strerror}') from err
+    finally:
+        part_path.unlink(missing_ok=True)
 
 
 def describe(args: argparse.Namespace, params: Any, result: Any) -> dict[str, Any]:
@@ -84,7 +108,9 @@ def run(args: argparse.Namespace) -> int:
         manoeuvre: Any = args.manoeuvre
     elif args.accel_g is not None:
         raise ManoeuvreError('--accel-g applies to the brake and traction manoeuvres; a '
-                             'manoeuvre file sets its own torques')
+                             'day or a manoeuvre file sets its own torques')
+    elif args.manoeuvre == 'day':
+        manoeuvre = 'day'
     else:
         manoeuvre = load_manoeuvre(args.manoeuvre)
     result = run_scenario(params, manoeuvre, args.accel_g, profile=args.profile,
@@ -95,17 +121,19 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise BagError(f'cannot create output directory {out}: {err.strerror}') from err
-    count = write_bag(out / 'bag', result.sensors, args.storage,
-                      custom_data={'tractor_pitch_ros.simulation': json.dumps(describe(
-                          args, params, result))})
-    write_truth_csv(out / 'truth.csv', result.truth)
+    prepare_bag_dir(out / 'bag')   # refuse a foreign folder before anything is written
+    # The truth first, so that only the sensor topics are held while the bag is rendered.
+    write_truth_in_parts(out / 'truth.csv', result.truth)
+    name, duration = result.manoeuvre.name, float(result.truth['time_s'][-1])
     if args.plot is not None:
         from tractor_pitch_ros.plots import plot_run
         plot_run(result.truth, None, args.plot, pole_height_m=params.pole_height_m,
-                 title=f'{result.manoeuvre.name}, {params.driveline}, brakes '
-                 f'{params.brake_location} (truth)')
-    duration = float(result.truth['time_s'][-1])
-    print(f'{result.manoeuvre.name}: {duration:.2f} s simulated, {count} messages -> '
+                 title=f'{name}, {params.driveline}, brakes {params.brake_location} (truth)')
+    record, sensors = describe(args, params, result), result.sensors
+    del result
+    count = write_bag(out / 'bag', sensors, args.storage,
+                      custom_data={'tractor_pitch_ros.simulation': json.dumps(record)})
+    print(f'{name}: {duration:.2f} s simulated, {count} messages -> '
           f'{out / "bag"} ({args.storage}), truth -> {out / "truth.csv"} '
           f'({time.perf_counter() - started:.2f} s)')
     return 0

@@ -58,7 +58,11 @@ m (d_r'' + l_r phi'') = -(dZ_r + F_f + F_zf). Vertical loads are F_z = F_z,stati
 
 Longitudinal: m v' = -(B_f + B_r) (no rolling resistance or drag, as the paper's validation
 model, Section 4). Tyres: slip k = (w R_e - v)/|v| with the true effective rolling radius
-R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|.
+R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|, regular at
+rest (:mod:`tractor_pitch_ros.sim.tyres`: the states B_f, B_r are the relaxing forces; the
+forces on the road add the low-speed damping, ``B_f_n``, ``B_r_n`` of :data:`AUX_NAMES`).
+Brakes are dry friction with static friction (:func:`_brake_share`): the tractor stops and
+stays at rest with its brakes on, and pulls away when they are released under drive torque.
 """
 
 from __future__ import annotations
@@ -70,23 +74,27 @@ from typing import Sequence
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.fields import num, validate
-from tractor_pitch_ros.sim.tyres import ASPHALT, TyreParams
+from tractor_pitch_ros.sim.tyres import (
+    ASPHALT, TyreParams, axle_braking_force_rate_n_s, effective_rolling_radius_m,
+    low_speed_damping_n_s_m)
 
 STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
                'd_r', 'd_r_rate', 'd_f')
 """Names of the state vector entries, in order."""
 
+STANDSTILL_M_S = 0.1
+"""Below this speed the tractor is at rest, m/s: its slip ratio (and line) are undefined."""
+
 AUX_NAMES = ('mf_prime_nm', 'mbrk_nm', 'load_front_n', 'load_rear_n', 'slip_front',
              'slip_rear', 'accel_x_m_s2', 'accel_up_m_s2', 'front_wheel_torque_nm',
-             'rear_wheel_torque_nm', 'w_f_rate', 'w_r_rate')
+             'rear_wheel_torque_nm', 'w_f_rate', 'w_r_rate', 'B_f_n', 'B_r_n')
 """Signals the model evaluates alongside the derivatives (axle totals, braking-positive
 torques on the wheels: ``front_wheel_torque_nm`` is M_f of Eq. 20)."""
 
-# Below this spin rate (rad/s) a friction brake's torque falls linearly to zero, so a locked
-# wheel does not reverse: dry friction opposes the sliding direction.
-_BRAKE_SLIDE_RAD_S = 0.5
-_MIN_SPEED_M_S = 0.1
-_RE_DEFLECTION = 1.0 / 3.0
+# Brakes stick (static friction) while the spin is within this band, rad/s, and a held spin
+# decays with this time constant, s (Karnopp's stick-slip model for fixed-step integration).
+_STICK_RAD_S = 0.1
+_STICK_TIME_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -194,14 +202,10 @@ class TractorModel:
 
     def _constants(self) -> tuple[float, ...]:
         """Every constant the right-hand side needs, in one tuple (one lookup per call)."""
-        tyre = self.tyre
         return (self.tau_f, self.tau_r, self.r_f, self.r_r, self.coupling, self.i_eq, self.i_f,
                 self.i_r, self.wheelbase, self.l_sf, self.h, self.h_sf, self.k_f, self.c_f,
                 self.k_tf2, self.k_tr2, self.c_tf2, self.c_tr2, self.j, self.j_o, self.m,
-                self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r,
-                tyre.friction, tyre.friction_load_sensitivity, tyre.slip_stiffness_per_load,
-                tyre.slip_stiffness_load_sensitivity, tyre.shape_factor, tyre.curvature_factor,
-                1.0 / tyre.relaxation_length_m)
+                self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r)
 
     def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
                     m_drive: float) -> tuple[list[float], tuple[float, ...]]:
@@ -212,22 +216,30 @@ class TractorModel:
         rear brake torque; ``m_drive``: drive torque at the rear hub inputs (all axle totals,
         N m, at the brakes, ahead of the hub reductions).
         """
-        x, v, w_f, w_r, _, _, b_f, b_r, phi, dphi, d_r, dd_r, d_f = y
+        x, v, w_f, w_r, _, _, bs_f, bs_r, phi, dphi, d_r, dd_r, d_f = y
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
-         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r, mu0, p_mu, k_x, p_k,
-         shape, curv, inv_sigma) = self._const
-        # Dry friction brakes lose their torque only at sliding standstill.
-        sat_f = min(1.0, max(-1.0, w_f / _BRAKE_SLIDE_RAD_S))
-        sat_r = min(1.0, max(-1.0, w_r / _BRAKE_SLIDE_RAD_S))
-        hub, onbody, rear = m_hub * sat_f, m_body * sat_f, m_rear * sat_r
+         c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r) = self._const
+        tyre = self.tyre
+        slip_velocity_f = w_f * effective_rolling_radius_m(re_f, d_f) - v
+        slip_velocity_r = w_r * effective_rolling_radius_m(re_r, d_r) - v
+        # The braking forces on the road: the relaxing states plus the low-speed damping.
+        b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slip_velocity_f
+        b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slip_velocity_r
+        drive = m_drive / tau_r
         if self.four_wd:
-            wd_r = (r_r * b_r + c * r_f * b_f - (rear - m_drive) / tau_r
-                    - c * (hub + onbody) / tau_f) / i_eq
+            ext = r_r * b_r + c * r_f * b_f + drive
+            held = _brake_share(w_r, ext, m_rear / tau_r + c * (m_hub + m_body) / tau_f)
+            wd_r = (ext - held[1]) / i_eq - held[2]
             wd_f = c * wd_r
+            hub, onbody = m_hub * held[0], m_body * held[0]
             mf_prime = tau_f * (r_f * b_f - hub / tau_f - i_f * wd_f)
         else:
-            wd_f = (r_f * b_f - (hub + onbody) / tau_f) / i_f
-            wd_r = (r_r * b_r - (rear - m_drive) / tau_r) / i_r
+            ext_f, ext_r = r_f * b_f, r_r * b_r + drive
+            held_f = _brake_share(w_f, ext_f, (m_hub + m_body) / tau_f)
+            held_r = _brake_share(w_r, ext_r, m_rear / tau_r)
+            wd_f = (ext_f - held_f[1]) / i_f - held_f[2]
+            wd_r = (ext_r - held_r[1]) / i_r - held_r[2]
+            hub, onbody = m_hub * held_f[0], m_body * held_f[0]
             mf_prime = onbody
         m_f = r_f * b_f - i_f * wd_f
         m_r = r_r * b_r - i_r * wd_r
@@ -254,29 +266,40 @@ class TractorModel:
             drdd = -accel_up - l_r * phidd
         fz_f = fz_f0 + dz_f
         fz_r = fz_r0 + dz_r
-        speed = max(abs(v), _MIN_SPEED_M_S)
-        # A tyre's effective rolling radius shrinks by about a third of its extra deflection
-        # (Pacejka 2002, Section 8.2): load transfer makes the front wheels effectively slower.
-        slip_f = (w_f * (re_f - _RE_DEFLECTION * d_f) - v) / speed
-        slip_r = (w_r * (re_r - _RE_DEFLECTION * d_r) - v) / speed
         scale = self.stiffness_scale(x) if self.variation else 1.0
-        # Magic Formula per axle (two tyres, each at half the axle load), inlined for speed:
-        # the same as -2 * tyres.longitudinal_force_n(...) (test_sim_model checks it).
-        bf_ss = br_ss = 0.0
-        if fz_f > 0.0:
-            dfz = (fz_f - fz_f0) / fz_f0
-            d = mu0 * (1.0 + p_mu * dfz) * fz_f
-            bk = k_x * (1.0 + p_k * dfz) * fz_f * scale / (shape * d) * slip_f
-            bf_ss = -d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk))))
-        if fz_r > 0.0:
-            dfz = (fz_r - fz_r0) / fz_r0
-            d = mu0 * (1.0 + p_mu * dfz) * fz_r
-            bk = k_x * (1.0 + p_k * dfz) * fz_r * scale / (shape * d) * slip_r
-            br_ss = -d * math.sin(shape * math.atan(bk - curv * (bk - math.atan(bk))))
-        rate = speed * inv_sigma
         accel_x = -(b_f + b_r) / m
-        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r, rate * (bf_ss - b_f), rate * (br_ss - b_r),
+        deriv = [v, accel_x, wd_f, wd_r, w_f, w_r,
+                 axle_braking_force_rate_n_s(tyre, bs_f, slip_velocity_f, v, fz_f, fz_f0, scale),
+                 axle_braking_force_rate_n_s(tyre, bs_r, slip_velocity_r, v, fz_r, fz_r0, scale),
                  dphi, phidd, dd_r, drdd, dd_f]
+        speed = abs(v)
+        slip_f, slip_r = ((slip_velocity_f / speed, slip_velocity_r / speed)
+                          if speed >= STANDSTILL_M_S else (math.nan, math.nan))
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
-               wd_f, wd_r)
+               wd_f, wd_r, b_f, b_r)
         return deriv, aux
+
+
+def _brake_share(spin_rad_s: float, other_nm: float, capacity_nm: float
+                 ) -> tuple[float, float, float]:
+    """
+    Dry friction brakes on one spin equation, with static friction (Karnopp's model).
+
+    ``other_nm`` is every other torque on the spin, ``capacity_nm`` (>= 0) the brakes' full
+    torque, both referred to the spin. Returns the share of its full torque each brake gives
+    (-1..1, + opposing forward spin), that torque on the spin, and an extra spin deceleration:
+    a sliding brake gives its full torque against the spin; a wheel inside the sticking band
+    whose other torques the brakes can hold stays held (the brakes give exactly those torques
+    and the residual spin decays with ``_STICK_TIME_S``); otherwise the brakes slip against
+    the other torques.
+    """
+    if spin_rad_s >= _STICK_RAD_S:
+        return 1.0, capacity_nm, 0.0
+    if spin_rad_s <= -_STICK_RAD_S:
+        return -1.0, -capacity_nm, 0.0
+    if capacity_nm <= 0.0:
+        return 0.0, 0.0, 0.0
+    if abs(other_nm) <= capacity_nm:
+        return other_nm / capacity_nm, other_nm, spin_rad_s / _STICK_TIME_S
+    share = math.copysign(1.0, other_nm)
+    return share, share * capacity_nm, 0.0
