@@ -5,7 +5,10 @@ A manoeuvre is piecewise linear in time (held constant outside its knots): the f
 torque (hub or body brakes, whichever the tractor has), the rear brake torque, both axle
 totals measured at the brakes, ahead of the hub reductions (as Table 1's brake ratio is), and
 the drive torque delivered to the rear hub inputs. It starts at ``initial_speed_m_s`` in
-steady rolling and ends after ``duration_s`` or when the speed falls to ``stop_speed_m_s``.
+steady rolling (0: at rest) and ends after ``duration_s`` or when the speed falls to
+``stop_speed_m_s`` (0: never; the run goes through standstill and back). A working day
+(:class:`WorkingDay`, :func:`working_day`) is a manoeuvre built from a few numbers: braking
+and traction events with standstills.
 
 The paper's braking runs (Section 4, Fig. 5): 15 m/s, braking from t = 2 s with a quick
 build-up to a constant torque that gives -0.3 g or -0.5 g, front/rear ratio 0.5 at the
@@ -25,6 +28,17 @@ YAML file::
       front_brake_nm: [0, 0, 300, 300]      # optional, default zeros
       rear_brake_nm:  [0, 0, 600, 600]      # optional, default zeros
       drive_nm:       [0, 0, 0, 0]          # optional, default zeros
+
+or a day (every field optional, the defaults shown; a level may be one number or a list,
+the i-th cycle taking the i-th entry, cycling)::
+
+    name: field_day              # optional
+    day:
+      minutes: 3.0
+      events: 10                 # braking plus traction events, even
+      brake_g: [-0.3, -0.5, -0.2]
+      traction_g: [0.15, 0.25]
+      speed_m_s: [6.0, 10.0, 8.0]
 """
 
 from __future__ import annotations
