@@ -15,6 +15,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/config/design', glob('config/design/*.yaml')),
+        (f'share/{PACKAGE}/config/manoeuvres', glob('config/manoeuvres/*.yaml')),
     ],
     install_requires=['setuptools'],
     extras_require={'test': ['pytest']},
