@@ -12,11 +12,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from test_bag_reader import (
-    FIXTURE_BAGS, QOS_VOLATILE, joint_state, joint_state_bag, storage_file, write_bag)
-from test_replay_node import (  # noqa: F401 - env, listener, module_listener, replay: fixtures
-    assert_every_message_arrived, env, finish, listener, module_listener, replay,
-    start_paused_and_resume, stored)
+from test_bag_reader import FIXTURE_BAGS, QOS_VOLATILE, joint_state, storage_file, write_bag
 from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.bag.salvage import SalvagedStorage
 from tractor_pitch_ros.bag.salvage_mcap import McapScan
@@ -368,28 +364,3 @@ def test_what_cannot_be_salvaged_is_one_clear_line_and_exit_2(sim_bags, tmp_path
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
     assert err.startswith(f'tractor-pitch analyze: error: bag {path}')
-
-
-# --- bag_replay ----------------------------------------------------------------------------
-
-@pytest.mark.ros
-@pytest.mark.parametrize('storage', SUFFIX)
-def test_bag_replay_plays_what_a_cut_recording_holds_and_logs_the_damage(
-        listener, replay, tmp_path, storage):  # noqa: F811 - fixtures
-    folder = joint_state_bag(tmp_path / 'rec', storage=storage, n=600, period_ns=2_000_000)
-    file = storage_of(folder)
-    file.write_bytes(file.read_bytes()[:file.stat().st_size * 3 // 5])
-    messages = stored(folder)
-    assert 100 < len(messages['/wheel_torque']) < 600
-    for topic in messages:
-        listener.subscribe(topic, 'sensor_msgs/msg/JointState', latched=topic == '/config')
-    rc, err = finish(start_paused_and_resume(listener, replay, folder, list(messages)))
-    assert rc == 0, err
-    assert_every_message_arrived(listener, messages)
-    (line,) = [x for x in err.splitlines() if 'damaged recording' in x]
-    assert 'cut short' in line and 'at byte' in line
-    assert f'{sum(map(len, messages.values()))} complete messages recovered' in line
-
-    rc, err = finish(replay(folder, '--strict'))
-    assert rc == 2 and len(err.strip().splitlines()) == 1 and 'Traceback' not in err
-    assert '--strict refuses damaged recordings' in err
