@@ -50,14 +50,14 @@ def step_times(samples: list, with_estimate: bool) -> tuple[list[float], list[bo
     times, heavy = [], []
     clock = time.process_time
     start = clock()
-    updates = estimator._cov_updates
+    updates = estimator.covariance_updates
     for sample in samples:
         estimator.process(sample)
         if isinstance(sample, ImuSample):
             end = clock()
             times.append(end - start)
-            heavy.append(estimator._cov_updates != updates)
-            updates = estimator._cov_updates
+            heavy.append(estimator.covariance_updates != updates)
+            updates = estimator.covariance_updates
             start = end
     return times, heavy
 

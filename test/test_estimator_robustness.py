@@ -99,7 +99,7 @@ def test_non_finite_samples_are_rejected_and_counted_never_raised(bad):
     health = estimator.health()
     role = {ImuSample: 'imu', BrakeTorqueSample: 'brake_torque',
             GroundSpeedSample: 'ground_speed', WheelTorqueSample: 'wheel_torque'}[type(bad)]
-    assert health.inputs[role].rejected.get('not finite', 0) == 1
+    assert health.inputs[role].rejected.get('not_finite', 0) == 1
     assert all(np.isfinite(e.pitch_pred_deg) for e in estimates)
     assert np.all(np.isfinite(estimator.x))
 
@@ -110,17 +110,17 @@ def test_out_of_range_values_are_rejected():
     extra += quiet_ticks(0.5)
     run(estimator, synthetic(duration_s=0.2) + extra)
     health = estimator.health()
-    assert health.inputs['imu'].rejected['out of range'] == 1
-    assert health.inputs['ground_speed'].rejected['out of range'] == 1
+    assert health.inputs['imu'].rejected['out_of_range'] == 1
+    assert health.inputs['ground_speed'].rejected['out_of_range'] == 1
 
 
 @pytest.mark.parametrize('sample, role, reason', [
-    (BrakeTorqueSample(0.5, np.full(4, np.nan)), 'brake_torque', 'no value'),
+    (BrakeTorqueSample(0.5, np.full(4, np.nan)), 'brake_torque', 'no_value'),
     (WheelTorqueSample(0.5, np.full(4, np.nan), np.full(4, np.nan)), 'wheel_torque',
-     'no value'),
+     'no_value'),
     # Wheel speeds without hub torques at a standstill: nothing to update, not a gated row.
     (WheelTorqueSample(0.5, np.full(4, np.nan), np.zeros(4)), 'wheel_torque',
-     'below minimum speed'),
+     'below_minimum_speed'),
 ])
 def test_a_sample_that_gives_no_row_is_rejected_with_its_reason(sample, role, reason):
     estimator = PitchEstimator(PARAMS)
@@ -150,7 +150,7 @@ def test_a_duplicate_imu_stamp_is_rejected_not_reset():
     run(estimator, samples + [last_imu])
     health = estimator.health()
     assert health.resets == 0
-    assert health.inputs['imu'].rejected['duplicate stamp'] == 1
+    assert health.inputs['imu'].rejected['duplicate_stamp'] == 1
 
 
 def test_covariance_stays_symmetric_positive_definite_through_braking():
@@ -178,7 +178,7 @@ def test_an_outlier_is_gated_on_its_innovation():
     estimator = PitchEstimator(PARAMS)
     samples = synthetic(duration_s=1.0)
     run(estimator, samples[:-40] + [GroundSpeedSample(0.93, 25.0)] + samples[-40:])
-    assert estimator.health().inputs['ground_speed'].rejected['innovation gate'] == 1
+    assert estimator.health().inputs['ground_speed'].rejected['innovation_gate'] == 1
     assert abs(estimator.x[0] - 15.0) < 0.2
 
 

@@ -1,0 +1,134 @@
+"""Each measurement model's Jacobian against central finite differences over a grid of states."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.ekf import GatedEKF, Rows
+from tractor_pitch_ros.core.measurements import (
+    BrakeTorqueSample, GroundSpeedSample, ImuSample, WheelSlipSample, WheelTorqueSample)
+from tractor_pitch_ros.core.models import INPUT_MODELS, ROLE_ORDER
+from tractor_pitch_ros.core.models.base import Prior, SensorFacts
+from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
+from tractor_pitch_ros.core.settings import EstimatorSettings
+from tractor_pitch_ros.core.state import N_STATES, STATE, STATE_NAMES, X
+from tractor_pitch_ros.core.vehicle import VehicleModel
+
+SAMPLES = {
+    'imu': ImuSample(1.0, -3.0, 0.01, math.nan),
+    'brake_torque': BrakeTorqueSample(1.0, np.array([900.0, 1100.0, 2000.0, 2100.0])),
+    'wheel_torque': WheelTorqueSample(1.0, np.array([-600.0, -640.0, -1500.0, -1450.0]),
+                                      np.array([9.0, 9.1, 7.0, 7.05])),
+    'wheel_slip': WheelSlipSample(1.0, np.array([-0.04, -0.05, -0.03, math.nan])),
+    'ground_speed': GroundSpeedSample(1.0, 8.0),
+}
+"""A sample of each role with every row present (one slip wheel unmeasured)."""
+
+SETUPS = [('4x4', 'hub'), ('4x2', 'hub'), ('4x4', 'body')]
+
+
+WEIGHT_KN = VehicleModel.from_params(load_params()).mass_kg * 9.81 / 1000.0
+
+
+def grid_of_states(count: int, seed: int) -> list[np.ndarray]:
+    """
+    Plausible states in internal units: rolling, braking or driving, errors of a few %.
+
+    The total force stays within -0.5 g .. 0.8 g, where no axle load reaches its floor (5 %
+    of the static load, below which the slip model holds the load constant).
+    """
+    rng = np.random.default_rng(seed)
+    u = rng.uniform
+    states = []
+    for _ in range(count):
+        x = np.zeros(N_STATES)
+        x[X.v] = u(2.0, 20.0)
+        x[X.F] = u(-0.5, 0.8) * WEIGHT_KN
+        x[X.Fd] = u(-80.0, 80.0)
+        x[X.Bf] = x[X.F] * u(0.2, 0.7)
+        x[X.phi], x[X.dphi] = u(-10.0, 10.0), u(-30.0, 30.0)
+        x[X.ba], x[X.bg] = u(-0.1, 0.1), u(-2.0, 2.0)
+        x[[X.s, X.gf, X.gr, X.gwf, X.gwr, X.ef, X.er]] = u(-0.05, 0.05, 7)
+        x[X.Mbf], x[X.Mbr] = u(0.0, 3.0), u(0.0, 5.0)
+        x[[X.cf, X.cr]] = u(0.05, 0.2, 2)
+        x[X.Md] = u(-0.5, 0.5)
+        x[X.th], x[X.pe] = u(-20.0, 20.0), u(-2.0, 2.0)
+        states.append(x)
+    return states
+
+
+def model_rows(add, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, residuals) of the rows ``add(prior, rows)`` gives at ``x``."""
+    ekf = GatedEKF(x.copy(), np.eye(N_STATES), 0.99999, 10)
+    prior = Prior(x.tolist(), ekf, 1.0, False, 5.0, 0.01, lambda role: True)
+    rows = Rows()
+    add(prior, rows)
+    h = np.zeros((len(rows), N_STATES))
+    np.add.at(h, (rows.at_row, rows.at_col), rows.entries)
+    return h, np.array(rows.resid)
+
+
+AGED_TOLERANCE = {'wheel_torque': (0.03, 1e-3)}
+"""
+Looser tolerance of an aged sample's rows where the model's age correction is first order.
+
+The wheel speeds of a sample ``age`` old are moved back along v' = -F/m with the Jacobian of
+the prior, omega(t_s) = omega + (F/m) age d omega/dv: the term F (age/m) d^2 omega/(dv dF)
+is left out of d h/d F (1.3 % of it on this grid at a 12 ms age, ~0.1 % at the 2 ms of
+a tick).
+"""
+
+
+EXACT = (1e-5, 1e-7)
+"""Relative tolerance, and absolute tolerance as a share of each row's largest entry."""
+
+
+def assert_jacobian_matches(add, x: np.ndarray, tolerance: tuple[float, float] = EXACT
+                            ) -> None:
+    """Check the rows' H against -d(residual)/dx by central differences (resid = z - h(x))."""
+    h, resid = model_rows(add, x)
+    assert resid.size and np.isfinite(resid).all()
+    rtol, share = tolerance
+    atol = share * (1.0 + np.abs(h).max(axis=1))
+    for j in range(N_STATES):
+        step = 1e-5 * max(1.0, abs(x[j]))
+        hi, lo = x.copy(), x.copy()
+        hi[j] += step
+        lo[j] -= step
+        numeric = -(model_rows(add, hi)[1] - model_rows(add, lo)[1]) / (2.0 * step)
+        assert (np.abs(h[:, j] - numeric) <= atol + rtol * np.abs(numeric)).all(), (
+            f'd/d{STATE_NAMES[j]}: {h[:, j]} against {numeric}')
+
+
+@pytest.mark.parametrize('driveline,brakes', SETUPS)
+@pytest.mark.parametrize('model_class', INPUT_MODELS, ids=ROLE_ORDER)
+@pytest.mark.parametrize('age_s', [0.0, 0.012])
+def test_input_model_jacobian(model_class, driveline, brakes, age_s):
+    params = load_params().replace(driveline=driveline, brake_location=brakes)
+    settings = EstimatorSettings()
+    model = model_class(VehicleModel.from_params(params, 1.0 / 3.0), settings)
+    sample = SAMPLES[model.role]
+
+    def add(prior: Prior, rows: Rows) -> None:
+        assert model.assimilate(sample, age_s, prior, SensorFacts(), rows) is None
+
+    tolerance = AGED_TOLERANCE.get(model.role, EXACT) if age_s else EXACT
+    for x in grid_of_states(12, seed=len(model.role)):
+        assert_jacobian_matches(add, x, tolerance)
+
+
+@pytest.mark.parametrize('driveline,brakes', SETUPS)
+def test_pseudo_measurement_jacobian(driveline, brakes):
+    params = load_params().replace(driveline=driveline, brake_location=brakes)
+    pseudo = PseudoMeasurements(VehicleModel.from_params(params), EstimatorSettings())
+    for x in grid_of_states(5, seed=7):
+        assert_jacobian_matches(
+            lambda prior, rows: pseudo.add_rows(prior.x, 0.01, True, True, rows), x)
+
+
+def test_the_state_table_names_every_index_once():
+    assert [getattr(X, spec.name) for spec in STATE] == list(range(N_STATES))
+    assert len(set(STATE_NAMES)) == N_STATES
+    assert all(spec.unit for spec in STATE) and all(spec.meaning for spec in STATE)

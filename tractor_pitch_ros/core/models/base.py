@@ -1,0 +1,126 @@
+"""
+What every measurement model shares: the linearisation point, the sensor facts, the base class.
+
+A model turns one sample into scalar rows of the filter's update
+(:class:`~tractor_pitch_ros.core.ekf.Rows`: indices, Jacobian entries, residual, variance),
+as a function of the prior state and of the sample's age (the time from its stamp to the
+tick the state is at), or refuses it with a reason (snake_case, as ``/diagnostics`` shows
+it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Optional
+
+import numpy as np
+
+from tractor_pitch_ros.core.ekf import GatedEKF, Rows
+from tractor_pitch_ros.core.settings import EstimatorSettings
+from tractor_pitch_ros.core.vehicle import VehicleModel
+
+
+@dataclass
+class SensorFacts:
+    """What one model's samples tell the others, the process noise and the outputs."""
+
+    brake_seen: bool = False
+    """A brake torque sample was accepted since the last reset."""
+    brake_front_nm: float = 0.0
+    """The last measured front service brake torque (both wheels), N m."""
+    hub_torque_recent: bool = False
+    """The last ``wheel_torque`` sample carried a hub torque."""
+    wheel_speed_recent: bool = False
+    """The last ``wheel_torque`` sample carried a wheel speed."""
+
+
+@dataclass
+class Prior:
+    """
+    The linearisation point of one covariance update, as the models read it.
+
+    ``x`` is the state predicted to the tick as plain floats (cheaper to index and compute
+    with than numpy scalars); every row of the update is linearised there.
+    """
+
+    x: list[float]
+    ekf: GatedEKF
+    t: float
+    first_update: bool
+    gyro_rate_mrad_s: float
+    tick_dt_s: float
+    live: Callable[[str], bool]
+    """Whether an input role is not stale at the tick."""
+    cache: dict[Any, Any] = field(default_factory=dict)
+    """Rows a model evaluates once per update however many samples use them."""
+    accel_rows: list[int] = field(default_factory=list)
+    """Rows whose NIS feed the manoeuvre detection (accelerometer)."""
+    brake_rows: list[int] = field(default_factory=list)
+    """Rows whose NIS feed the manoeuvre detection (brake torque)."""
+
+
+class InputModel:
+    """
+    The model of one input role: its sample type, checks, rows and staleness limit.
+
+    Subclasses set :attr:`role`, :attr:`sample_type` and :attr:`stale_setting` (the
+    :class:`EstimatorSettings` field of the staleness limit) and implement
+    :meth:`assimilate`.
+    """
+
+    role: ClassVar[str]
+    sample_type: ClassVar[type]
+    stale_setting: ClassVar[str]
+
+    def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
+        """Bind the vehicle's constants and the settings."""
+        self.vehicle = vehicle
+        self.settings = settings
+        self.stale_limit_s: float = getattr(settings, self.stale_setting)
+
+    def assimilate(self, sample: Any, age_s: float, prior: Prior, facts: SensorFacts,
+                   rows: Rows) -> Optional[str]:
+        """Check ``sample``, add its rows; return ``None`` or the reason it is refused."""
+        raise NotImplementedError
+
+    def per_sample(self, rate_hz: float) -> float:
+        """Correlation factor of a model error over ``model_error_time_s`` at ``rate_hz``."""
+        return self.settings.model_error_time_s * rate_hz
+
+
+def four(values: Any) -> Optional[list[float]]:
+    """Return the four wheel values as floats, or None unless there are exactly four."""
+    arr = np.asarray(values, dtype=float)
+    return arr.tolist() if arr.shape == (4,) else None
+
+
+def any_inf(values: list[float]) -> bool:
+    """Whether a value is infinite."""
+    return any(map(math.isinf, values))
+
+
+def any_above(values: list[float], limit: float) -> bool:
+    """Whether a finite value exceeds ``limit`` in magnitude (nan compares false)."""
+    return any(abs(v) > limit for v in values)
+
+
+def both_nan(pair: list[float]) -> bool:
+    """Whether both wheels of a pair are unmeasured."""
+    return pair[0] != pair[0] and pair[1] != pair[1]
+
+
+def mean2(pair: list[float]) -> float:
+    """Mean of the finite entries of a wheel pair (one may be nan, not both)."""
+    a, b = float(pair[0]), float(pair[1])
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return 0.5 * (a + b)
+
+
+def sparse(row: np.ndarray) -> tuple[tuple[int, ...], list[float]]:
+    """Return (indices, entries) of the non-zero entries of a model row."""
+    idx = np.flatnonzero(row)
+    return tuple(idx.tolist()), row[idx].tolist()

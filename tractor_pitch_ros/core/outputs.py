@@ -1,0 +1,305 @@
+"""
+The estimator's outputs: the line quantities, the pitch, their Jacobians and standard deviations.
+
+From the state's axle forces (B_f, B_r, M_f'), linear in z = (F, B_f, M_bf), the outputs go
+through the physics core (:func:`~tractor_pitch_ros.core.antidive.line_quantities`, Eqs.
+20-28; pitch of Eqs. 25, 39; alpha by its definition, Eq. 21), with standard deviations from
+the filter covariance through the Jacobian of those functions (forward differences, reused
+for :data:`JACOBIAN_TICKS` ticks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import operator
+from typing import Any, NamedTuple, Optional
+
+import numpy as np
+
+from tractor_pitch_ros.core.antidive import AxleForces, anti_dive_line, beta_from_alpha, \
+    line_quantities
+from tractor_pitch_ros.core.models.base import SensorFacts
+from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
+from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm, \
+    predicted_pitch_rad
+from tractor_pitch_ros.core.settings import EstimatorSettings
+from tractor_pitch_ros.core.state import KN, MRAD, X
+from tractor_pitch_ros.core.vehicle import VehicleModel
+
+JACOBIAN_TICKS = 10
+"""The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
+
+FORCE_IDX = [X.F, X.Bf, X.Mbf]
+"""The states z the axle forces (B_f, B_r, M_f') are linear in."""
+
+CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
+               'anti_dive_pct', 'pitch_pred_deg')
+"""Shared CSV columns (DESIGN-NOTES section 5); each but ``time_s`` also has ``_std``."""
+
+EXTRA_COLUMNS = {'pitch_deg': 'pitch_deg', 'B_f_n': 'braking_front_n', 'B_r_n': 'braking_rear_n',
+                 'mf_prime_nm': 'front_driveline_torque_nm', 'beta': 'beta',
+                 'pitch_moment_nm': 'pitch_moment_nm',
+                 'feedforward_front_force_n': 'feedforward_front_force_n'}
+"""Further columns of :meth:`Estimate.as_row` (each with ``_std``) and their fields; the
+forces are named as in ``truth.csv``."""
+
+
+class Estimate(NamedTuple):
+    """
+    One output of the estimator at ``stamp_s`` (paper signs, SI units).
+
+    A named tuple: immutable, and built at every tick at a fraction of a frozen dataclass's
+    cost.
+
+    Quantities that are undefined in the current regime are ``nan`` (with ``nan`` std):
+    before braking begins (coasting) the force split, alpha, gamma, h_0 and h_sf,100 are
+    undefined (paper Fig. 10), and alpha needs hub brake torque (Eq. 21).
+    """
+
+    stamp_s: float
+    regime: str
+    alpha_defined: bool
+    braking_front_n: float
+    braking_front_n_std: float
+    braking_rear_n: float
+    braking_rear_n_std: float
+    front_driveline_torque_nm: float
+    front_driveline_torque_nm_std: float
+    bf_share: float
+    bf_share_std: float
+    bf_over_br: float
+    bf_over_br_std: float
+    alpha: float
+    alpha_std: float
+    beta: float
+    beta_std: float
+    gamma_deg: float
+    gamma_deg_std: float
+    h0_m: float
+    h0_m_std: float
+    hsf_100_m: float
+    hsf_100_m_std: float
+    anti_dive_pct: float
+    anti_dive_pct_std: float
+    pitch_pred_deg: float
+    pitch_pred_deg_std: float
+    pitch_deg: float
+    pitch_deg_std: float
+    pitch_moment_nm: float
+    pitch_moment_nm_std: float
+    feedforward_front_force_n: float
+    feedforward_front_force_n_std: float
+
+    def as_row(self) -> dict[str, float]:
+        """Return the CSV row: shared columns first, then the extra ones, each with ``_std``."""
+        row = dict(zip(_ROW_COLUMNS, _ROW_VALUES(self)))
+        row['alpha_defined'] = 1.0 if self.alpha_defined else 0.0
+        return row
+
+
+_ROW_FIELDS = [('time_s', 'stamp_s')] + [
+    (column + suffix, name + suffix)
+    for column, name in [(c, c) for c in CSV_COLUMNS[1:]] + list(EXTRA_COLUMNS.items())
+    for suffix in ('', '_std')]
+_ROW_COLUMNS = tuple(column for column, _ in _ROW_FIELDS)
+_ROW_VALUES = operator.itemgetter(*(Estimate._fields.index(name) for _, name in _ROW_FIELDS))
+
+
+# Line outputs the estimate takes from the physics core (alpha and beta come from Eq. 21
+# with the brake torque instead, see Outputs.estimate).
+_LINE_OUTPUTS = ('bf_share', 'bf_over_br', 'gamma_deg', 'h0_m', 'hsf_100_m', 'anti_dive_pct')
+_NAN_LINE = [math.nan] * len(_LINE_OUTPUTS)
+"""Every line output is undefined while no longitudinal force acts (paper Fig. 10)."""
+
+
+def _line_values(*line: float) -> list[float]:
+    """:data:`_LINE_OUTPUTS` of :func:`line_quantities` (same arguments), None as nan."""
+    q = line_quantities(*line)
+    return [math.nan if v is None else v
+            for v in (q.front_share, q.bf_over_br, q.gamma_deg, q.h0_m, q.hsf_100_m,
+                      q.anti_dive_pct)]
+
+
+class Outputs:
+    """
+    The outputs of the state at each tick, with their caches (Jacobian, standard deviations).
+
+    The standard deviations change with the covariance only, so they are cached per
+    covariance update (and re-evaluated when the regime changes); the values are always fresh.
+    """
+
+    def __init__(self, params: TractorParams, vehicle: VehicleModel,
+                 settings: EstimatorSettings) -> None:
+        """Evaluate the constant maps of ``params`` once."""
+        self.settings = settings
+        self.model = vehicle
+        self._rigid_axle = params.suspension_type == 'rigid_axle'
+        line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
+        self._line_constants = tuple(getattr(line0, f.name) for f in
+                                     dataclasses.fields(line0))[3:]
+        self._coasting_n = settings.braking_threshold_g * vehicle.mass_kg * GRAVITY_M_S2
+        # (B_f, B_r, M_f') = force_map @ (F, Bf, Mbf), in N, N, N m.
+        mf_row = vehicle.driveline_torque_row()
+        self._force_rows = (KN * np.array([
+            [0.0, 1.0, 0.0], [1.0, -1.0, 0.0], mf_row[FORCE_IDX]])).tolist()
+        # Pitch moment about O and the feedforward force are linear in (B_f, B_r, M_f'):
+        # their coefficients come from the core's functions once (Eq. 25; Q / l).
+        unit = [AxleForces(1.0, 0.0, 0.0), AxleForces(0.0, 1.0, 0.0), AxleForces(0.0, 0.0, 1.0)]
+        self._q_coef = [pitch_moment_nm(params, f) for f in unit]
+        self._ff_coef = [cancelling_front_force_n(params, f) for f in unit]
+        self._pred_coef = [predicted_pitch_rad(params, f) for f in unit]
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the caches (at a reset)."""
+        self._jac: Optional[list[list[float]]] = None
+        self._jac_tick = 0
+        self._regime = ''
+        self._std_cache: Optional[tuple[Any, ...]] = None
+
+    def _line(self, forces: list[float]) -> list[float]:
+        """Line outputs at (B_f, B_r, M_f') through the core (Eqs. 21-28)."""
+        m_f = 0.0 if self._rigid_axle else forces[2]
+        return _line_values(forces[0], forces[1], m_f, *self._line_constants)
+
+    def _line_jacobian(self, mean: list[float], cov: list[list[float]],
+                       values: list[float], ticks: int) -> list[list[float]]:
+        """
+        d(line outputs)/d(B_f, B_r, M_f') by forward differences of the core's functions.
+
+        The outputs are smooth rational functions of the forces, so the Jacobian is reused
+        for ``JACOBIAN_TICKS`` ticks (the forces change little in 20 ms); values are always
+        evaluated afresh.
+        """
+        if self._jac and ticks - self._jac_tick < JACOBIAN_TICKS:
+            return self._jac
+        columns = []
+        for j in range(3):
+            step = math.sqrt(max(cov[j][j], 1e-6)) * 1e-3
+            hi = list(mean)
+            hi[j] += step
+            columns.append([(a - b) / step if math.isfinite(a - b) else math.nan
+                            for a, b in zip(self._line(hi), values)])
+        self._jac = [list(row) for row in zip(*columns)]
+        self._jac_tick = ticks
+        return self._jac
+
+    def _output_stds(self, mean: list[float], values: list[float], coasting: bool,
+                     p: np.ndarray, ticks: int, cov_updates: int) -> tuple[Any, ...]:
+        """
+        Return the outputs' standard deviations, through the Jacobian of the core's functions.
+
+        They change with the covariance only, so they are cached per covariance update
+        (and re-evaluated when the regime changes); the values are always fresh.
+        """
+        cache = self._std_cache
+        if cache is not None and cache[0] == cov_updates and self._jac is not None:
+            return cache
+        zi = FORCE_IDX
+        amat = self._force_rows
+        if cache is not None and cache[0] == cov_updates:
+            sub, cov = cache[1], cache[2]
+        else:
+            # (B_f, B_r, M_f') = A z with z = (F, Bf, Mbf): covariance A S A'.
+            sub = [[p.item(i, j) for j in zi] for i in zi]
+            s0, s1, s2 = sub
+            asub = [[a0 * s0[j] + a1 * s1[j] + a2 * s2[j] for j in range(3)]
+                    for a0, a1, a2 in amat]
+            cov = [[_dot(arow, brow) for brow in amat] for arow in asub]
+        if coasting:
+            self._jac = []        # not None: these stds are reused until a change
+            line_std = _NAN_LINE
+        else:
+            jac = self._line_jacobian(mean, cov, values, ticks)
+            line_std = [_quad_sd(row, cov) for row in jac]
+        self._std_cache = (
+            cov_updates, sub, cov, line_std,
+            math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
+            math.sqrt(max(cov[2][2], 0.0)),
+            math.degrees(math.sqrt(max(p.item(X.th, X.th), 0.0)) * MRAD),
+            # The prediction's error against the body pitch: its forces' and the pitch
+            # model's own (the state p_e).
+            math.degrees(math.hypot(_quad_sd(self._pred_coef, cov),
+                                    math.sqrt(max(p.item(X.pe, X.pe), 0.0)) * MRAD)),
+            _quad_sd(self._q_coef, cov), _quad_sd(self._ff_coef, cov))
+        return self._std_cache
+
+    def estimate(self, t: float, x: np.ndarray, p: np.ndarray, ticks: int, cov_updates: int,
+                 facts: SensorFacts) -> Estimate:
+        """
+        Form the outputs of the state (``x``, ``p``) at ``t``.
+
+        ``ticks`` and ``cov_updates`` count the filter's ticks and covariance updates (the
+        caches' keys). Plain floats: the 3x3 algebra is cheaper than numpy calls.
+        """
+        s = self.settings
+        m = self.model
+        # (B_f, B_r, M_f') in N, N, N m are linear in z = (F, Bf, Mbf).
+        z0, z1, z2 = x.item(X.F), x.item(X.Bf), x.item(X.Mbf)
+        mean = [row[0] * z0 + row[1] * z1 + row[2] * z2 for row in self._force_rows]
+        b_f, b_r, m_f = mean
+        total = b_f + b_r
+        total_sd = math.sqrt(max(p.item(X.F, X.F), 0.0)) * KN
+        if abs(total) <= max(self._coasting_n, 3.0 * total_sd):
+            regime = 'coasting'
+        else:
+            regime = 'braking' if total > 0 else 'traction'
+        if regime != self._regime:
+            self._jac = None
+            self._regime = regime
+        coasting = regime == 'coasting'
+        # Every line output is undefined while coasting: the line is not evaluated.
+        values = _NAN_LINE if coasting else self._line(mean)
+        (_, sub, _, line_std, bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd,
+         ff_sd) = self._output_stds(mean, values, coasting, p, ticks, cov_updates)
+        # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
+        # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f'). Before the
+        # brakes act (and in traction) alpha is undefined (Fig. 10).
+        brake_front = z2 * KN if m.hub_brakes else 0.0
+        alpha_defined = (regime == 'braking' and facts.brake_seen and (
+            not m.hub_brakes or (facts.brake_front_nm > s.brake_on_nm
+                                 and brake_front > s.brake_on_nm)))
+        if not alpha_defined:
+            alpha = alpha_sd = beta = beta_sd = math.nan
+        elif m.hub_brakes and m.four_by_four:
+            alpha = m_f / brake_front
+            row = self._force_rows[2]
+            grad = [row[0] / brake_front, row[1] / brake_front,
+                    (row[2] - alpha * KN) / brake_front]
+            alpha_sd = _quad_sd(grad, sub)
+            beta = beta_from_alpha(alpha)
+            beta_sd = alpha_sd / (1.0 + alpha) ** 2 if alpha != -1.0 else math.inf
+        else:
+            # 4x2 with hub brakes: nothing reaches the front through a driveline (alpha = 0,
+            # Section 3.1); brakes on the body or none in front: M_brk = 0, alpha = inf.
+            alpha = 0.0 if m.hub_brakes else math.inf
+            alpha_sd = beta_sd = 0.0
+            beta = beta_from_alpha(alpha)
+        share, ratio, gamma, h0, hsf, pct = values
+        share_sd, ratio_sd, gamma_sd, h0_sd, hsf_sd, pct_sd = line_std
+        # Predicted pitch (steady suspension plus tyres of the estimated forces, Eqs. 25, 39,
+        # Table 4), the pitch moment and the feedforward force: linear in (B_f, B_r, M_f').
+        # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
+        # strapdown gyro pitch; named as the true pitch of truth.csv.
+        return Estimate(
+            t, regime, bool(alpha_defined), b_f, bf_sd, b_r, br_sd, m_f, mf_sd,
+            share, share_sd, ratio, ratio_sd, alpha, alpha_sd, beta, beta_sd, gamma, gamma_sd,
+            h0, h0_sd, hsf, hsf_sd, pct, pct_sd,
+            math.degrees(_dot(self._pred_coef, mean)), pred_sd,
+            math.degrees(x.item(X.th) * MRAD), pitch_sd,
+            _dot(self._q_coef, mean), q_sd, _dot(self._ff_coef, mean), ff_sd)
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _quad_sd(g: list[float], cov: list[list[float]]) -> float:
+    """sqrt(g' C g) for a 3-vector g and a 3x3 covariance C (nan if g has a nan)."""
+    var = 0.0
+    for i in range(3):
+        gi = g[i]
+        row = cov[i]
+        var += gi * (row[0] * g[0] + row[1] * g[1] + row[2] * g[2])
+    return math.sqrt(var) if var > 0.0 else (0.0 if var == 0.0 else math.nan)
