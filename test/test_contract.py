@@ -96,3 +96,10 @@ def test_imu_pitch_is_read_only_when_orientation_is_provided():
     assert math.isnan(imu_sample(imu()).pitch_rad)
     np.testing.assert_allclose(imu_sample(imu(0.01)).pitch_rad, 0.01)
     assert imu_sample(imu()).accel_x_m_s2 == -4.9
+
+
+def test_every_role_of_the_contract_has_a_model_for_its_sample_type_in_the_same_order():
+    from tractor_pitch_ros.bag.contract import INPUT_TOPICS
+    from tractor_pitch_ros.core.models import INPUT_MODELS
+    assert [(role, spec.sample_type) for role, spec in INPUT_TOPICS.items()] == [
+        (model.role, model.sample_type) for model in INPUT_MODELS]

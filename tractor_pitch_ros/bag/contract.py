@@ -46,26 +46,21 @@ DEFAULT_JOINT_NAMES = ('front_left_wheel_joint', 'front_right_wheel_joint',
 
 @dataclass(frozen=True)
 class TopicSpec:
-    """One input topic: default (relative, remappable) name, ROS type and meaning."""
+    """
+    One input role: default (relative, remappable) topic name, ROS type, meaning, decoding.
+
+    ``decode`` turns a message (any object with the type's attribute names) into the
+    core's ``sample_type``; with ``per_joint`` it takes the wheel joint names as its second
+    argument. The estimator finds the role's measurement model by the sample type
+    (:data:`tractor_pitch_ros.core.models.INPUT_MODELS`).
+    """
 
     name: str
     msgtype: str
     meaning: str
-
-
-INPUT_TOPICS: dict[str, TopicSpec] = {
-    'wheel_torque': TopicSpec('wheel_torque', 'sensor_msgs/msg/JointState',
-                              'hub torque per wheel (effort, N m) and wheel spin (velocity)'),
-    'brake_torque': TopicSpec('brake_torque', 'sensor_msgs/msg/JointState',
-                              'service brake torque per wheel at the brake (effort, N m)'),
-    'wheel_slip': TopicSpec('wheel_slip', 'sensor_msgs/msg/JointState',
-                            'longitudinal slip ratio per wheel (position)'),
-    'ground_speed': TopicSpec('ground_speed', 'geometry_msgs/msg/TwistStamped',
-                              'radar ground speed (twist.linear.x, m/s)'),
-    'imu': TopicSpec('imu', 'sensor_msgs/msg/Imu',
-                     'longitudinal specific force, pitch rate, optional orientation'),
-}
-"""The input topics, keyed by their role (the default name is the role)."""
+    sample_type: type
+    decode: Callable[..., Sample]
+    per_joint: bool = False
 
 
 def stamp_ns(msg: Any) -> int:
@@ -195,17 +190,39 @@ def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
     return ImuSample(stamp, accel, gyro, pitch)
 
 
+INPUT_TOPICS: dict[str, TopicSpec] = {
+    'wheel_torque': TopicSpec('wheel_torque', 'sensor_msgs/msg/JointState',
+                              'hub torque per wheel (effort, N m) and wheel spin (velocity)',
+                              WheelTorqueSample, wheel_torque_sample, per_joint=True),
+    'brake_torque': TopicSpec('brake_torque', 'sensor_msgs/msg/JointState',
+                              'service brake torque per wheel at the brake (effort, N m)',
+                              BrakeTorqueSample, brake_torque_sample, per_joint=True),
+    'wheel_slip': TopicSpec('wheel_slip', 'sensor_msgs/msg/JointState',
+                            'longitudinal slip ratio per wheel (position)',
+                            WheelSlipSample, wheel_slip_sample, per_joint=True),
+    'ground_speed': TopicSpec('ground_speed', 'geometry_msgs/msg/TwistStamped',
+                              'radar ground speed (twist.linear.x, m/s)',
+                              GroundSpeedSample, ground_speed_sample),
+    'imu': TopicSpec('imu', 'sensor_msgs/msg/Imu',
+                     'longitudinal specific force, pitch rate, optional orientation',
+                     ImuSample, imu_sample),
+}
+"""
+The registry of input roles, keyed by role (the default topic name is the role).
+
+The simulator's bag writer, ``analyze``, the replay tools and the estimator node all take
+the roles, types and decoders from here.
+"""
+
+
 def decoder(role: str, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
             ) -> Callable[[Any], Sample]:
     """Return the decoding function of an input role, with the joint names bound."""
-    if role == 'wheel_torque':
-        return lambda msg: wheel_torque_sample(msg, joint_names)
-    if role == 'brake_torque':
-        return lambda msg: brake_torque_sample(msg, joint_names)
-    if role == 'wheel_slip':
-        return lambda msg: wheel_slip_sample(msg, joint_names)
-    if role == 'ground_speed':
-        return ground_speed_sample
-    if role == 'imu':
-        return imu_sample
-    raise InputError(f'unknown input role {role!r}: expected one of {", ".join(INPUT_TOPICS)}')
+    spec = INPUT_TOPICS.get(role)
+    if spec is None:
+        raise InputError(f'unknown input role {role!r}: expected one of '
+                         f'{", ".join(INPUT_TOPICS)}')
+    if spec.per_joint:
+        decode = spec.decode
+        return lambda msg: decode(msg, joint_names)
+    return spec.decode

@@ -128,19 +128,26 @@ def check_rate(rate: float) -> float:
     return float(rate)
 
 
-def set_realtime_priority(priority: int) -> str:
+def set_realtime_priority(priority: int, all_threads: bool = False) -> str:
     """
-    Run the calling thread under ``SCHED_FIFO`` at ``priority`` (1-99); ``''`` or why not.
+    Run the calling thread (or every thread of the process) under ``SCHED_FIFO``.
 
-    On a machine whose cores are all busy, a normal thread that wakes for its next message
-    may wait for a core for milliseconds (a scheduler tick); a real-time one preempts at
-    once. It needs ``CAP_SYS_NICE`` (root, or ``setcap``); without it playback goes on under
-    normal scheduling and the returned text says so.
+    Returns ``''``, or why not. On a machine whose cores are all busy, a normal thread that
+    wakes for its next message may wait for a core for milliseconds (a scheduler tick); a
+    real-time one preempts at once. ``all_threads``: threads started earlier (DDS's receive
+    threads) do not inherit a policy set later, so each is set. It needs ``CAP_SYS_NICE``
+    (root, or ``setcap``); without it the caller goes on under normal scheduling and the
+    returned text says so. ``priority`` is 1-99.
     """
     if not 1 <= priority <= 99:
         raise ParameterError(f'realtime priority must be in 1-99, got {priority}')
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        threads = [int(t) for t in os.listdir('/proc/self/task')] if all_threads else [0]
+        for tid in threads:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:  # the thread ended meanwhile
+                pass
     except (OSError, AttributeError) as err:  # EPERM without CAP_SYS_NICE; not on Linux
         return f'real-time priority {priority} not granted ({err}); normal scheduling'
     return ''

@@ -14,27 +14,19 @@ import sys
 from typing import Sequence
 
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - before numpy's first import
+from tractor_pitch_ros.console import EXIT_USAGE, ArgumentParser, UsageError
 from tractor_pitch_ros.core.errors import TractorPitchError
 
 SUBCOMMANDS = ('line', 'simulate', 'analyze')
 """Modules of this package that provide a subcommand each."""
 
-EXIT_USAGE = 2
-
-
-class _Parser(argparse.ArgumentParser):
-    """Argument parser whose errors are one line (no usage dump) and exit status 2."""
-
-    def error(self, message: str) -> None:  # noqa: D102 - argparse's contract
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see --help)\n')
-
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the top-level parser with every available subcommand registered."""
-    parser = _Parser(prog='tractor-pitch', description=(
+    parser = ArgumentParser(prog='tractor-pitch', description=(
         'Anti-dive line and pitch of farm tractors with a suspended front axle '
         '(Gobbi, Mastinu, Previati, J. Terramechanics 56, 2014).'))
-    subparsers = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
+    subparsers = parser.add_subparsers(dest='command', required=True, parser_class=ArgumentParser)
     for name in SUBCOMMANDS:
         try:
             module = importlib.import_module(f'{__name__}.{name}')
@@ -49,7 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``tractor-pitch`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as err:
+        print(f'{err.prog}: error: {err}', file=sys.stderr)
+        return EXIT_USAGE
     try:
         return int(args.handler(args) or 0)
     except TractorPitchError as err:

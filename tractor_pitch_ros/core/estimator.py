@@ -36,7 +36,8 @@ import numpy as np
 
 from tractor_pitch_ros.core.ekf import Discretiser, GatedEKF, Rows, Transition, dynamic_rows
 from tractor_pitch_ros.core.measurements import ImuSample, Sample
-from tractor_pitch_ros.core.models import INPUT_MODELS, ROLE_ORDER, InputModel
+from tractor_pitch_ros.core import models
+from tractor_pitch_ros.core.models import ROLE_ORDER, InputModel
 from tractor_pitch_ros.core.models.base import Prior, SensorFacts
 from tractor_pitch_ros.core.models.imu import ImuModel
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
@@ -118,13 +119,14 @@ class PitchEstimator:
     """
 
     def __init__(self, params: TractorParams, settings: Optional[EstimatorSettings] = None,
-                 inputs: Sequence[type[InputModel]] = INPUT_MODELS) -> None:
+                 inputs: Optional[Sequence[type[InputModel]]] = None) -> None:
         """Set up the models of ``params`` with ``settings`` (defaults: standard profile)."""
+        inputs = models.INPUT_MODELS if inputs is None else inputs
         self.params = params
         self.settings = settings or EstimatorSettings()
         s = self.settings
         self.model = VehicleModel.from_params(params, s.rolling_radius_deflection_share)
-        self._models: dict[type, InputModel] = {m.sample_type: m(self.model, s) for m in inputs}
+        self._models = {m.sample_type: m(self.model, s) for m in inputs}
         self._roles = tuple(m.role for m in inputs)
         self._order = {role: i for i, role in enumerate(self._roles)}
         self._role_of = {m.sample_type: m.role for m in inputs}

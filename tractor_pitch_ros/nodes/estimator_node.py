@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import collections
 import functools
+import importlib
 import math
-import os
 import sys
 import threading
 import time
@@ -36,7 +36,6 @@ from typing import Any, Callable, Optional
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.clock import Clock, ClockType
@@ -47,10 +46,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from tractor_pitch_ros.bag import contract
+from tractor_pitch_ros.bag.player import set_realtime_priority
 from tractor_pitch_ros.bag.reader import stream_decoder
 from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
@@ -62,10 +62,6 @@ from tractor_pitch_ros.nodes.ros_params import (
     changed_values, current_values, declare_fields, parameter_error_text)
 
 NODE_NAME = 'pitch_estimator'
-
-MESSAGE_TYPES = {'wheel_torque': JointState, 'brake_torque': JointState,
-                 'wheel_slip': JointState, 'ground_speed': TwistStamped, 'imu': Imu}
-"""ROS message class of each input role (the contract names the types)."""
 
 RELIABILITIES = {'best_effort': ReliabilityPolicy.BEST_EFFORT,
                  'reliable': ReliabilityPolicy.RELIABLE}
@@ -155,7 +151,7 @@ class EstimatorNode(Node):
         self._lock = threading.Lock()
         self._estimator = PitchEstimator(self._config.params, self._config.settings)
         self._decoders = self._make_decoders(self._config.node['joint_names'])
-        self._parsers = {role: _cdr_parser(role) for role in MESSAGE_TYPES}
+        self._parsers = {role: _cdr_parser(role) for role in contract.INPUT_TOPICS}
         self._held: Optional[list] = []
         self._clock_read_ns = -(1 << 62)
         self._clock_ns = 0
@@ -185,7 +181,7 @@ class EstimatorNode(Node):
         for role, spec in contract.INPUT_TOPICS.items():
             # raw: rclpy's conversion of a message to Python objects costs more than the
             # reader's views of its CDR bytes (_cdr_parser).
-            sub = self.create_subscription(MESSAGE_TYPES[role], spec.name,
+            sub = self.create_subscription(message_class(spec.msgtype), spec.name,
                                            self._callback(role), sensor_qos, raw=True)
             self._stats[role] = InputStats(topic=sub.topic_name)
         self._timer = self.create_timer(
@@ -293,7 +289,8 @@ class EstimatorNode(Node):
 
     @staticmethod
     def _make_decoders(joint_names: list[str]) -> dict[str, Callable[[Any], Any]]:
-        return {role: contract.decoder(role, tuple(joint_names)) for role in MESSAGE_TYPES}
+        return {role: contract.decoder(role, tuple(joint_names))
+                for role in contract.INPUT_TOPICS}
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -495,6 +492,12 @@ class EstimatorNode(Node):
         return status
 
 
+def message_class(msgtype: str) -> type:
+    """Return the rclpy message class of a ROS type name (``sensor_msgs/msg/Imu``)."""
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
 def _cdr_parser(role: str) -> Callable[[bytes], Any]:
     """
     Return the parser of one input's CDR bytes into a message view (what ``analyze`` reads).
@@ -502,7 +505,7 @@ def _cdr_parser(role: str) -> Callable[[bytes], Any]:
     Bytes the reader's views do not take as regular CDR (big-endian, say) are deserialised
     by rclpy; bytes that are no message of the type are rejected as ``malformed``.
     """
-    msg_class = MESSAGE_TYPES[role]
+    msg_class = message_class(contract.INPUT_TOPICS[role].msgtype)
 
     def fallback(raw: bytes) -> Any:
         try:
@@ -513,28 +516,22 @@ def _cdr_parser(role: str) -> Callable[[bytes], Any]:
     return stream_decoder(contract.INPUT_TOPICS[role].msgtype, fallback)
 
 
-def set_realtime_priority(node: EstimatorNode) -> None:
+def apply_realtime_priority(node: EstimatorNode) -> None:
     """
     Put every thread of this process under ``SCHED_FIFO`` if ``realtime_priority`` says so.
 
     On a core other processes share, a normal thread woken by a message may wait for the
     core for a scheduler slice (milliseconds: the 99th percentile of the latency); a
-    real-time one preempts at once. DDS's receive threads exist by now and do not inherit a
-    policy set later, so each thread is set. Without ``CAP_SYS_NICE`` the node runs on under
-    normal scheduling and logs why.
+    real-time one preempts at once (:func:`~tractor_pitch_ros.bag.player.
+    set_realtime_priority`). Without ``CAP_SYS_NICE`` the node runs on under normal
+    scheduling and logs why.
     """
     priority = node.get_parameter('realtime_priority').value
     if not priority:
         return
-    try:
-        for tid in os.listdir('/proc/self/task'):
-            try:
-                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
-            except ProcessLookupError:  # the thread ended meanwhile
-                pass
-    except (OSError, AttributeError) as err:  # EPERM without CAP_SYS_NICE; not Linux
-        node.get_logger().warning(f'real-time priority {priority} not granted ({err}); '
-                                  f'normal scheduling')
+    problem = set_realtime_priority(priority, all_threads=True)
+    if problem:
+        node.get_logger().warning(problem)
         return
     node.get_logger().info(f'threads under SCHED_FIFO, priority {priority}')
 
@@ -575,7 +572,7 @@ def main(args: Optional[list[str]] = None) -> int:
     node = None
     try:
         node = EstimatorNode()
-        set_realtime_priority(node)
+        apply_realtime_priority(node)
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -50,10 +50,10 @@ from tractor_pitch_ros.bag.player import (
     NS, Player, PlayOptions, parse_remap, set_realtime_priority)
 from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
 from tractor_pitch_ros.bag.reader import BagReader, QosOffer, open_bag
+from tractor_pitch_ros.console import EXIT_USAGE, ArgumentParser
 from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitchError
 
 NODE_NAME = 'bag_replay'
-EXIT_USAGE = 2
 
 
 @dataclass(frozen=True)
@@ -112,14 +112,9 @@ METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duratio
             'topics': 'TOPIC', 'exclude_topics': 'TOPIC'}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # noqa: D102 - argparse's contract
-        raise ParameterError(f'{message} (see --help)')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options; each one's default ``None`` means "not given"."""
-    parser = _Parser(prog=NODE_NAME, description=(
+    parser = ArgumentParser(prog=NODE_NAME, description=(
         'Play a rosbag2 bag (sqlite3 or mcap) like ros2 bag play. Give BAG first; every '
         'option is also a node parameter (--ros-args -p NAME:=VALUE, names with _).'))
     for opt in OPTIONS:
