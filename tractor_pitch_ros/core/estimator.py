@@ -50,6 +50,8 @@ from tractor_pitch_ros.core.state import (
     process_psd)
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
+_FD, _TH, _MBR = X.Fd, X.th, X.Mbr
+
 __all__ = ['CSV_COLUMNS', 'EXTRA_COLUMNS', 'JACOBIAN_TICKS', 'ROLE_ORDER', 'SETTING_NAMES',
            'Estimate', 'EstimatorSettings', 'FilterHealth', 'InputHealth', 'PitchEstimator']
 
@@ -133,7 +135,7 @@ class PitchEstimator:
         self._stale_limit = {m.role: m.stale_limit_s for m in self._models.values()}
         self._imu: ImuModel = self._models[ImuModel.sample_type]  # type: ignore[assignment]
         self._pseudo = PseudoMeasurements(self.model, s)
-        self.outputs = Outputs(params, self.model, s)
+        self.facts = SensorFacts()
         a = self.model.continuous()
         self._disc = Discretiser(a, process_psd(s, self.model), (X.Fd, X.Md))
         self._dyn_rows = dynamic_rows(a)
@@ -144,6 +146,8 @@ class PitchEstimator:
         self._last_reset_reason = 'start'
         self._ekf = GatedEKF(prior_mean(s, self.model), prior_covariance(s, self.model),
                              s.gate_probability, s.gate_max_consecutive, self._prior_var)
+        self.outputs = Outputs(params, self.model, s, self._ekf, self.facts)
+        self._outputs_at = self.outputs.estimate
         self._clear()
 
     @property
@@ -164,7 +168,7 @@ class PitchEstimator:
         self._buffer: list[tuple[float, int, Sample]] = []
         self._imu_seen = False
         self._ticks = 0
-        self.facts = SensorFacts()
+        self.facts.clear()
         self._nis_sum = 0.0
         self._nis_count = 0
         self.outputs.clear()
@@ -288,10 +292,10 @@ class PitchEstimator:
         if dt <= 0.0:
             return
         ekf = self._ekf
-        self._fd_sum += abs(ekf.x.item(X.Fd)) * dt
+        self._fd_sum += abs(ekf.x.item(_FD)) * dt
         ekf.predict_mean(self._disc(dt)[0])
         # Strapdown: the gyro rate of this tick interval drives the body pitch.
-        ekf.x[X.th] += self._gyro_rate * dt
+        ekf.x[_TH] += self._gyro_rate * dt
         self._t = t
 
     def _predict_cov(self) -> None:
@@ -311,7 +315,7 @@ class PitchEstimator:
         # or the accelerometer says it does; at steady state a quiet force model lets the
         # gyro bias and the pitch be told apart from a tyre pitch rate.
         jerk = s.force_jerk_psd if self._t <= self._active_until else s.force_jerk_quiet_psd
-        braking = self.facts.brake_front_nm + ekf.x.item(X.Mbr) * KN > s.brake_on_nm
+        braking = self.facts.brake_front_nm + ekf.x.item(_MBR) * KN > s.brake_on_nm
         drive = s.drive_torque_braking_psd if braking else s.drive_torque_psd
         fd = self._fd_sum / dt
         self._fd_sum = 0.0
@@ -385,7 +389,7 @@ class PitchEstimator:
         self._cov_updates += 1
         ekf = self._ekf
         # The rows are all linearised at this prior (x changes only in the update).
-        prior = Prior(ekf.x.tolist(), ekf, t, self._ticks == 0, self._gyro_rate, tick_dt,
+        prior = Prior(ekf.x.tolist(), ekf, t, self._ticks == 0, self._gyro_rate,
                       lambda r: not self._stale(r, t))
         rows = Rows()
         for pending in self._pending:
@@ -440,5 +444,4 @@ class PitchEstimator:
             self._nis_count = result.dof
 
     def _estimate(self, t: float) -> Estimate:
-        return self.outputs.estimate(t, self._ekf.x, self._ekf.P, self._ticks,
-                                     self._cov_updates, self.facts)
+        return self._outputs_at(t, self._ticks, self._cov_updates)

@@ -19,6 +19,7 @@ import numpy as np
 
 from tractor_pitch_ros.core.antidive import AxleForces, anti_dive_line, beta_from_alpha, \
     line_quantities
+from tractor_pitch_ros.core.ekf import GatedEKF
 from tractor_pitch_ros.core.models.base import SensorFacts
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm, \
@@ -32,6 +33,7 @@ JACOBIAN_TICKS = 10
 
 FORCE_IDX = [X.F, X.Bf, X.Mbf]
 """The states z the axle forces (B_f, B_r, M_f') are linear in."""
+_F, _BF, _MBF, _TH, _PE = X.F, X.Bf, X.Mbf, X.th, X.pe
 
 CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
                'anti_dive_pct', 'pitch_pred_deg')
@@ -130,10 +132,12 @@ class Outputs:
     """
 
     def __init__(self, params: TractorParams, vehicle: VehicleModel,
-                 settings: EstimatorSettings) -> None:
-        """Evaluate the constant maps of ``params`` once."""
+                 settings: EstimatorSettings, ekf: GatedEKF, facts: SensorFacts) -> None:
+        """Evaluate the constant maps of ``params`` once; read the state from ``ekf``."""
         self.settings = settings
         self.model = vehicle
+        self._ekf = ekf
+        self._facts = facts
         self._rigid_axle = params.suspension_type == 'rigid_axle'
         line0 = anti_dive_line(params, AxleForces(0.0, 0.0, 0.0))
         self._line_constants = tuple(getattr(line0, f.name) for f in
@@ -217,30 +221,32 @@ class Outputs:
             cov_updates, sub, cov, line_std,
             math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
             math.sqrt(max(cov[2][2], 0.0)),
-            math.degrees(math.sqrt(max(p.item(X.th, X.th), 0.0)) * MRAD),
+            math.degrees(math.sqrt(max(p.item(_TH, _TH), 0.0)) * MRAD),
             # The prediction's error against the body pitch: its forces' and the pitch
             # model's own (the state p_e).
             math.degrees(math.hypot(_quad_sd(self._pred_coef, cov),
-                                    math.sqrt(max(p.item(X.pe, X.pe), 0.0)) * MRAD)),
+                                    math.sqrt(max(p.item(_PE, _PE), 0.0)) * MRAD)),
             _quad_sd(self._q_coef, cov), _quad_sd(self._ff_coef, cov))
         return self._std_cache
 
-    def estimate(self, t: float, x: np.ndarray, p: np.ndarray, ticks: int, cov_updates: int,
-                 facts: SensorFacts) -> Estimate:
+    def estimate(self, t: float, ticks: int, cov_updates: int) -> Estimate:
         """
-        Form the outputs of the state (``x``, ``p``) at ``t``.
+        Form the outputs of the filter's state at ``t``.
 
         ``ticks`` and ``cov_updates`` count the filter's ticks and covariance updates (the
         caches' keys). Plain floats: the 3x3 algebra is cheaper than numpy calls.
         """
         s = self.settings
         m = self.model
+        x = self._ekf.x
+        p = self._ekf.P
+        facts = self._facts
         # (B_f, B_r, M_f') in N, N, N m are linear in z = (F, Bf, Mbf).
-        z0, z1, z2 = x.item(X.F), x.item(X.Bf), x.item(X.Mbf)
+        z0, z1, z2 = x.item(_F), x.item(_BF), x.item(_MBF)
         mean = [row[0] * z0 + row[1] * z1 + row[2] * z2 for row in self._force_rows]
         b_f, b_r, m_f = mean
         total = b_f + b_r
-        total_sd = math.sqrt(max(p.item(X.F, X.F), 0.0)) * KN
+        total_sd = math.sqrt(max(p.item(_F, _F), 0.0)) * KN
         if abs(total) <= max(self._coasting_n, 3.0 * total_sd):
             regime = 'coasting'
         else:
@@ -287,7 +293,7 @@ class Outputs:
             share, share_sd, ratio, ratio_sd, alpha, alpha_sd, beta, beta_sd, gamma, gamma_sd,
             h0, h0_sd, hsf, hsf_sd, pct, pct_sd,
             math.degrees(_dot(self._pred_coef, mean)), pred_sd,
-            math.degrees(x.item(X.th) * MRAD), pitch_sd,
+            math.degrees(x.item(_TH) * MRAD), pitch_sd,
             _dot(self._q_coef, mean), q_sd, _dot(self._ff_coef, mean), ff_sd)
 
 

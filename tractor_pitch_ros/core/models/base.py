@@ -11,7 +11,7 @@ it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Optional
 
 import numpy as np
@@ -34,30 +34,37 @@ class SensorFacts:
     wheel_speed_recent: bool = False
     """The last ``wheel_torque`` sample carried a wheel speed."""
 
+    def clear(self) -> None:
+        """Forget every fact (at a reset)."""
+        self.__init__()  # type: ignore[misc]
 
-@dataclass
+
 class Prior:
     """
     The linearisation point of one covariance update, as the models read it.
 
     ``x`` is the state predicted to the tick as plain floats (cheaper to index and compute
-    with than numpy scalars); every row of the update is linearised there.
+    with than numpy scalars); every row of the update is linearised there. ``live(role)``
+    tells whether an input role is not stale at the tick; ``cache`` keeps rows a model
+    evaluates once per update however many samples use them; the rows listed in
+    ``accel_rows`` and ``brake_rows`` feed the manoeuvre detection with their NIS.
     """
 
-    x: list[float]
-    ekf: GatedEKF
-    t: float
-    first_update: bool
-    gyro_rate_mrad_s: float
-    tick_dt_s: float
-    live: Callable[[str], bool]
-    """Whether an input role is not stale at the tick."""
-    cache: dict[Any, Any] = field(default_factory=dict)
-    """Rows a model evaluates once per update however many samples use them."""
-    accel_rows: list[int] = field(default_factory=list)
-    """Rows whose NIS feed the manoeuvre detection (accelerometer)."""
-    brake_rows: list[int] = field(default_factory=list)
-    """Rows whose NIS feed the manoeuvre detection (brake torque)."""
+    __slots__ = ('x', 'ekf', 't', 'first_update', 'gyro_rate_mrad_s', 'live', 'cache',
+                 'accel_rows', 'brake_rows')
+
+    def __init__(self, x: list[float], ekf: GatedEKF, t: float, first_update: bool,
+                 gyro_rate_mrad_s: float, live: Callable[[str], bool]) -> None:
+        """Linearise at ``x`` (the state predicted to the tick ``t``)."""
+        self.x = x
+        self.ekf = ekf
+        self.t = t
+        self.first_update = first_update
+        self.gyro_rate_mrad_s = gyro_rate_mrad_s
+        self.live = live
+        self.cache: dict[Any, Any] = {}
+        self.accel_rows: list[int] = []
+        self.brake_rows: list[int] = []
 
 
 class InputModel:

@@ -75,6 +75,11 @@ class WheelSlipModel(InputModel):
     sample_type = WheelSlipSample
     stale_setting = 'stale_slip_s'
 
+    def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
+        """Bind the constants; the model error's correlation factor once."""
+        super().__init__(vehicle, settings)
+        self._per_sample = self.per_sample(RATE_HZ)
+
     def row_at_prior(self, prior: Prior, front: bool
                      ) -> tuple[float, tuple[int, ...], list[float], float]:
         """(h(x), indices, Jacobian, model error variance) of one axle, once per update."""
@@ -108,5 +113,5 @@ class WheelSlipModel(InputModel):
             value, idx, jac, model = self.row_at_prior(prior, front)
             n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
             rows.add(idx, jac, mean2(pair) - value,
-                     s.slip_noise ** 2 / n + model * self.per_sample(RATE_HZ), self.role)
+                     s.slip_noise ** 2 / n + model * self._per_sample, self.role)
         return None
