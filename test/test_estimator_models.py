@@ -62,7 +62,7 @@ def grid_of_states(count: int, seed: int) -> list[np.ndarray]:
 def model_rows(add, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(H, residuals) of the rows ``add(prior, rows)`` gives at ``x``."""
     ekf = GatedEKF(x.copy(), np.eye(N_STATES), 0.99999, 10)
-    prior = Prior(x.tolist(), ekf, 1.0, False, 5.0, lambda role: True)
+    prior = Prior(x.tolist(), ekf, False, 5.0, lambda role: True)
     rows = Rows()
     add(prior, rows)
     h = np.zeros((len(rows), N_STATES))

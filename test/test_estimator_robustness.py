@@ -9,6 +9,7 @@ rate) so that these tests need neither the simulator nor a bag.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.estimator import (
     CSV_COLUMNS, EstimatorSettings, PitchEstimator, ROLE_ORDER)
 from tractor_pitch_ros.core.measurements import (
-    BrakeTorqueSample, GroundSpeedSample, ImuSample, WheelTorqueSample)
+    BrakeTorqueSample, GroundSpeedSample, ImuSample, WheelSlipSample, WheelTorqueSample)
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 
 PARAMS = load_params()
@@ -253,3 +254,23 @@ def test_hub_transducers_without_an_imu_tick_and_report_the_pitch_unobservable()
     assert 'pitch' in health.unobservable
     assert health.sensor_set.startswith('hub transducers')
     assert estimates[-1].pitch_deg_std > estimates[10].pitch_deg_std * 0.99
+
+
+def test_every_rejection_reason_is_snake_case_like_the_contracts():
+    estimator = PitchEstimator(PARAMS)
+    samples = synthetic(duration_s=1.5)
+    bad = [ImuSample(0.3011, math.nan, 0.0, math.nan), ImuSample(0.3013, 500.0, 0.0, math.nan),
+           GroundSpeedSample(0.3015, 400.0), GroundSpeedSample(0.3017, 40.0),
+           BrakeTorqueSample(0.3019, np.full(4, np.nan)), ImuSample(math.nan, 0.0, 0.0, 0.0),
+           WheelSlipSample(0.3021, np.full(4, -0.05))]
+    cut = next(i for i, s in enumerate(samples) if s.stamp_s > 0.3)
+    samples = samples[:cut] + bad + samples[cut:]
+    tick = next(i for i in range(cut + 30, len(samples)) if isinstance(samples[i], ImuSample))
+    samples.insert(tick + 1, ImuSample(samples[tick].stamp_s, 0.0, 0.0, math.nan))  # again
+    samples.append(GroundSpeedSample(0.5, 15.0))                    # too old: stale
+    run(estimator, samples)
+    reasons = {reason for health in estimator.health().inputs.values()
+               for reason in health.rejected}
+    assert reasons >= {'not_finite', 'out_of_range', 'innovation_gate', 'no_value',
+                       'bad_stamp', 'stale', 'redundant', 'duplicate_stamp'}
+    assert all(re.fullmatch('[a-z]+(_[a-z]+)*', reason) for reason in reasons), reasons

@@ -389,7 +389,7 @@ class PitchEstimator:
         self._cov_updates += 1
         ekf = self._ekf
         # The rows are all linearised at this prior (x changes only in the update).
-        prior = Prior(ekf.x.tolist(), ekf, t, self._ticks == 0, self._gyro_rate,
+        prior = Prior(ekf.x.tolist(), ekf, self._ticks == 0, self._gyro_rate,
                       lambda r: not self._stale(r, t))
         rows = Rows()
         for pending in self._pending:

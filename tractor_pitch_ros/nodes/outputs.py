@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tractor_pitch_ros.core.estimator import CSV_COLUMNS, EXTRA_COLUMNS
+from tractor_pitch_ros.core.outputs import CSV_COLUMNS, EXTRA_COLUMNS
 from tractor_pitch_ros.core.params import TractorParams
 
 OUTPUT_TOPIC = 'pitch_estimate'

@@ -50,15 +50,14 @@ class Prior:
     ``accel_rows`` and ``brake_rows`` feed the manoeuvre detection with their NIS.
     """
 
-    __slots__ = ('x', 'ekf', 't', 'first_update', 'gyro_rate_mrad_s', 'live', 'cache',
+    __slots__ = ('x', 'ekf', 'first_update', 'gyro_rate_mrad_s', 'live', 'cache',
                  'accel_rows', 'brake_rows')
 
-    def __init__(self, x: list[float], ekf: GatedEKF, t: float, first_update: bool,
+    def __init__(self, x: list[float], ekf: GatedEKF, first_update: bool,
                  gyro_rate_mrad_s: float, live: Callable[[str], bool]) -> None:
-        """Linearise at ``x`` (the state predicted to the tick ``t``)."""
+        """Linearise at ``x`` (the state predicted to the tick)."""
         self.x = x
         self.ekf = ekf
-        self.t = t
         self.first_update = first_update
         self.gyro_rate_mrad_s = gyro_rate_mrad_s
         self.live = live
