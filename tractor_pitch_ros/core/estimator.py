@@ -34,12 +34,12 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from tractor_pitch_ros.core import models
 from tractor_pitch_ros.core.ekf import Discretiser, GatedEKF, Rows, Transition, dynamic_rows
 from tractor_pitch_ros.core.measurements import ImuSample, Sample
-from tractor_pitch_ros.core import models
 from tractor_pitch_ros.core.models import ROLE_ORDER, InputModel
 from tractor_pitch_ros.core.models.base import Prior, SensorFacts
-from tractor_pitch_ros.core.models.imu import ImuModel
+from tractor_pitch_ros.core.models.imu import ImuModel, strapdown_rate
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
 from tractor_pitch_ros.core.outputs import (  # noqa: F401 - the estimator's public names
     CSV_COLUMNS, EXTRA_COLUMNS, JACOBIAN_TICKS, Estimate, Outputs)
@@ -62,8 +62,9 @@ class InputHealth:
     Counters of one input role.
 
     ``accepted`` counts the samples that passed the checks and entered an update;
-    ``rejected`` counts by reason the samples refused before it and, under ``innovation
-    gate``, the rows of accepted samples that the update's gate then dropped.
+    ``rejected`` counts by reason the samples refused before it and, under
+    ``innovation_gate`` (or ``numerical``), the rows of accepted samples that the update's
+    gate then dropped.
     """
 
     accepted: int
@@ -367,11 +368,9 @@ class PitchEstimator:
             reason = self._imu.check(sample)  # type: ignore[arg-type]
             imu_ok = reason is None
             if imu_ok:
-                gyro = sample.gyro_y_rad_s / MRAD  # type: ignore[union-attr]
-                # Trapezoid over the tick interval; a rejected sample holds the last rate.
-                prev = gyro if self._gyro_prev != self._gyro_prev else self._gyro_prev
-                self._gyro_rate = 0.5 * (prev + gyro)
-                self._gyro_prev = gyro
+                # A rejected sample holds the last rate.
+                self._gyro_rate, self._gyro_prev = strapdown_rate(
+                    sample.gyro_y_rad_s, self._gyro_prev)  # type: ignore[union-attr]
             else:
                 self._inputs['imu'].reject(reason)  # type: ignore[arg-type]
         else:

@@ -42,6 +42,18 @@ def accel_model(model: VehicleModel, x: Sequence[float], age_s: float = 0.0,
     return value, ACCEL_IDX, jac
 
 
+def strapdown_rate(gyro_rad_s: float, previous_mrad_s: float) -> tuple[float, float]:
+    """
+    Rate that drives th over the tick interval, mrad/s, and the sample's rate for the next.
+
+    The trapezoid of the interval's end rates (the previous one nan: this one alone); the
+    strapdown pitch is th' = omega_y - b_g, b_g a state.
+    """
+    gyro = gyro_rad_s / MRAD
+    prev = gyro if previous_mrad_s != previous_mrad_s else previous_mrad_s
+    return 0.5 * (prev + gyro), gyro
+
+
 class ImuModel(InputModel):
     """``imu``: accelerometer rows at the covariance updates; the gyro rate at every tick."""
 
