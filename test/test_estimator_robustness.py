@@ -9,6 +9,7 @@ rate) so that these tests need neither the simulator nor a bag.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.estimator import (
     CSV_COLUMNS, EstimatorSettings, PitchEstimator, ROLE_ORDER)
 from tractor_pitch_ros.core.measurements import (
-    BrakeTorqueSample, GroundSpeedSample, ImuSample, WheelTorqueSample)
+    BrakeTorqueSample, GroundSpeedSample, ImuSample, WheelSlipSample, WheelTorqueSample)
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 
 PARAMS = load_params()
@@ -99,7 +100,7 @@ def test_non_finite_samples_are_rejected_and_counted_never_raised(bad):
     health = estimator.health()
     role = {ImuSample: 'imu', BrakeTorqueSample: 'brake_torque',
             GroundSpeedSample: 'ground_speed', WheelTorqueSample: 'wheel_torque'}[type(bad)]
-    assert health.inputs[role].rejected.get('not finite', 0) == 1
+    assert health.inputs[role].rejected.get('not_finite', 0) == 1
     assert all(np.isfinite(e.pitch_pred_deg) for e in estimates)
     assert np.all(np.isfinite(estimator.x))
 
@@ -110,17 +111,17 @@ def test_out_of_range_values_are_rejected():
     extra += quiet_ticks(0.5)
     run(estimator, synthetic(duration_s=0.2) + extra)
     health = estimator.health()
-    assert health.inputs['imu'].rejected['out of range'] == 1
-    assert health.inputs['ground_speed'].rejected['out of range'] == 1
+    assert health.inputs['imu'].rejected['out_of_range'] == 1
+    assert health.inputs['ground_speed'].rejected['out_of_range'] == 1
 
 
 @pytest.mark.parametrize('sample, role, reason', [
-    (BrakeTorqueSample(0.5, np.full(4, np.nan)), 'brake_torque', 'no value'),
+    (BrakeTorqueSample(0.5, np.full(4, np.nan)), 'brake_torque', 'no_value'),
     (WheelTorqueSample(0.5, np.full(4, np.nan), np.full(4, np.nan)), 'wheel_torque',
-     'no value'),
+     'no_value'),
     # Wheel speeds without hub torques at a standstill: nothing to update, not a gated row.
     (WheelTorqueSample(0.5, np.full(4, np.nan), np.zeros(4)), 'wheel_torque',
-     'below minimum speed'),
+     'below_minimum_speed'),
 ])
 def test_a_sample_that_gives_no_row_is_rejected_with_its_reason(sample, role, reason):
     estimator = PitchEstimator(PARAMS)
@@ -150,7 +151,7 @@ def test_a_duplicate_imu_stamp_is_rejected_not_reset():
     run(estimator, samples + [last_imu])
     health = estimator.health()
     assert health.resets == 0
-    assert health.inputs['imu'].rejected['duplicate stamp'] == 1
+    assert health.inputs['imu'].rejected['duplicate_stamp'] == 1
 
 
 def test_covariance_stays_symmetric_positive_definite_through_braking():
@@ -178,7 +179,7 @@ def test_an_outlier_is_gated_on_its_innovation():
     estimator = PitchEstimator(PARAMS)
     samples = synthetic(duration_s=1.0)
     run(estimator, samples[:-40] + [GroundSpeedSample(0.93, 25.0)] + samples[-40:])
-    assert estimator.health().inputs['ground_speed'].rejected['innovation gate'] == 1
+    assert estimator.health().inputs['ground_speed'].rejected['innovation_gate'] == 1
     assert abs(estimator.x[0] - 15.0) < 0.2
 
 
@@ -253,3 +254,23 @@ def test_hub_transducers_without_an_imu_tick_and_report_the_pitch_unobservable()
     assert 'pitch' in health.unobservable
     assert health.sensor_set.startswith('hub transducers')
     assert estimates[-1].pitch_deg_std > estimates[10].pitch_deg_std * 0.99
+
+
+def test_every_rejection_reason_is_snake_case_like_the_contracts():
+    estimator = PitchEstimator(PARAMS)
+    samples = synthetic(duration_s=1.5)
+    bad = [ImuSample(0.3011, math.nan, 0.0, math.nan), ImuSample(0.3013, 500.0, 0.0, math.nan),
+           GroundSpeedSample(0.3015, 400.0), GroundSpeedSample(0.3017, 40.0),
+           BrakeTorqueSample(0.3019, np.full(4, np.nan)), ImuSample(math.nan, 0.0, 0.0, 0.0),
+           WheelSlipSample(0.3021, np.full(4, -0.05))]
+    cut = next(i for i, s in enumerate(samples) if s.stamp_s > 0.3)
+    samples = samples[:cut] + bad + samples[cut:]
+    tick = next(i for i in range(cut + 30, len(samples)) if isinstance(samples[i], ImuSample))
+    samples.insert(tick + 1, ImuSample(samples[tick].stamp_s, 0.0, 0.0, math.nan))  # again
+    samples.append(GroundSpeedSample(0.5, 15.0))                    # too old: stale
+    run(estimator, samples)
+    reasons = {reason for health in estimator.health().inputs.values()
+               for reason in health.rejected}
+    assert reasons >= {'not_finite', 'out_of_range', 'innovation_gate', 'no_value',
+                       'bad_stamp', 'stale', 'redundant', 'duplicate_stamp'}
+    assert all(re.fullmatch('[a-z]+(_[a-z]+)*', reason) for reason in reasons), reasons

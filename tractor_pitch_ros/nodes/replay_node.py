@@ -49,12 +49,12 @@ from tractor_pitch_ros.bag.player import (
     NS, Player, PlayOptions, parse_remap, set_realtime_priority)
 from tractor_pitch_ros.bag.qos import load_qos_overrides, playback_qos
 from tractor_pitch_ros.bag.reader import BagReader, QosOffer, open_bag
+from tractor_pitch_ros.console import EXIT_USAGE, ArgumentParser
 from tractor_pitch_ros.core.errors import BagError, ParameterError, TractorPitchError
 from tractor_pitch_ros.node_parameters import REPLAY_NODE, REPLAY_OPTIONS as OPTIONS
 from tractor_pitch_ros.nodes.ros_params import warn_undeclared_overrides
 
 NODE_NAME = REPLAY_NODE
-EXIT_USAGE = 2
 
 
 METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duration': 'S',
@@ -65,14 +65,9 @@ METAVARS = {'rate': 'RATE', 'start_offset': 'S', 'delay': 'S', 'playback_duratio
             'topics': 'TOPIC', 'exclude_topics': 'TOPIC'}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # noqa: D102 - argparse's contract
-        raise ParameterError(f'{message} (see --help)')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options; each one's default ``None`` means "not given"."""
-    parser = _Parser(prog=NODE_NAME, description=(
+    parser = ArgumentParser(prog=NODE_NAME, description=(
         'Play a rosbag2 bag (sqlite3 or mcap) like ros2 bag play. Give BAG first; every '
         'option is also a node parameter (--ros-args -p NAME:=VALUE, names with _).'))
     for opt in OPTIONS:
