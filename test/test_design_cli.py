@@ -184,9 +184,7 @@ def test_events_without_accel_g_name_the_columns(capsys, tmp_path):
 
 
 def test_duty_cycle_and_events_are_exclusive(capsys, tmp_path):
-    with pytest.raises(SystemExit) as exit_info:
-        main(['design', '--duty-cycle', 'a.yaml', '--events', 'b.csv', '--out', 'o'])
-    assert exit_info.value.code == 2
+    assert main(['design', '--duty-cycle', 'a.yaml', '--events', 'b.csv', '--out', 'o']) == 2
     assert 'not allowed with' in capsys.readouterr().err
 
 
