@@ -1,0 +1,1 @@
+"""Validation tools that stand outside the estimator and the project's simulator."""
