@@ -1,6 +1,8 @@
 """
-Time-domain truth of the blind model: speed, wheels, compliant driveline, tyres, brakes,
-driver and pitch, integrated with fixed-step RK4 at 2 kHz.
+Time-domain truth of the blind model, integrated with fixed-step RK4 at 2 kHz.
+
+States: speed, wheel spins, compliant driveline, tyre transient slips, brakes, engine,
+driver and pitch (suspension and tyres).
 
 Sign conventions (paper): braking forces B_f, B_r and braking torques positive when they
 oppose motion; wheel forces ``Fx`` and the coupling torque ``Tc`` positive driving; pitch
@@ -30,6 +32,8 @@ BRAKE_LAG_FRONT = 0.13
 """First-order lag of the front brake circuit (longer line to the hubs), s."""
 BRAKE_LAG_REAR = 0.09
 """First-order lag of the rear brake circuit, s."""
+BRAKE_LOCK_RAD_S = 0.3
+"""Wheel speed below which the brake friction torque fades with the spin (tanh), rad/s."""
 ENGINE_LAG = 0.15
 """First-order lag of the engine torque, s."""
 LOAD_TRANSFER_LAG = 0.02
@@ -107,7 +111,7 @@ class Model:
         return self.soil(x), self.soil(x - self.v.l) * 1.08   # rear on the front's track
 
     def outputs(self, y: np.ndarray) -> dict[str, float]:
-        """Forces, torques and pitch moment for state y."""
+        """Return forces, torques and the pitch moment for state y."""
         veh = self.v
         (v, wf, wr, tw, kf, kr, pbf, pbr, te, phs, phs_d, pht, pht_d, dz, x,
          _thf, _thr, _af) = y
@@ -120,8 +124,11 @@ class Model:
             tc = -(DRIVELINE_STIFFNESS * tw + DRIVELINE_DAMPING * (wf - self.n * wr))
         else:
             tc = 0.0
-        m_brk_f = veh.brake_ratio * pbf if veh.brakes != 'rear' else 0.0
-        m_brk_r = pbr
+        # brake torques at the brakes (pressure times gain); as friction they act against
+        # the spin and cannot turn a locked wheel backwards (smoothed sign)
+        cap_f = veh.brake_ratio * pbf if veh.brakes != 'rear' else 0.0
+        m_brk_f = cap_f * math.tanh(wf / BRAKE_LOCK_RAD_S)
+        m_brk_r = pbr * math.tanh(wr / BRAKE_LOCK_RAD_S)
         B_f, B_r = -fxf, -fxr
         # braking-positive torques (Eqs. 20-23): M_f on the front wheels, M_f' at the front
         # hub input (driveline, plus the front brakes where they sit on the body), M_brk the

@@ -188,8 +188,8 @@ def sensor_messages(rec: dict[str, np.ndarray], veh: Vehicle, scenario: Scenario
         hdr, ns = header(t, 'radar_link')
         twist = T['geometry_msgs/msg/Twist'](linear=vec3(x=float(v_r[k]), y=0.0, z=0.0),
                                              angular=vec3(x=0.0, y=0.0, z=0.0))
-        push(ns, '/ground_speed', T['geometry_msgs/msg/TwistStamped'](header=hdr,
-                                                                        twist=twist))
+        push(ns, '/ground_speed',
+             T['geometry_msgs/msg/TwistStamped'](header=hdr, twist=twist))
         if idx[k] >= 0 and abs(v_r[k]) > 0.3:
             slip = (speeds[idx[k]] * radii - v_r[k]) / abs(v_r[k])
             hdr2, ns2 = header(t, 'base_link')
@@ -224,7 +224,7 @@ def _fmt(x: float) -> str:
 def truth_rows(rec: dict[str, np.ndarray], veh: Vehicle, tl: dynamics.Timeline,
                t0_ns: int, traction: bool) -> list[list[object]]:
     """
-    The shared truth columns at 500 Hz from the paper's definitions.
+    Return the shared truth columns at 500 Hz from the paper's definitions.
 
     bf_share = B_f/(B_f+B_r); alpha = M_f'/M_brk (Eq. 21); gamma, h_0 (Eq. 27, h_0 =
     M_f'/B_f); the 100 % pole height from the homogeneous line B_f h_sf - (h/l)(B_f+B_r)

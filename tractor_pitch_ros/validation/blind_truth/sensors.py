@@ -1,6 +1,8 @@
 """
-Sensors of the blind truth: the standard error profile (DESIGN-NOTES section 7), its rates
-and the blind truth's own signal processing (encoder edge timing, slip from radar).
+Sensors of the blind truth.
+
+The standard error profile (DESIGN-NOTES section 7), its rates and the blind truth's own
+signal processing (encoder edge timing, slip from radar).
 
 Every per-run constant error is drawn once from the seed; a named corner case sets one of
 them to +-2 sigma.
@@ -75,8 +77,10 @@ def sample_times(rate: float, end: float, rng: np.random.Generator) -> np.ndarra
 def encoder_speed(t_grid: np.ndarray, angle: np.ndarray, t_s: np.ndarray, window: float,
                   rng: np.random.Generator) -> np.ndarray:
     """
-    Wheel speed from a 100-pulse encoder, rad/s: pulses counted over the last sample window,
-    divided by the time between the first and last edge in it (edge times on a 1 us timer).
+    Return the wheel speed from a 100-pulse encoder, rad/s.
+
+    Pulses counted over the last sample window, divided by the time between the first and
+    last edge in it (edge times on a 1 us timer).
     With fewer than two edges in the window the last two edges are used.
     """
     step = 2.0 * math.pi / ENCODER_PULSES

@@ -9,7 +9,6 @@ choices (docs/validation.md) and are not in the YAML.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,12 +62,12 @@ class Vehicle:
 
     @property
     def static_front_load(self) -> float:
-        """Static front axle load, N."""
+        """Return the static front axle load, N."""
         return self.m * GRAVITY * self.l_r / self.l
 
     @property
     def static_rear_load(self) -> float:
-        """Static rear axle load, N."""
+        """Return the static rear axle load, N."""
         return self.m * GRAVITY - self.static_front_load
 
 
@@ -159,24 +158,24 @@ def vehicle_from(doc: dict[str, Any]) -> Vehicle:
     """
     p = _ros_parameters(doc)
     m0, mi = float(p['mass_kg']), float(p['implement_mass_kg'])
-    l = float(p['wheelbase_m'])
-    x0, z0 = l - float(p['cg_to_front_axle_m']), float(p['cg_height_m'])
+    wheelbase = float(p['wheelbase_m'])
+    x0, z0 = wheelbase - float(p['cg_to_front_axle_m']), float(p['cg_height_m'])
     xi, zi = float(p['implement_x_m']), float(p['implement_height_m'])
     m = m0 + mi
     x = (m0 * x0 + mi * xi) / m
     z = (m0 * z0 + mi * zi) / m
     J = (float(p['pitch_inertia_kg_m2']) + m0 * ((x0 - x) ** 2 + (z0 - z) ** 2)
          + float(p['implement_pitch_inertia_kg_m2']) + mi * ((xi - x) ** 2 + (zi - z) ** 2))
-    if not 0.0 < x < l:
+    if not 0.0 < x < wheelbase:
         raise BlindTruthError(f'combined CG {x:.3f} m ahead of the rear axle lies outside '
-                              f'the wheelbase {l} m')
+                              f'the wheelbase {wheelbase} m')
     if p['driveline'] not in ('4x4', '4x2'):
         raise BlindTruthError(f'driveline must be 4x4 or 4x2, got {p["driveline"]!r}')
     if p['brake_location'] not in ('hub', 'body', 'rear'):
         raise BlindTruthError(f'brake_location must be hub, body or rear, got '
                               f'{p["brake_location"]!r}')
     return Vehicle(
-        m=m, J=J, l=l, h=z, l_r=x,
+        m=m, J=J, l=wheelbase, h=z, l_r=x,
         R_f=float(p['front_wheel_radius_m']), R_r=float(p['rear_wheel_radius_m']),
         k_tf=float(p['front_tyre_stiffness_n_m']), k_tr=float(p['rear_tyre_stiffness_n_m']),
         I_f=max(float(p['front_wheel_inertia_kg_m2']), 1.0),
@@ -215,8 +214,10 @@ def tyres_for(vehicle: Vehicle, scenario: Scenario) -> tuple[Tyre, Tyre]:
 
 def brush_force(tyre: Tyre, kappa: float, fz: float, stiffness_scale: float = 1.0) -> float:
     """
-    Longitudinal force of one brush tyre, N, positive driving (Pacejka, Tyre and Vehicle
-    Dynamics, ch. 3: parabolic pressure, equal stiffness in adhesion; pure longitudinal slip).
+    Return the longitudinal force of one brush tyre, N, positive driving.
+
+    Pacejka, Tyre and Vehicle Dynamics, ch. 3: parabolic pressure, equal stiffness in
+    adhesion; pure longitudinal slip (straight running: the combined-slip form reduces to it).
 
     kappa is the (transient) practical slip, sigma = kappa/(1+kappa) the theoretical one.
     """
@@ -232,8 +233,3 @@ def brush_force(tyre: Tyre, kappa: float, fz: float, stiffness_scale: float = 1.
     else:
         mag = mu * fz * (3.0 * psi - 3.0 * psi * psi + psi ** 3)
     return math.copysign(mag, sigma)
-
-
-def with_changes(scenario: Scenario, **changes: Any) -> Scenario:
-    """Return a copy of the scenario with ``changes`` applied."""
-    return dataclasses.replace(scenario, **changes)

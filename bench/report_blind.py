@@ -1,0 +1,206 @@
+"""
+Accuracy of ``tractor-pitch analyze`` on the blind truth (issue #13 item 1), as a black box.
+
+For each case and seed: generate a bag with ``python -m tractor_pitch_ros.validation.
+blind_truth``, run ``python -m tractor_pitch_ros.cli analyze DIR/bag --config
+DIR/config.yaml --out est.csv``, and take over the truth's ``steady`` phase the 95th
+percentile of |error| of bf_share, alpha, hsf_100_m (mm) and pitch_deg (the filter's body
+pitch against the true body pitch), and the 2-sigma coverage from the ``<column>_std``
+columns. Per case it prints the median and the 90th percentile over seeds.
+
+Estimates are matched to the truth by the IMU message they were made at (analyze writes one
+row per IMU sample, in bag order): the bag's IMU header stamps, read here with rosbags, give
+each row its time.
+
+    python bench/report_blind.py --seeds 6 --cases core
+    python bench/report_blind.py --seeds 6 --cases all --workers 2 --keep /tmp/blind_runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+
+ROOT = Path(__file__).resolve().parents[1]
+COLUMNS = (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1000.0), ('pitch_deg', 1.0))
+CORE = {
+    '-0.5g standard': ['--accel-g', '-0.5'],
+    '-0.3g standard': ['--accel-g', '-0.3'],
+    '-0.5g bus': ['--accel-g', '-0.5', '--rates', 'bus'],
+    '-0.3g bus': ['--accel-g', '-0.3', '--rates', 'bus'],
+}
+MORE = {
+    '-0.15g standard': ['--accel-g', '-0.15'],
+    '-0.6g standard': ['--accel-g', '-0.6'],
+    '-0.5g iso': ['--accel-g', '-0.5', '--rates', 'iso'],
+    '-0.5g instrumented': ['--accel-g', '-0.5', '--sensors', 'instrumented'],
+    '-0.3g instrumented': ['--accel-g', '-0.3', '--sensors', 'instrumented'],
+    '-0.5g imu orientation': ['--accel-g', '-0.5', '--imu-orientation'],
+    '-0.5g slip ratio 0.6': ['--accel-g', '-0.5', '--slip-stiffness-ratio', '0.6'],
+    '-0.5g slip ratio 1.6': ['--accel-g', '-0.5', '--slip-stiffness-ratio', '1.6'],
+    '-0.5g field soil': ['--accel-g', '-0.5', '--soil', 'field'],
+    '-0.3g 4x2': ['--accel-g', '-0.3', '--driveline', '4x2'],
+    '-0.5g body brakes': ['--accel-g', '-0.5', '--brakes', 'body'],
+    '-0.5g mass +20%': ['--accel-g', '-0.5', '--mass-scale', '1.2'],
+    '-0.5g mass -20%': ['--accel-g', '-0.5', '--mass-scale', '0.8'],
+    '-0.5g implement 800 kg': ['--accel-g', '-0.5', '--implement-kg', '800'],
+    '-0.5g radar_scale_plus': ['--accel-g', '-0.5', '--corner', 'radar_scale_plus'],
+    '-0.5g radar_scale_minus': ['--accel-g', '-0.5', '--corner', 'radar_scale_minus'],
+    '-0.5g accel_bias_plus': ['--accel-g', '-0.5', '--corner', 'accel_bias_plus'],
+    '-0.5g brake_gain_front_plus': ['--accel-g', '-0.5', '--corner', 'brake_gain_front_plus'],
+    '-0.5g radius_front_plus': ['--accel-g', '-0.5', '--corner', 'radius_front_plus'],
+    '+0.3g traction': ['--accel-g', '0.3'],
+}
+
+
+def environment() -> dict[str, str]:
+    """Child environment: this worktree first, one BLAS thread, DDS kept local."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS='1',
+               MPLBACKEND='Agg', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', '48')
+    return env
+
+
+def run_case(args: list[str], seed: int, work: Path) -> dict[str, float] | str:
+    """Generate, analyze and score one run; a string is the failure message."""
+    out = work / f'seed{seed}'
+    env = environment()
+    gen = subprocess.run([sys.executable, '-m', 'tractor_pitch_ros.validation.blind_truth',
+                          '--out', str(out), '--seed', str(seed), *args],
+                         env=env, capture_output=True, text=True, check=False)
+    if gen.returncode != 0:
+        return f'blind_truth failed: {gen.stderr.strip().splitlines()[-1:]}'
+    est = out / 'est.csv'
+    ana = subprocess.run([sys.executable, '-m', 'tractor_pitch_ros.cli', 'analyze',
+                          str(out / 'bag'), '--config', str(out / 'config.yaml'), '--out',
+                          str(est), '--no-progress'],
+                         env=env, capture_output=True, text=True, check=False)
+    if ana.returncode != 0:
+        lines = (ana.stderr.strip() or ana.stdout.strip()).splitlines()
+        return f'analyze exit {ana.returncode}: {lines[-1] if lines else ""}'
+    return score(out, est)
+
+
+def _floats(rows: list[dict[str, str]], key: str) -> np.ndarray:
+    def conv(s: str) -> float:
+        return float(s) if s not in ('', None) else math.nan
+    return np.array([conv(r.get(key, '')) for r in rows])
+
+
+def imu_stamps(bag: Path) -> np.ndarray:
+    """Header stamps of the bag's IMU messages, ns, in bag order."""
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    stamps = []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == '/imu']
+        for conn, _t, raw in reader.messages(connections=conns):
+            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            stamps.append(msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec)
+    return np.array(stamps, dtype=np.int64)
+
+
+def score(out: Path, est_path: Path) -> dict[str, float] | str:
+    """Steady-phase p95 |error| and 2-sigma coverage of one run."""
+    with open(out / 'truth.csv', encoding='utf-8') as stream:
+        truth = list(csv.DictReader(stream))
+    with open(est_path, encoding='utf-8') as stream:
+        est = list(csv.DictReader(stream))
+    stamps = imu_stamps(out / 'bag')
+    if len(stamps) != len(est):
+        return f'analyze wrote {len(est)} rows for {len(stamps)} IMU messages'
+    t_truth = np.array([int(r['stamp_ns']) for r in truth], dtype=np.int64)
+    t0 = t_truth[0]
+    tt = (t_truth - t0) * 1e-9
+    te = (stamps - t0) * 1e-9
+    steady_truth = np.array([r['phase'] == 'steady' for r in truth])
+    idx = np.clip(np.searchsorted(tt, te), 0, tt.size - 1)
+    steady = steady_truth[idx]
+    result: dict[str, float] = {}
+    for col, scale in COLUMNS:
+        truth_v = np.interp(te, tt, _floats(truth, col))
+        est_v = _floats(est, col)
+        std = (_floats(est, f'{col}_std') if f'{col}_std' in est[0]
+               else np.full(te.size, math.nan))
+        ok = steady & np.isfinite(truth_v)
+        err = np.abs(est_v[ok] - truth_v[ok]) * scale
+        err = err[np.isfinite(err)]
+        result[col] = float(np.percentile(err, 95)) if err.size \
+            else math.nan
+        cov_ok = ok & np.isfinite(std)
+        result[f'{col}_cov'] = (float(np.mean(np.abs(est_v[cov_ok] - truth_v[cov_ok])
+                                              <= 2.0 * std[cov_ok])) if cov_ok.any()
+                                else math.nan)
+    return result
+
+
+def fmt(x: float, digits: int) -> str:
+    """Format a figure, '-' for nan."""
+    return '-' if not math.isfinite(x) else f'{x:.{digits}f}'
+
+
+def main() -> int:
+    """Run the cases and print one markdown table."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    p.add_argument('--seeds', type=int, default=6)
+    p.add_argument('--cases', choices=('core', 'all'), default='core')
+    p.add_argument('--only', nargs='*', default=None, help='case names to run')
+    p.add_argument('--workers', type=int, default=1)
+    p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
+    args = p.parse_args()
+    cases = dict(CORE, **(MORE if args.cases == 'all' else {}))
+    if args.only:
+        cases = {k: v for k, v in cases.items() if k in args.only}
+    base = args.keep or Path(tempfile.mkdtemp(prefix='report_blind_'))
+    jobs = []
+    for ci, (name, cargs) in enumerate(cases.items()):
+        for seed in range(args.seeds):
+            work = base / f'case{ci:02d}'
+            jobs.append((name, cargs, seed, work))
+    with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
+        results = list(pool.map(lambda j: (j[0], j[2], run_case(j[1], j[2], j[3])), jobs))
+    print(f'{args.seeds} seeds per case; steady-phase p95 |error|, median / 90th percentile '
+          'over seeds; cov = 2-sigma coverage (median over seeds)\n')
+    print('| case | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov alpha | '
+          'cov hsf | cov pitch |')
+    print('|---|---|---|---|---|---|---|---|---|')
+    failures = []
+    for name in cases:
+        runs = [r for n, _s, r in results if n == name and isinstance(r, dict)]
+        failures += [f'{name} seed {s}: {r}' for n, s, r in results
+                     if n == name and isinstance(r, str)]
+        if not runs:
+            print(f'| {name} | failed | | | | | | | |')
+            continue
+        cells = []
+        for col, _scale in COLUMNS:
+            vals = np.array([r[col] for r in runs])
+            vals = vals[np.isfinite(vals)]
+            digits = 1 if col == 'hsf_100_m' else 3
+            cells.append(f'{fmt(np.median(vals), digits)} / {fmt(np.percentile(vals, 90), digits)}'
+                         if vals.size else '-')
+        for col, _scale in COLUMNS:
+            vals = np.array([r[f'{col}_cov'] for r in runs])
+            vals = vals[np.isfinite(vals)]
+            cells.append(fmt(float(np.median(vals)), 2) if vals.size else '-')
+        print(f'| {name} | ' + ' | '.join(cells) + ' |')
+    for line in failures:
+        print(f'FAILED {line}')
+    if not args.keep:
+        import shutil
+        shutil.rmtree(base, ignore_errors=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
