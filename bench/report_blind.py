@@ -71,7 +71,7 @@ def environment() -> dict[str, str]:
     return env
 
 
-def run_case(args: list[str], seed: int, work: Path) -> dict[str, float] | str:
+def run_case(args: list[str], seed: int, work: Path) -> dict[str, object] | str:
     """Generate, analyze and score one run; a string is the failure message."""
     out = work / f'seed{seed}'
     env = environment()
@@ -88,7 +88,11 @@ def run_case(args: list[str], seed: int, work: Path) -> dict[str, float] | str:
     if ana.returncode != 0:
         lines = (ana.stderr.strip() or ana.stdout.strip()).splitlines()
         return f'analyze exit {ana.returncode}: {lines[-1] if lines else ""}'
-    return score(out, est)
+    result = score(out, est)
+    if isinstance(result, dict):
+        said = ana.stdout.strip().splitlines() + ana.stderr.strip().splitlines()
+        result['analyze'] = next((ln for ln in said if 'sensor set' in ln), '')
+    return result
 
 
 def _floats(rows: list[dict[str, str]], key: str) -> np.ndarray:
@@ -110,7 +114,7 @@ def imu_stamps(bag: Path) -> np.ndarray:
     return np.array(stamps, dtype=np.int64)
 
 
-def score(out: Path, est_path: Path) -> dict[str, float] | str:
+def score(out: Path, est_path: Path) -> dict[str, object] | str:
     """Steady-phase p95 |error| and 2-sigma coverage of one run."""
     with open(out / 'truth.csv', encoding='utf-8') as stream:
         truth = list(csv.DictReader(stream))
@@ -126,7 +130,7 @@ def score(out: Path, est_path: Path) -> dict[str, float] | str:
     steady_truth = np.array([r['phase'] == 'steady' for r in truth])
     idx = np.clip(np.searchsorted(tt, te), 0, tt.size - 1)
     steady = steady_truth[idx]
-    result: dict[str, float] = {}
+    result: dict[str, object] = {}
     for col, scale in COLUMNS:
         truth_v = np.interp(te, tt, _floats(truth, col))
         est_v = _floats(est, col)
@@ -194,6 +198,11 @@ def main() -> int:
             vals = vals[np.isfinite(vals)]
             cells.append(fmt(float(np.median(vals)), 2) if vals.size else '-')
         print(f'| {name} | ' + ' | '.join(cells) + ' |')
+    print('\nanalyze on the first seed of each case:')
+    for name in cases:
+        said = next((r['analyze'] for n, _s, r in results if n == name and isinstance(r, dict)),
+                    '')
+        print(f'- {name}: {said.split("; ", 1)[-1] if said else "-"}')
     for line in failures:
         print(f'FAILED {line}')
     if not args.keep:

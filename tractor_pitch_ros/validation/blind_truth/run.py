@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -206,8 +208,13 @@ def write_bag(path: Path, messages: list[tuple[int, str, object]], storage: str)
     if storage not in plugins:
         raise BlindTruthError(f'--storage {storage}: mcap or sqlite3')
     ts = get_typestore(Stores.ROS2_JAZZY)
+    zero = QosTime(sec=0, nsec=0)
+    # what ros2 bag record stores for a sensor-data publisher (best effort, keep last 5)
+    qos = [Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT, QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)]
     with Writer(path, version=9, storage_plugin=plugins[storage]) as writer:
-        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts)
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts,
+                                              offered_qos_profiles=qos)
                  for topic, msgtype in TOPICS.items()}
         for ns, topic, msg in messages:
             writer.write(conns[topic], ns, ts.serialize_cdr(msg, TOPICS[topic]))
