@@ -9,8 +9,9 @@ pitch against the true body pitch), and the 2-sigma coverage from the ``<column>
 columns. Per case it prints the median and the 90th percentile over seeds.
 
 Estimates are matched to the truth by the IMU message they were made at (analyze writes one
-row per IMU sample, in bag order): the bag's IMU header stamps, read here with rosbags, give
-each row its time.
+row per IMU sample, in bag order, plus one initial row first when the bag does not start
+with an IMU message): the bag's IMU header stamps, read here with rosbags, give each row its
+time, because analyze's ``time_s`` is absolute and rounded to the second on these bags.
 
     python bench/report_blind.py --seeds 6 --cases core
     python bench/report_blind.py --seeds 6 --cases all --workers 2 --keep /tmp/blind_runs
@@ -121,8 +122,12 @@ def score(out: Path, est_path: Path) -> dict[str, object] | str:
     with open(est_path, encoding='utf-8') as stream:
         est = list(csv.DictReader(stream))
     stamps = imu_stamps(out / 'bag')
-    if len(stamps) != len(est):
+    extra = len(est) - len(stamps)
+    if extra not in (0, 1):
         return f'analyze wrote {len(est)} rows for {len(stamps)} IMU messages'
+    # when the bag's first message is not an IMU sample, analyze writes one more row first
+    # (the initial state, before any update)
+    est = est[extra:]
     t_truth = np.array([int(r['stamp_ns']) for r in truth], dtype=np.int64)
     t0 = t_truth[0]
     tt = (t_truth - t0) * 1e-9

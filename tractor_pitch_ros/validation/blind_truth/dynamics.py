@@ -68,7 +68,7 @@ def timeline(accel_g: float) -> Timeline:
     Start speed and phase times: 1.5 s cruise, build-up, 3 s steady, release.
 
     The start speed leaves ~2.5 m/s at the end of the steady phase; it is capped at 20 m/s
-    (a fast road tractor) and the steady phase shortens to fit (at -0.6 g: 2.6 s).
+    (a fast road tractor) and the steady phase shortens to fit (-0.5 g: 2.5 s, -0.6 g: 1.9 s).
     """
     a = abs(accel_g) * GRAVITY
     steady = 3.0
