@@ -10,7 +10,7 @@ from pathlib import Path
 from tractor_pitch_ros.validation.blind_truth.run import generate
 from tractor_pitch_ros.validation.blind_truth.sensors import CORNERS
 from tractor_pitch_ros.validation.blind_truth.vehicle import (
-    DEFAULT_SLIP_STIFFNESS_RATIO, BlindTruthError, Scenario)
+    DEFAULT_SLIP_STIFFNESS_RATIO, BlindTruthError, Scenario, load_parameters, ros_parameters)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / 'config' / 'paper_tractor.yaml'
 
@@ -56,11 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         if not 0.5 <= args.mass_scale <= 1.5:
             raise BlindTruthError(f'--mass-scale {args.mass_scale}: allowed 0.5..1.5')
         if args.mass_scale != 1.0:
-            import yaml
-            with open(args.config, encoding='utf-8') as stream:
-                doc = yaml.safe_load(stream)
-            params = next(v['ros__parameters'] for v in doc.values()
-                          if isinstance(v, dict) and 'ros__parameters' in v)
+            params = ros_parameters(load_parameters(args.config))
             overrides['mass_kg'] = float(params['mass_kg']) * args.mass_scale
             overrides['pitch_inertia_kg_m2'] = (float(params['pitch_inertia_kg_m2'])
                                                 * args.mass_scale)
@@ -74,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
                             corner=args.corner, imu_orientation=args.imu_orientation,
                             seed=args.seed, overrides=overrides)
         summary = generate(args.config, args.out, scenario)
-    except (BlindTruthError, OSError, StopIteration) as err:
+    except (BlindTruthError, OSError) as err:
         print(f'blind_truth: error: {err}', file=sys.stderr)
         return 2
     print(json.dumps({k: round(v, 4) for k, v in summary.items()}))

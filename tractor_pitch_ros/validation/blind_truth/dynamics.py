@@ -244,9 +244,9 @@ def simulate(vehicle: Vehicle, front: Tyre, rear: Tyre, scenario: Scenario,
         cmd_hist.append(p_cmd)
         cmd = cmd_hist.pop(0)
         cf = cmd if veh.brakes != 'rear' else 0.0
+        k1 = model.deriv(y, cf, cmd, te_cmd)
         if i >= 0:
-            o = model.outputs(y)
-            d = model.deriv(y, cf, cmd, te_cmd)
+            o, d = model.outputs(y), k1
             for key, val in (('t', t), ('v', y[0]), ('wf', y[1]), ('wr', y[2]),
                              ('tw', y[3]), ('kf', y[4]), ('kr', y[5]), ('thf', y[15]),
                              ('thr', y[16]), ('a', d[0]), ('te', y[8]), ('x', y[14]),
@@ -258,7 +258,6 @@ def simulate(vehicle: Vehicle, front: Tyre, rear: Tyre, scenario: Scenario,
             for key in ('B_f', 'B_r', 'M_f', 'M_fp', 'M_brk', 'm_brk_f', 'm_brk_r', 'M_r',
                         'tc', 'Q', 'fzf', 'fzr'):
                 rec[key][i] = o[key]
-        k1 = model.deriv(y, cf, cmd, te_cmd)
         k2 = model.deriv(y + 0.5 * DT * k1, cf, cmd, te_cmd)
         k3 = model.deriv(y + 0.5 * DT * k2, cf, cmd, te_cmd)
         k4 = model.deriv(y + DT * k3, cf, cmd, te_cmd)

@@ -120,7 +120,7 @@ def load_parameters(path: Path) -> dict[str, Any]:
         raise BlindTruthError(f'--config {path}: {err.strerror}') from err
     except yaml.YAMLError as err:
         raise BlindTruthError(f'--config {path}: not YAML ({err})') from err
-    params = _ros_parameters(doc)
+    params = ros_parameters(doc)
     if params is None:
         raise BlindTruthError(f'--config {path}: no "ros__parameters" section')
     missing = [k for k in VEHICLE_KEYS if k not in params]
@@ -129,7 +129,8 @@ def load_parameters(path: Path) -> dict[str, Any]:
     return doc
 
 
-def _ros_parameters(doc: Any) -> dict[str, Any] | None:
+def ros_parameters(doc: Any) -> dict[str, Any] | None:
+    """Return the first node's ``ros__parameters`` mapping of a YAML document, or None."""
     if not isinstance(doc, dict):
         return None
     for node in doc.values():
@@ -140,8 +141,8 @@ def _ros_parameters(doc: Any) -> dict[str, Any] | None:
 
 def apply_overrides(doc: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """Return a copy of the YAML document with vehicle keys replaced (driveline, mass...)."""
-    out = yaml.safe_load(yaml.safe_dump(doc))
-    params = _ros_parameters(out)
+    out = yaml.safe_load(yaml.safe_dump(doc, sort_keys=False))
+    params = ros_parameters(out)
     for key, value in overrides.items():
         if key not in VEHICLE_KEYS:
             raise BlindTruthError(f'unknown vehicle parameter override: {key}')
@@ -156,7 +157,7 @@ def vehicle_from(doc: dict[str, Any]) -> Vehicle:
     An implement rigidly attached (Section 2) moves the CG and adds its inertia about the
     combined CG (parallel-axis theorem).
     """
-    p = _ros_parameters(doc)
+    p = ros_parameters(doc)
     m0, mi = float(p['mass_kg']), float(p['implement_mass_kg'])
     wheelbase = float(p['wheelbase_m'])
     x0, z0 = wheelbase - float(p['cg_to_front_axle_m']), float(p['cg_height_m'])
