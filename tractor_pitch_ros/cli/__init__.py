@@ -2,7 +2,9 @@
 ``tractor-pitch``: the suite's command line, one module per subcommand.
 
 Each subcommand module exposes ``register(subparsers)`` (adds its parser and sets
-``handler``). Errors the user can cause (:class:`TractorPitchError`, bad arguments) print
+``handler``). Only the module of the subcommand on the command line is imported (the others
+appear in ``--help`` with their one-line help from :data:`SUBCOMMANDS`), so ``line`` does not
+pay for the estimator, the simulator or rosbags. Errors the user can cause (:class:`TractorPitchError`, bad arguments) print
 one line and exit with status 2; no traceback reaches the user.
 """
 
@@ -16,8 +18,12 @@ from typing import Sequence
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - before numpy's first import
 from tractor_pitch_ros.core.errors import TractorPitchError
 
-SUBCOMMANDS = ('line', 'simulate', 'analyze')
-"""Modules of this package that provide a subcommand each."""
+SUBCOMMANDS = {
+    'line': '100 %% anti-dive/anti-lift line and pitch at one operating point',
+    'simulate': 'simulate a manoeuvre: rosbag2 bag of the sensors plus truth.csv',
+    'analyze': 'run the estimator over a rosbag2 bag: CSV (and PNG) of the estimates',
+}
+"""Modules of this package that provide a subcommand each, and their one-line help."""
 
 EXIT_USAGE = 2
 
@@ -29,13 +35,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see --help)\n')
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the top-level parser with every available subcommand registered."""
+def _chosen(argv: Sequence[str]) -> str | None:
+    """The subcommand named on the command line (the first argument that is not an option)."""
+    return next((arg for arg in argv if not arg.startswith('-')), None)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """
+    Build the top-level parser; the subcommand in ``argv`` gets its full parser.
+
+    Without ``argv`` every subcommand is registered in full (documentation, tests).
+    """
     parser = _Parser(prog='tractor-pitch', description=(
         'Anti-dive line and pitch of farm tractors with a suspended front axle '
         '(Gobbi, Mastinu, Previati, J. Terramechanics 56, 2014).'))
     subparsers = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
-    for name in SUBCOMMANDS:
+    chosen = None if argv is None else _chosen(argv)
+    for name, help_text in SUBCOMMANDS.items():
+        if argv is not None and name != chosen:
+            subparsers.add_parser(name, help=help_text)
+            continue
         try:
             module = importlib.import_module(f'{__name__}.{name}')
         except ModuleNotFoundError as err:
@@ -48,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``tractor-pitch`` console script."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args.handler(args) or 0)

@@ -27,7 +27,7 @@ from tractor_pitch_ros.core.pitch import (
 def register(subparsers: Any) -> None:
     """Add the ``line`` subcommand."""
     parser = subparsers.add_parser(
-        'line', help='100 % anti-dive/anti-lift line and pitch at one operating point',
+        'line', help='100 %% anti-dive/anti-lift line and pitch at one operating point',
         description=__doc__)
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS parameter YAML of the tractor (default: the paper tractor)')

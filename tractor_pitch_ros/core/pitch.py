@@ -23,7 +23,6 @@ from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.linalg import expm
 
 from tractor_pitch_ros.core.antidive import AxleForces, pitching_driveline_torque
 from tractor_pitch_ros.core.errors import OperatingPointError
@@ -113,6 +112,8 @@ class PitchDynamics:
         key = round(dt_s, 12)
         cached = self._cache.get(key)
         if cached is None:
+            # Imported here: scipy.linalg costs 0.17 s, more than ``tractor-pitch line`` may.
+            from scipy.linalg import expm
             m = np.zeros((4, 4))
             m[:2, :2] = self._a * dt_s
             m[:2, 2] = self._b * dt_s
