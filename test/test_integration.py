@@ -90,13 +90,13 @@ def test_every_input_message_of_the_bag_is_consumed(run):
 
 def test_one_estimate_per_imu_message_at_the_same_stamps_as_analyze(run):
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in run['estimates']]
-    expected = [float(r['time_s']) for r in run['rows']]
+    expected = [int(r['stamp_ns']) * 1e-9 for r in run['rows']]
     assert len(stamps) == len(expected) == _topic_counts(run['bag'])['imu']
     np.testing.assert_allclose(stamps, expected, rtol=0.0, atol=1e-6)
 
 
 def test_published_estimates_equal_analyze_on_the_same_bag(run):
-    columns = [c for c in run['rows'][0] if c != 'time_s']
+    columns = [c for c in run['rows'][0] if c not in ('time_s', 'stamp_ns')]
     published = [values_by_name(m) for m in run['estimates']]
     shared = [c for c in columns if c in published[0]]
     assert len(shared) >= 18, shared

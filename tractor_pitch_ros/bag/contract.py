@@ -74,12 +74,13 @@ def stamp_ns(msg: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _check_stamp(role: str, msg: Any) -> float:
+def _check_stamp(role: str, msg: Any, origin_ns: int) -> float:
+    """Seconds of the message's stamp after ``origin_ns`` (exact integer ns difference)."""
     ns = stamp_ns(msg)
     if ns <= 0:
         raise InputError(f'{role}: header.stamp is zero or negative ({ns} ns); the contract '
                          f'needs stamped messages', reason='bad_stamp')
-    return ns * 1e-9
+    return (ns - origin_ns) * 1e-9
 
 
 @functools.lru_cache(maxsize=256)
@@ -134,9 +135,9 @@ def _joint_field(role: str, msg: Any, field: str, joint_names: Sequence[str],
 
 
 def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                        role: str = 'wheel_torque') -> WheelTorqueSample:
+                        role: str = 'wheel_torque', origin_ns: int = 0) -> WheelTorqueSample:
     """Decode a ``wheel_torque`` JointState (effort and/or velocity may be empty)."""
-    stamp = _check_stamp(role, msg)
+    stamp = _check_stamp(role, msg, origin_ns)
     effort = _joint_field(role, msg, 'effort', joint_names, required=False)
     velocity = _joint_field(role, msg, 'velocity', joint_names, required=False)
     # On Python floats (tolist): iterating a small array costs more than the whole check.
@@ -147,9 +148,9 @@ def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
 
 
 def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                        role: str = 'brake_torque') -> BrakeTorqueSample:
+                        role: str = 'brake_torque', origin_ns: int = 0) -> BrakeTorqueSample:
     """Decode a ``brake_torque`` JointState; a negative brake torque is rejected."""
-    stamp = _check_stamp(role, msg)
+    stamp = _check_stamp(role, msg, origin_ns)
     torque = _joint_field(role, msg, 'effort', joint_names, required=True)
     if any(map((0.0).__gt__, torque.tolist())):  # any torque < 0 (nan is not)
         raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}',
@@ -158,16 +159,17 @@ def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAM
 
 
 def wheel_slip_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                      role: str = 'wheel_slip') -> WheelSlipSample:
+                      role: str = 'wheel_slip', origin_ns: int = 0) -> WheelSlipSample:
     """Decode a ``wheel_slip`` JointState (slip ratio in ``position``)."""
-    stamp = _check_stamp(role, msg)
+    stamp = _check_stamp(role, msg, origin_ns)
     return WheelSlipSample(stamp, _joint_field(role, msg, 'position', joint_names,
                                                required=True))
 
 
-def ground_speed_sample(msg: Any, role: str = 'ground_speed') -> GroundSpeedSample:
+def ground_speed_sample(msg: Any, role: str = 'ground_speed', origin_ns: int = 0
+                        ) -> GroundSpeedSample:
     """Decode a ``ground_speed`` TwistStamped."""
-    stamp = _check_stamp(role, msg)
+    stamp = _check_stamp(role, msg, origin_ns)
     speed = float(msg.twist.linear.x)
     if math.isinf(speed):
         raise InputError(f'{role}: twist.linear.x is infinite', reason='infinite_value')
@@ -180,9 +182,9 @@ def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     return math.asin(max(-1.0, min(1.0, sinp)))
 
 
-def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
+def imu_sample(msg: Any, role: str = 'imu', origin_ns: int = 0) -> ImuSample:
     """Decode an ``imu`` message; orientation counts only when its covariance says it exists."""
-    stamp = _check_stamp(role, msg)
+    stamp = _check_stamp(role, msg, origin_ns)
     accel = float(msg.linear_acceleration.x)
     gyro = float(msg.angular_velocity.y)
     if math.isinf(accel) or math.isinf(gyro):
@@ -195,17 +197,23 @@ def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
     return ImuSample(stamp, accel, gyro, pitch)
 
 
-def decoder(role: str, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
+def decoder(role: str, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES, origin_ns: int = 0
             ) -> Callable[[Any], Sample]:
-    """Return the decoding function of an input role, with the joint names bound."""
+    """
+    Return the decoding function of an input role, with the joint names bound.
+
+    The samples' ``stamp_s`` are seconds after ``origin_ns`` (an absolute stamp, e.g. the
+    recording's first message): float seconds of a Unix-time stamp would keep only about
+    0.2 us, and the difference of the integer stamps is exact.
+    """
     if role == 'wheel_torque':
-        return lambda msg: wheel_torque_sample(msg, joint_names)
+        return lambda msg: wheel_torque_sample(msg, joint_names, origin_ns=origin_ns)
     if role == 'brake_torque':
-        return lambda msg: brake_torque_sample(msg, joint_names)
+        return lambda msg: brake_torque_sample(msg, joint_names, origin_ns=origin_ns)
     if role == 'wheel_slip':
-        return lambda msg: wheel_slip_sample(msg, joint_names)
+        return lambda msg: wheel_slip_sample(msg, joint_names, origin_ns=origin_ns)
     if role == 'ground_speed':
-        return ground_speed_sample
+        return functools.partial(ground_speed_sample, origin_ns=origin_ns)
     if role == 'imu':
-        return imu_sample
+        return functools.partial(imu_sample, origin_ns=origin_ns)
     raise InputError(f'unknown input role {role!r}: expected one of {", ".join(INPUT_TOPICS)}')

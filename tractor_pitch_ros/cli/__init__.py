@@ -4,8 +4,9 @@
 Each subcommand module exposes ``register(subparsers)`` (adds its parser and sets
 ``handler``). Only the module of the subcommand on the command line is imported (the others
 appear in ``--help`` with their one-line help from :data:`SUBCOMMANDS`), so ``line`` does not
-pay for the estimator, the simulator or rosbags. Errors the user can cause (:class:`TractorPitchError`, bad arguments) print
-one line and exit with status 2; no traceback reaches the user.
+pay for the estimator, the simulator or rosbags. Errors the user can cause
+(:class:`TractorPitchError`, bad arguments) print one line and exit with status 2; no
+traceback reaches the user.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from tractor_pitch_ros.core.errors import TractorPitchError
 SUBCOMMANDS = {
     'line': '100 %% anti-dive/anti-lift line and pitch at one operating point',
     'simulate': 'simulate a manoeuvre: rosbag2 bag of the sensors plus truth.csv',
-    'analyze': 'run the estimator over a rosbag2 bag: CSV (and PNG) of the estimates',
+    'analyze': 'run the estimator over a rosbag2 bag: CSV, events table (and PNG, bag) of '
+               'the estimates',
 }
 """Modules of this package that provide a subcommand each, and their one-line help."""
 

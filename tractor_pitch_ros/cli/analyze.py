@@ -21,20 +21,26 @@ when a ``truth.csv`` lies beside the bag (``tractor-pitch simulate`` puts one th
 from __future__ import annotations
 
 import argparse
+import itertools
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Protocol, Sequence
 
 import numpy as np
 
-from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS, decoder
+from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS, decoder, stamp_ns
 from tractor_pitch_ros.bag.reader import open_bag
-from tractor_pitch_ros.bag.writer import read_truth_csv, write_truth_csv
+from tractor_pitch_ros.cli.analyze_outputs import (
+    CsvRows, EventsTable, events_path_for, summary_lines)
 from tractor_pitch_ros.config import load_params, load_ros_parameters, shipped_config_path
 from tractor_pitch_ros.core.errors import BagError, InputError, ParameterError
-from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
+from tractor_pitch_ros.core.estimator import Estimate, EstimatorSettings, PitchEstimator
+from tractor_pitch_ros.core.events import EventDetector
 from tractor_pitch_ros.core.measurements import Sample
+from tractor_pitch_ros.plots import PLOTTED_COLUMNS, Decimated, plot_run, utc_text
 
 
 def _remap(text: str) -> tuple[str, str]:
@@ -59,7 +65,8 @@ def _joints(text: str) -> tuple[str, ...]:
 def register(subparsers: Any) -> None:
     """Add the ``analyze`` subcommand."""
     parser = subparsers.add_parser(
-        'analyze', help='run the estimator over a rosbag2 bag: CSV (and PNG) of the estimates',
+        'analyze', help='run the estimator over a rosbag2 bag: CSV, events table (and PNG, '
+        'bag) of the estimates',
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('bag', type=Path, help='bag folder (metadata.yaml) or .mcap/.db3 file')
     parser.add_argument('--config', type=Path, default=None,
@@ -70,6 +77,11 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
                         help='PNG of the estimates with +-1 std bands (truth overlaid when '
                         'truth.csv lies beside the bag)')
+    parser.add_argument('--bag-out', type=Path, default=None, metavar='DIR',
+                        help='also write the estimates as a rosbag2 (mcap) with the '
+                        'pitch_estimator node\'s output topics (/pitch_estimate, '
+                        '/pitch_markers), to overlay on the inputs in Foxglove or '
+                        'PlotJuggler')
     parser.add_argument('--topic', type=_remap, action='append', default=[],
                         metavar='ROLE:=NAME', help='remap an input topic (repeatable)')
     parser.add_argument('--joints', type=_joints, default=DEFAULT_JOINT_NAMES,
@@ -160,26 +172,51 @@ class _Progress:
             sys.stderr.write('\n')
 
 
+class Origin:
+    """The time origin of a run: the absolute stamp (ns) of the recording's first message."""
+
+    def __init__(self) -> None:
+        self.ns: Optional[int] = None
+
+
+def _first_stamp_ns(parse: Callable[[bytes], Any], raw: bytes, receive_ns: int) -> int:
+    """Header stamp of the first message (its receive time if it has none that decodes)."""
+    try:
+        ns = stamp_ns(parse(raw))
+    except Exception:  # noqa: BLE001 - the loop reports an undecodable message properly
+        return receive_ns
+    return ns if ns > 0 else receive_ns
+
+
 def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                bad: Optional[dict[str, int]] = None, progress: bool = False
-                ) -> Iterator[Sample]:
+                bad: Optional[dict[str, int]] = None, progress: bool = False,
+                origin: Optional[Origin] = None) -> Iterator[Sample]:
     """
     Decode the samples of a bag's input topics, in the bag's order (contract decoders).
 
-    Messages the contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by
-    role and skipped, as the node does.
+    Sample times are seconds since the header stamp of the bag's first input message, whose
+    integer nanoseconds go to ``origin.ns`` before the first sample is yielded. Messages the
+    contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by role and
+    skipped, as the node does.
     """
     bad = {} if bad is None else bad
+    origin = Origin() if origin is None else origin
     with open_bag(bag_path) as bag:
         chosen = select_topics(bag.topics, remaps)
+        parsers = {topic: bag.decoder(bag.topics[topic].msgtype) for topic in chosen}
+        messages = bag.messages(topics=list(chosen))
+        first = next(messages, None)
+        if first is None:
+            return
+        origin.ns = _first_stamp_ns(parsers[first[0]], first[3], first[2])
         # Per topic, resolved once: its role, the CDR parser and the contract decoder.
         routes: dict[str, tuple[str, Callable[[bytes], Any], Callable[[Any], Sample]]] = {
-            topic: (role, bag.decoder(bag.topics[topic].msgtype), decoder(role, joint_names))
+            topic: (role, parsers[topic], decoder(role, joint_names, origin.ns))
             for topic, role in chosen.items()}
         bar = _Progress(sum(bag.topics[t].count for t in chosen), progress)
         due, done = bar.due, 0
-        for done, (topic, _, _, raw) in enumerate(bag.messages(topics=list(chosen)), 1):
+        for done, (topic, _, _, raw) in enumerate(itertools.chain((first,), messages), 1):
             role, parse, decode = routes[topic]
             try:
                 sample = decode(parse(raw))
@@ -193,77 +230,210 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
         bar.close(done)
 
 
-def analyze_bag(bag_path: Path, estimator: PitchEstimator,
+class Interrupt:
+    """
+    While active (a context manager), the first Ctrl-C only sets :attr:`requested`.
+
+    The run then stops at the next sample and closes its outputs whole; a second Ctrl-C
+    interrupts at once.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __enter__(self) -> Interrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+class Sink(Protocol):
+    """Where :func:`analyze_bag` puts each estimate (with its absolute stamp)."""
+
+    def add(self, estimate: Estimate, stamp_ns: int) -> None:
+        """Take one estimate; ``stamp_ns`` = origin + its ``stamp_s`` in whole ns."""
+
+
+def analyze_bag(bag_path: Path, estimator: PitchEstimator, sink: Sink,
                 remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                progress: bool = False) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+                progress: bool = False, interrupt: Optional[Interrupt] = None
+                ) -> tuple[int, dict[str, int], Optional[int]]:
     """
-    Estimates of the whole bag as CSV columns, and the count of undecodable messages by role.
+    Run the estimator over the bag, handing each estimate to ``sink`` as it comes.
 
-    The columns are those of :meth:`Estimate.as_row`, in its order (the same for every
-    estimate); no estimate gives an empty mapping.
+    Returns the number of estimates, the count of undecodable messages by role and the
+    time origin (absolute ns of the first message; None for a bag without input message).
+    Stops early, without error, once ``interrupt.requested`` is set.
     """
-    values: list[float] = []
-    extend = values.extend
-    keys: Sequence[str] = ()
     bad: dict[str, int] = {}
-    process = estimator.process
-    for sample in bag_samples(bag_path, remaps, joint_names, bad, progress):
+    origin = Origin()
+    process, add = estimator.process, sink.add
+    count = 0
+    stop = interrupt if interrupt is not None else Interrupt()
+    for sample in bag_samples(bag_path, remaps, joint_names, bad, progress, origin):
+        if stop.requested:
+            break
         estimate = process(sample)
         if estimate is not None:
-            row = estimate.as_row()
-            if not keys:
-                keys = tuple(row)
-            extend(row.values())
-    if not keys:
-        return {}, bad
-    # One conversion of the flat row-major values; the columns are views of the table.
-    table = np.array(values, dtype=float).reshape(-1, len(keys))
-    return {k: table[:, i] for i, k in enumerate(keys)}, bad
+            add(estimate, origin.ns + round(estimate.stamp_s * 1e9))  # type: ignore[operator]
+            count += 1
+    return count, bad, origin.ns
+
+
+class Outputs:
+    """
+    The CSV, the events table, the plot's summary and the bag of one run (a :class:`Sink`).
+
+    The files are created with the first estimate: a bag that gives none leaves nothing.
+    """
+
+    def __init__(self, csv_path: Path, mass_kg: float, plot: bool = False,
+                 bag_out: Optional[Callable[[], Any]] = None) -> None:
+        self.summary = Decimated(PLOTTED_COLUMNS) if plot else None
+        self.detector = EventDetector(mass_kg)
+        self.events_path = events_path_for(csv_path)
+        self.last_time_s = 0.0
+        self.bag: Any = None
+        self._csv_path, self._bag_out = csv_path, bag_out
+        self._csv: Optional[CsvRows] = None
+        self._events: Optional[EventsTable] = None
+
+    @property
+    def events(self) -> list[Any]:
+        """The events closed so far."""
+        return [] if self._events is None else self._events.events
+
+    def _open(self) -> None:
+        self._csv = CsvRows(self._csv_path, None if self.summary is None else self.summary.add)
+        self._events = EventsTable(self.events_path)
+        if self._bag_out is not None:
+            self.bag = self._bag_out()
+
+    def add(self, estimate: Estimate, stamp_ns: int) -> None:
+        """Write one estimate's row; record the event it closes."""
+        if self._csv is None:
+            self._open()
+        row = estimate.as_row()
+        row['stamp_ns'] = stamp_ns
+        self.last_time_s = estimate.stamp_s
+        self._csv.add(row)  # type: ignore[union-attr]
+        event = self.detector.feed(row)
+        if event is not None:
+            self._events.add(event)  # type: ignore[union-attr]
+        if self.bag is not None:
+            self.bag.add(estimate, stamp_ns)
+
+    def close(self) -> None:
+        """Close every output whole: the last rows, the open event, the bag's summary."""
+        if self._csv is None or self._events is None:
+            return
+        try:
+            self._csv.close()
+            last = self.detector.finish()
+            if last is not None:
+                self._events.add(last)
+        finally:
+            self._events.close()
+            if self.bag is not None:
+                self.bag.close()
 
 
 def _truth_beside(bag_path: Path) -> Optional[dict[str, np.ndarray]]:
+    """The truth.csv beside (or in) the bag folder as a plot summary, read block by block."""
     folder = bag_path if bag_path.is_dir() else bag_path.parent
     for candidate in (folder.parent / 'truth.csv', folder / 'truth.csv'):
         if candidate.is_file():
-            return read_truth_csv(candidate)
+            return _summarise_csv(candidate)
     return None
 
 
+def _summarise_csv(path: Path) -> dict[str, np.ndarray]:
+    summary = Decimated(PLOTTED_COLUMNS)
+    try:
+        with path.open(encoding='utf-8') as handle:
+            keys = handle.readline().strip().split(',')
+            while True:
+                lines = list(itertools.islice(handle, 8192))
+                if not lines:
+                    break
+                table = np.array([[float(c) if c else np.nan for c in line.split(',')]
+                                  for line in lines if line.strip()], dtype=float)
+                table = table.reshape(-1, len(keys))
+                summary.add(table[:, keys.index('time_s')],
+                            {k: table[:, i] for i, k in enumerate(keys)})
+    except (OSError, ValueError) as err:
+        raise BagError(f'cannot read the truth {path}: {err}') from err
+    return summary.summary()
+
+
 def run(args: argparse.Namespace) -> int:
-    """Analyze the bag, write the CSV (and PNG), print a one-paragraph summary."""
+    """Analyze the bag, write the CSV, events table (and PNG, bag), print a summary."""
     params = load_params(args.config)
     values = load_ros_parameters(args.config if args.config is not None
                                  else shipped_config_path())
     settings = EstimatorSettings.from_mapping(values)
     estimator = PitchEstimator(params, settings)
+
+    def bag_out() -> Any:
+        from tractor_pitch_ros.cli.analyze_outputs import EstimatesBag
+        return EstimatesBag(args.bag_out, params, values)
     start = time.perf_counter()
-    columns, bad = analyze_bag(args.bag, estimator, args.topic, args.joints,
-                               progress=not args.no_progress)
-    if not columns:
+    outputs = Outputs(args.out, params.body().mass_kg, args.plot is not None,
+                      bag_out if args.bag_out is not None else None)
+    with Interrupt() as interrupt:
+        try:
+            count, bad, origin_ns = analyze_bag(args.bag, estimator, outputs, args.topic,
+                                                args.joints, not args.no_progress, interrupt)
+        finally:
+            outputs.close()
+    elapsed = time.perf_counter() - start  # reading, decoding, estimating and the outputs
+    if not count:
         raise BagError(f'{args.bag}: no estimate: the bag carries no usable imu (or '
                        f'wheel_torque) sample')
-    write_truth_csv(args.out, columns)
-    elapsed = time.perf_counter() - start  # reading, decoding, estimating and the CSV
     health = estimator.health()
-    times = columns['time_s']
-    duration = float(times[-1] - times[0])
+    duration = outputs.last_time_s
     rejected = {role: sum(h.rejected.values()) for role, h in health.inputs.items()
                 if h.rejected}
-    print(f'analyze: {times.size} estimates over {duration:.2f} s of bag in {elapsed:.2f} s '
+    print(f'analyze: {count} estimates over {duration:.2f} s of bag in {elapsed:.2f} s '
           f'({duration / max(elapsed, 1e-9):.0f}x real time) -> {args.out}; sensor set: '
           f'{health.sensor_set}; resets: {health.resets}'
           + (f'; undecodable: {bad}' if bad else '')
           + (f'; rejected: {rejected}' if rejected else '')
           + (f'; unobservable: {", ".join(health.unobservable)}' if health.unobservable
              else ''))
-    if args.plot is not None:
-        from tractor_pitch_ros.plots import plot_run
+    print(f'analyze: recording starts {utc_text(origin_ns)} (time_s = 0, stamp_ns = '
+          f'{origin_ns}); events table -> {outputs.events_path}')
+    for line in summary_lines(outputs.events):
+        print(f'analyze: {line}')
+    if outputs.bag is not None:
+        print(f'analyze: {outputs.bag.count} messages (/pitch_estimate, /pitch_markers) -> '
+              f'{args.bag_out}')
+    if interrupt.requested:
+        print(f'tractor-pitch analyze: interrupted after {duration:.2f} s of the recording; '
+              f'the CSV and the events table hold every estimate up to there',
+              file=sys.stderr)
+        return 130
+    if args.plot is not None and outputs.summary is not None:
         truth = _truth_beside(args.bag)
         try:
-            plot_run(truth, columns, args.plot, pole_height_m=params.pole_height_m,
+            plot_run(truth, outputs.summary.summary(), args.plot,
+                     pole_height_m=params.pole_height_m, start_ns=origin_ns,
+                     events=[(e.kind, e.start_time_s, e.end_time_s)
+                             for e in outputs.events],
                      title=f'tractor-pitch analyze {args.bag.name}: estimates (dashed, '
-                     f'+-1 std)' + (' and truth (solid)' if truth is not None else ''))
+                     f'+-1 std, min-max envelope)'
+                     + (' and truth (solid)' if truth is not None else ''))
         except (OSError, ValueError) as err:
             raise ParameterError(f'cannot write the plot {args.plot}: {err}') from err
         print(f'analyze: plot -> {args.plot}')
