@@ -162,3 +162,11 @@ def test_ctrl_c_leaves_a_complete_csv_and_events_table_of_what_was_processed(tmp
     assert events[0] == list(EVENT_COLUMNS) and len(events) == 2
     assert float(events[1][EVENT_COLUMNS.index('end_time_s')]) < 2.5 < times[-1]
     assert f'{len(rows) - 1} estimates' in stdout
+
+
+def test_a_reader_process_gives_the_same_csv_as_one_process(bags, tmp_path):
+    one, two = tmp_path / 'one.csv', tmp_path / 'two.csv'
+    assert main(['analyze', str(bags / 'unix'), '--out', str(one), '--jobs', '1']) == 0
+    assert main(['analyze', str(bags / 'unix'), '--out', str(two), '--jobs', '2']) == 0
+    assert one.read_text() == two.read_text()
+    assert (tmp_path / 'one.events.csv').read_text() == (tmp_path / 'two.events.csv').read_text()

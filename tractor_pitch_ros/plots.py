@@ -173,7 +173,6 @@ def time_axis_label(start_ns: Optional[int]) -> str:
     return f'time since {utc_text(start_ns)} [s]'
 
 
-
 def _limits(values: Sequence[np.ndarray], robust: bool) -> Optional[tuple[float, float]]:
     """
     Y limits from the curves (not the std bands, which may start out huge).

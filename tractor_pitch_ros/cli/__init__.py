@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Sequence
 
@@ -77,6 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TractorPitchError as err:
         print(f'tractor-pitch {args.command}: error: {err}', file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # stdout closed early (``| head``): no traceback, no more output
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt:
         print(f'tractor-pitch {args.command}: interrupted', file=sys.stderr)
         return 130

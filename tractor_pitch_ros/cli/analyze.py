@@ -22,25 +22,29 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional, Protocol, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, NamedTuple, Optional, Protocol, \
+    Sequence
 
 import numpy as np
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES, INPUT_TOPICS, decoder, stamp_ns
-from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.cli.analyze_outputs import (
     CsvRows, EventsTable, events_path_for, summary_lines)
+from tractor_pitch_ros.cli.sample_pipe import ForkedSamples
 from tractor_pitch_ros.config import load_params, load_ros_parameters, shipped_config_path
 from tractor_pitch_ros.core.errors import BagError, InputError, ParameterError
-from tractor_pitch_ros.core.estimator import Estimate, EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.events import EventDetector
 from tractor_pitch_ros.core.measurements import Sample
 from tractor_pitch_ros.plots import PLOTTED_COLUMNS, Decimated, plot_run, utc_text
+
+if TYPE_CHECKING:  # imported when the run starts: the estimator's imports take 0.3-0.5 s
+    from tractor_pitch_ros.core.estimator import Estimate, PitchEstimator
 
 
 def _remap(text: str) -> tuple[str, str]:
@@ -87,6 +91,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--joints', type=_joints, default=DEFAULT_JOINT_NAMES,
                         metavar='FL,FR,RL,RR', help='wheel joint names (default: '
                         f'{",".join(DEFAULT_JOINT_NAMES)})')
+    parser.add_argument('--jobs', type=int, choices=(1, 2), default=min(os.cpu_count() or 1, 2),
+                        help='processes: 2 reads and decodes the bag beside the filter '
+                        '(default where there are 2 cores or more), 1 does all in one')
     parser.add_argument('--no-progress', action='store_true',
                         help='no progress bar (it is shown only on a terminal anyway)')
     parser.set_defaults(handler=run)
@@ -200,6 +207,8 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
     contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by role and
     skipped, as the node does.
     """
+    # Imported here: in a reader process, rosbags loads while the parent imports the filter.
+    from tractor_pitch_ros.bag.reader import open_bag
     bad = {} if bad is None else bad
     origin = Origin() if origin is None else origin
     with open_bag(bag_path) as bag:
@@ -264,31 +273,54 @@ class Sink(Protocol):
         """Take one estimate; ``stamp_ns`` = origin + its ``stamp_s`` in whole ns."""
 
 
-def analyze_bag(bag_path: Path, estimator: PitchEstimator, sink: Sink,
+class Analysis(NamedTuple):
+    """What :func:`analyze_bag` returns."""
+
+    estimates: int
+    """Estimates handed to the sink."""
+    undecodable: dict[str, int]
+    """Messages the contract rejected, by role."""
+    origin_ns: Optional[int]
+    """Absolute stamp of the first message (time_s = 0); None without input message."""
+    estimator: Any
+    """The estimator after the run (its ``health()``)."""
+
+
+def analyze_bag(bag_path: Path, make_estimator: Callable[[], PitchEstimator], sink: Sink,
                 remaps: Sequence[tuple[str, str]] = (),
                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
-                progress: bool = False, interrupt: Optional[Interrupt] = None
-                ) -> tuple[int, dict[str, int], Optional[int]]:
+                progress: bool = False, interrupt: Optional[Interrupt] = None,
+                reader_process: bool = False) -> Analysis:
     """
     Run the estimator over the bag, handing each estimate to ``sink`` as it comes.
 
-    Returns the number of estimates, the count of undecodable messages by role and the
-    time origin (absolute ns of the first message; None for a bag without input message).
-    Stops early, without error, once ``interrupt.requested`` is set.
+    ``make_estimator`` is called once the reading has started: with ``reader_process`` the
+    bag is read and decoded in a second process (:mod:`.sample_pipe`), which starts first
+    and reads ahead while this one imports and builds the filter; the estimates are the
+    same. Stops early, without error, once ``interrupt.requested`` is set.
     """
     bad: dict[str, int] = {}
     origin = Origin()
-    process, add = estimator.process, sink.add
+
+    def produce(bad: dict[str, int], origin: Any) -> Iterator[Sample]:
+        return bag_samples(bag_path, remaps, joint_names, bad, progress, origin)
+    samples: Any = (ForkedSamples(produce, bad, origin) if reader_process
+                    else produce(bad, origin))
     count = 0
-    stop = interrupt if interrupt is not None else Interrupt()
-    for sample in bag_samples(bag_path, remaps, joint_names, bad, progress, origin):
-        if stop.requested:
-            break
-        estimate = process(sample)
-        if estimate is not None:
-            add(estimate, origin.ns + round(estimate.stamp_s * 1e9))  # type: ignore[operator]
-            count += 1
-    return count, bad, origin.ns
+    try:
+        estimator = make_estimator()
+        process, add = estimator.process, sink.add
+        stop = interrupt if interrupt is not None else Interrupt()
+        for sample in samples:
+            if stop.requested:
+                break
+            estimate = process(sample)
+            if estimate is not None:
+                add(estimate, origin.ns + round(estimate.stamp_s * 1e9))  # type: ignore
+                count += 1
+    finally:
+        samples.close()  # stops the reader (process) of an interrupted run now
+    return Analysis(count, bad, origin.ns, estimator)
 
 
 class Outputs:
@@ -382,8 +414,10 @@ def run(args: argparse.Namespace) -> int:
     params = load_params(args.config)
     values = load_ros_parameters(args.config if args.config is not None
                                  else shipped_config_path())
-    settings = EstimatorSettings.from_mapping(values)
-    estimator = PitchEstimator(params, settings)
+
+    def make_estimator() -> PitchEstimator:
+        from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
+        return PitchEstimator(params, EstimatorSettings.from_mapping(values))
 
     def bag_out() -> Any:
         from tractor_pitch_ros.cli.analyze_outputs import EstimatesBag
@@ -393,8 +427,9 @@ def run(args: argparse.Namespace) -> int:
                       bag_out if args.bag_out is not None else None)
     with Interrupt() as interrupt:
         try:
-            count, bad, origin_ns = analyze_bag(args.bag, estimator, outputs, args.topic,
-                                                args.joints, not args.no_progress, interrupt)
+            count, bad, origin_ns, estimator = analyze_bag(
+                args.bag, make_estimator, outputs, args.topic, args.joints,
+                not args.no_progress, interrupt, reader_process=args.jobs > 1)
         finally:
             outputs.close()
     elapsed = time.perf_counter() - start  # reading, decoding, estimating and the outputs
