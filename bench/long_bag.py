@@ -3,10 +3,11 @@ Long recordings for the benchmarks: a simulated bag's messages repeated, re-stam
 
 ``long_bag(path, seconds)`` simulates the paper's -0.5 g 4x4 braking run once (standard
 sensors), then writes its messages again and again, each copy's header stamps and receive
-times moved on by one run length, until ``seconds`` of recording; ``epoch_ns`` starts the
-recording at that absolute time (a recorder's Unix time; default 2026-01-01 00:00 UTC).
-Written with rosbags' public ``Writer`` API (mcap). The estimator sees one braking event
-per copy (the speed jumps back at each copy's start).
+times moved on by the run's length plus :data:`GAP_NS`, until ``seconds`` of recording;
+``epoch_ns`` starts the recording at that absolute time (a recorder's Unix time; default
+2026-01-01 00:00 UTC). Written with rosbags' public ``Writer`` API (mcap). The gap, longer
+than the estimator's ``max_step_s``, restarts the filter at each copy (the speed jumps back
+to the run's initial speed there), so every copy gives one braking event.
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ from tractor_pitch_ros.sim.run import run_scenario
 EPOCH_NS = 1_767_225_600_000_000_000
 """2026-01-01 00:00:00 UTC."""
 
+GAP_NS = 2_000_000_000
+"""Silence between two copies, ns."""
+
 _STAMP = struct.Struct('<iI')  # header.stamp, right after the 4-byte CDR encapsulation
 
 
@@ -39,7 +43,7 @@ def long_bag(path: Path, seconds: float, epoch_ns: int = EPOCH_NS, seed: int = 0
                     for conn, timestamp, raw in reader.messages()]
         types = {conn.topic: conn.msgtype for conn in reader.connections}
     first, last = messages[0][1], messages[-1][1]
-    period = last - first + 2_000_000  # one IMU sample after the last message
+    period = last - first + GAP_NS
     copies = max(1, -(-int(seconds * 1e9) // period))
     count = 0
     with Writer(path, version=9) as writer:
