@@ -54,7 +54,7 @@ def rosbags_floor(bag: Path) -> None:
 
 
 def cli_command() -> list[str]:
-    """The console script, or ``python -m`` where it is not installed beside python."""
+    """Return the console script, or ``python -m`` where it is not installed beside python."""
     script = Path(sys.executable).with_name('tractor-pitch')
     return [str(script)] if script.exists() else [sys.executable, '-m',
                                                   'tractor_pitch_ros.cli']
@@ -73,10 +73,11 @@ def run_cli(bag: Path, out: Path, jobs: int) -> tuple[float, float]:
     return wall, cpu
 
 
-def timed(run: Callable[[], Any]) -> float:
-    start = time.perf_counter()
+def timed(run: Callable[[], Any]) -> tuple[float, float]:
+    """Wall and CPU time of ``run()`` in this process."""
+    start, start_cpu = time.perf_counter(), time.process_time()
     run()
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def main() -> int:
@@ -89,40 +90,41 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         bag, out = Path(tmp) / 'bag', Path(tmp) / 'est.csv'
         count = long_bag(bag, args.seconds)
-        figures: dict[str, list[float]] = {k: [] for k in (
-            'floor', 'jobs2', 'jobs2_cpu', 'jobs1', 'jobs1_cpu', 'read', 'filter')}
-        for _ in range(args.repeats):
-            figures['floor'].append(timed(lambda: rosbags_floor(bag)))
-            for jobs in (2, 1):
-                wall, cpu = run_cli(bag, out, jobs)
-                figures[f'jobs{jobs}'].append(wall)
-                figures[f'jobs{jobs}_cpu'].append(cpu)
-            figures['floor'].append(timed(lambda: rosbags_floor(bag)))
+        figures: dict[str, list[tuple[float, float]]] = {
+            k: [] for k in ('floor', 'jobs2', 'jobs1', 'read', 'filter')}
         samples: list[Any] = []
-        figures['read'].append(timed(lambda: samples.extend(bag_samples(bag))))
 
         def estimate() -> None:
             process = PitchEstimator(params).process
             for sample in samples:
                 process(sample)
-        figures['filter'].append(timed(estimate))
+        for _ in range(args.repeats):
+            figures['floor'].append(timed(lambda: rosbags_floor(bag)))
+            for jobs in (2, 1):
+                figures[f'jobs{jobs}'].append(run_cli(bag, out, jobs))
+            samples.clear()
+            figures['read'].append(timed(lambda: samples.extend(bag_samples(bag))))
+            figures['filter'].append(timed(estimate))
     load_end = os.getloadavg()
-    med = {k: statistics.median(v) for k, v in figures.items()}
-    floor = med['floor']
+    wall = {k: statistics.median(w for w, _ in v) for k, v in figures.items()}
+    cpu = {k: statistics.median(c for _, c in v) for k, v in figures.items()}
     print(f'analyze speed: {args.seconds:.0f} s recording, {count} messages, median of '
-          f'{args.repeats} (floor: of {2 * args.repeats}); load average '
-          f'{load_start[0]:.1f} -> {load_end[0]:.1f} on {os.cpu_count()} cores')
-    print(f'  rosbags read + deserialize  {floor:7.2f} s   1.00x (the floor)')
+          f'{args.repeats}; load average {load_start[0]:.1f} -> {load_end[0]:.1f} on '
+          f'{os.cpu_count()} cores. Wall time, its ratio to the floor; CPU time (all '
+          f'processes), its ratio to the floor\'s CPU time')
+
+    def line(label: str, key: str, note: str = '') -> None:
+        print(f'  {label:<30s} {wall[key]:7.2f} s {wall[key] / wall["floor"]:6.2f}x   CPU '
+              f'{cpu[key]:7.2f} s {cpu[key] / cpu["floor"]:6.2f}x{note}')
+    line('rosbags read + deserialize', 'floor', '  (the floor)')
     for jobs in (2, 1):
-        wall = med[f'jobs{jobs}']
-        verdict = 'met' if wall <= TARGET * floor else 'NOT met'
-        print(f'  analyze --jobs {jobs}            {wall:7.2f} s {wall / floor:6.2f}x '
-              f'(target <= {TARGET:.0f}x: {verdict}; CPU {med[f"jobs{jobs}_cpu"]:.2f} s, '
-              f'{args.seconds / wall:.1f}x real time)')
-    print(f'  of which, in one process:\n'
-          f'    reading + decoding alone  {med["read"]:7.2f} s {med["read"] / floor:6.2f}x\n'
-          f'    estimator alone           {med["filter"]:7.2f} s {med["filter"] / floor:6.2f}x '
-          f'(the least --jobs 2 can take)')
+        ratio = wall[f'jobs{jobs}'] / wall['floor']
+        line(f'analyze --jobs {jobs}', f'jobs{jobs}',
+             f'  (target <= {TARGET:.0f}x wall: {"met" if ratio <= TARGET else "NOT met"}; '
+             f'{args.seconds / wall[f"jobs{jobs}"]:.1f}x real time)')
+    print('  in this process:')
+    line('  reading + decoding alone', 'read')
+    line('  estimator alone', 'filter', '  (the least --jobs 2 can take on idle cores)')
     return 0
 
 

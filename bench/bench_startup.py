@@ -1,6 +1,5 @@
 """
-Start-up of the console script (issue 11): ``line`` end to end, ``analyze`` to its first
-message.
+Start-up of the console script (issue 11): ``line``, and ``analyze`` to its first message.
 
 Targets: ``tractor-pitch line`` at most 0.3 s end to end; ``analyze`` at most 0.5 s of
 imports until the first message. Measured against the floor of ``python -c "import numpy,
@@ -38,7 +37,7 @@ FIRST_MESSAGE_TARGET_S = 0.5
 
 
 def one_imu_bag(path: Path) -> None:
-    """A bag with one IMU message stamped 2026-01-01 00:00 UTC."""
+    """Write a bag with one IMU message stamped 2026-01-01 00:00 UTC."""
     store = get_typestore(Stores.ROS2_JAZZY)
     t = store.types
     stamp = t['builtin_interfaces/msg/Time'](sec=1_767_225_600, nanosec=0)

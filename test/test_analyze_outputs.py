@@ -56,7 +56,7 @@ def _restamped(source, target, shift_ns: int) -> None:
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
-    """A 4 s run with one braking, stamped from 0 as simulated and in Unix time (+1.7e18 ns)."""
+    """Write a 4 s run with one braking, stamped from 0 and in Unix time (+1.7e18 ns)."""
     folder = tmp_path_factory.mktemp('stamps')
     result = run_scenario(load_params(), _manoeuvre(4.0), seed=5)
     write_bag(folder / 'sim', result.sensors)

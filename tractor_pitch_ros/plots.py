@@ -161,7 +161,7 @@ def _pyplot() -> Any:
 
 
 def utc_text(stamp_ns: int) -> str:
-    """An absolute stamp as ``YYYY-MM-DD HH:MM:SS.mmm UTC``."""
+    """Format an absolute stamp (ns) as ``YYYY-MM-DD HH:MM:SS.mmm UTC``."""
     start = datetime.datetime.fromtimestamp(stamp_ns // 1_000_000_000, datetime.timezone.utc)
     return f'{start:%Y-%m-%d %H:%M:%S}.{stamp_ns % 1_000_000_000 // 1_000_000:03d} UTC'
 

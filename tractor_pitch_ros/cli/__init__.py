@@ -39,7 +39,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _chosen(argv: Sequence[str]) -> str | None:
-    """The subcommand named on the command line (the first argument that is not an option)."""
+    """Return the subcommand named in ``argv`` (its first argument that is not an option)."""
     return next((arg for arg in argv if not arg.startswith('-')), None)
 
 

@@ -343,7 +343,7 @@ class Outputs:
 
     @property
     def events(self) -> list[Any]:
-        """The events closed so far."""
+        """Return the events closed so far."""
         return [] if self._events is None else self._events.events
 
     def _open(self) -> None:
@@ -382,7 +382,7 @@ class Outputs:
 
 
 def _truth_beside(bag_path: Path) -> Optional[dict[str, np.ndarray]]:
-    """The truth.csv beside (or in) the bag folder as a plot summary, read block by block."""
+    """Summarise the truth.csv beside (or in) the bag folder for the plot, block by block."""
     folder = bag_path if bag_path.is_dir() else bag_path.parent
     for candidate in (folder.parent / 'truth.csv', folder / 'truth.csv'):
         if candidate.is_file():

@@ -135,7 +135,7 @@ class EventsTable:
 
 
 def summary_lines(events: Sequence[Event]) -> list[str]:
-    """A short human summary of the events: counts, then one line per kind."""
+    """Summarise the events for people: the counts, then one line per kind."""
     if not events:
         return ['events: none (no braking or traction beyond the detection threshold)']
     lines = [f'events: {len(events)} ({sum(e.kind == "braking" for e in events)} braking, '
