@@ -9,9 +9,14 @@ yaml"`` in the same run (median of ``--repeats`` runs each, interleaved):
 - ``analyze`` of a bag holding a single IMU message, end to end: start-up, imports, opening
   the bag, the first (and only) message, the CSV and the events table, exit. It bounds
   "imports until the first message" from above;
+- the reader process's path to the first message: ``import tractor_pitch_ros.cli.analyze``,
+  rosbags, opening the bag and reading its first message, in a fresh interpreter;
 - the imports alone: ``import tractor_pitch_ros.cli.analyze`` (what runs before the reader
   process starts) and ``import tractor_pitch_ros.core.estimator`` (what the filter adds
-  while the reader reads), each in a fresh interpreter, interpreter start subtracted.
+  while the reader reads), each in a fresh interpreter.
+
+Wall time depends on the machine's load (it is shared); CPU time (user + system) much less,
+so both are printed.
 
 ``python bench/bench_startup.py [--repeats 7]``
 """
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -55,10 +61,14 @@ def one_imu_bag(path: Path) -> None:
                      store.serialize_cdr(imu, 'sensor_msgs/msg/Imu'))
 
 
-def wall(command: list[str]) -> float:
+def wall(command: list[str]) -> tuple[float, float]:
+    """Wall and CPU time (user + system, the process and its children) of ``command``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    elapsed = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return elapsed, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
 
 
 def main() -> int:
@@ -77,26 +87,39 @@ def main() -> int:
             'analyze': cli_command() + ['analyze', str(bag), '--out', str(Path(tmp) / 'e.csv'),
                                         '--no-progress'],
             'import analyze': python + ['import tractor_pitch_ros.cli.analyze'],
+            'first message': python + [
+                'import tractor_pitch_ros.cli.analyze; from tractor_pitch_ros.bag.reader '
+                f'import open_bag; next(open_bag({str(bag)!r}).messages())'],
             'import estimator': python + ['import tractor_pitch_ros.core.estimator'],
         }
-        times: dict[str, list[float]] = {k: [] for k in commands}
+        times: dict[str, list[tuple[float, float]]] = {k: [] for k in commands}
         for _ in range(args.repeats):
             for name, command in commands.items():
                 times[name].append(wall(command))
-    med = {k: statistics.median(v) for k, v in times.items()}
+    med = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
+    cpu = {k: statistics.median(c for _, c in v) for k, v in times.items()}
     print(f'start-up, median of {args.repeats} (load average {load:.1f} -> '
-          f'{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)')
-    print(f'  python -c pass                       {med["python"]:5.2f} s')
-    print(f'  python -c "import numpy, yaml"       {med["numpy + yaml"]:5.2f} s (floor)')
-    print(f'  tractor-pitch line, end to end       {med["line"]:5.2f} s (target <= '
-          f'{LINE_TARGET_S} s: {"met" if med["line"] <= LINE_TARGET_S else "NOT met"}; '
-          f'{med["line"] / med["numpy + yaml"]:.1f}x the floor)')
-    print(f'  tractor-pitch analyze, 1 message     {med["analyze"]:5.2f} s (target <= '
-          f'{FIRST_MESSAGE_TARGET_S} s: '
-          f'{"met" if med["analyze"] <= FIRST_MESSAGE_TARGET_S else "NOT met"})')
-    print(f'  imports: cli.analyze {med["import analyze"] - med["python"]:5.2f} s, '
-          f'core.estimator {med["import estimator"] - med["python"]:5.2f} s (interpreter '
-          f'start subtracted)')
+          f'{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): wall time, CPU time')
+
+    def line(label: str, key: str, note: str = '') -> None:
+        print(f'  {label:<38s} {med[key]:5.2f} s  CPU {cpu[key]:5.2f} s{note}')
+    line('python -c pass', 'python')
+    line('python -c "import numpy, yaml"', 'numpy + yaml', ' (floor)')
+    line('tractor-pitch line, end to end', 'line',
+         f' (target <= {LINE_TARGET_S} s: {"met" if med["line"] <= LINE_TARGET_S else "NOT met"}'
+         f' wall, {"met" if cpu["line"] <= LINE_TARGET_S else "NOT met"} CPU; '
+         f'{med["line"] / med["numpy + yaml"]:.1f}x the floor)')
+    line('tractor-pitch analyze, 1 message', 'analyze',
+         f' (target <= {FIRST_MESSAGE_TARGET_S} s: '
+         f'{"met" if med["analyze"] <= FIRST_MESSAGE_TARGET_S else "NOT met"} wall, '
+         f'{"met" if cpu["analyze"] <= FIRST_MESSAGE_TARGET_S else "NOT met"} CPU)')
+    line('python -c "import ...cli.analyze"', 'import analyze',
+         ' (before the reader process starts)')
+    line('... + rosbags, open, first message', 'first message',
+         f' (the reader process\'s path to its first message; target '
+         f'{"met" if cpu["first message"] <= FIRST_MESSAGE_TARGET_S else "NOT met"} CPU)')
+    line('python -c "import ...core.estimator"', 'import estimator',
+         ' (while the reader reads)')
     return 0
 
 
