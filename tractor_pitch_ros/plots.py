@@ -133,23 +133,35 @@ class Decimated:
         return out
 
 
-def _draw(ax: Any, columns: Columns, column: str, y: np.ndarray, scale: float, colour: str,
-          label: str, truth: bool) -> None:
-    """One curve: its line, the min/max envelope of a summary, the std band of an estimate."""
+def _draw(ax: Any, columns: Columns, column: str, scale: float, colour: str, label: str,
+          truth: bool) -> None:
+    """
+    One curve, with the std band of an estimate.
+
+    A summary (``<column>_min``/``_max``) is drawn as min/max decimation draws: per bin a
+    vertical stroke from the minimum to the maximum, joined bin to bin, so every extreme of
+    the rows shows at the plot's resolution; where a bin holds one row it is the line itself.
+    """
     t = np.asarray(columns['time_s'], dtype=float)
-    ax.plot(t, y, color=colour, lw=1.6 if truth else 1.2, ls='-' if truth else '--',
-            label=label)
+    y = np.asarray(columns[column], dtype=float) * scale
     low, high = columns.get(f'{column}_min'), columns.get(f'{column}_max')
-    if low is not None and high is not None:
-        ax.fill_between(t, low * scale, high * scale, color=colour, alpha=0.35, lw=0)
+    decimated = (low is not None and high is not None
+                 and bool(np.nanmax(high - low, initial=0.0) > 0.0))
+    if decimated:
+        t, y = np.repeat(t, 2), np.column_stack([low, high]).ravel() * scale
+    style = '-' if truth or decimated else '--'
+    ax.plot(t, y, color=colour, lw=1.6 if truth else (0.8 if decimated else 1.2), ls=style,
+            alpha=0.6 if truth and decimated else 1.0, label=label)
     if truth:
         return
+    t = np.asarray(columns['time_s'], dtype=float)
     if f'{column}_low' in columns:
         ax.fill_between(t, columns[f'{column}_low'] * scale, columns[f'{column}_high'] * scale,
-                        color=colour, alpha=0.15, lw=0)
+                        color=colour, alpha=0.1 if decimated else 0.2, lw=0)
     elif f'{column}_std' in columns:
+        mean = np.asarray(columns[column], dtype=float) * scale
         s = np.asarray(columns[f'{column}_std'], dtype=float) * scale
-        ax.fill_between(t, y - s, y + s, color=colour, alpha=0.2, lw=0)
+        ax.fill_between(t, mean - s, mean + s, color=colour, alpha=0.2, lw=0)
 
 
 def _pyplot() -> Any:
@@ -214,13 +226,12 @@ def plot_run(truth: Optional[Columns], estimate: Optional[Columns], path: str | 
             for columns, kind in ((truth, 'truth'), (estimate, 'estimate')):
                 if columns is None or column not in columns:
                     continue
-                y = np.asarray(columns[column], dtype=float) * scale
-                _draw(ax, columns, column, y, scale, colour, f'{label} ({kind})',
-                      kind == 'truth')
-                shown.append(y)
-                for suffix in ('_min', '_max'):
+                _draw(ax, columns, column, scale, colour, f'{label} ({kind})', kind == 'truth')
+                # Limits: the extremes where the panel shows them all; a ratio's (robust)
+                # from the bin means, as its spikes through infinity are no information.
+                for suffix in ('',) if robust else ('', '_min', '_max'):
                     if column + suffix in columns:
-                        shown.append(np.asarray(columns[column + suffix]) * scale)
+                        shown.append(np.asarray(columns[column + suffix], dtype=float) * scale)
         if column == 'hsf_100_m' and pole_height_m is not None:
             ax.axhline(pole_height_m * 1e3, color='k', lw=0.8, ls=':', label='actual pole')
             shown.append(np.array([pole_height_m * 1e3]))

@@ -4,18 +4,26 @@
 Reads the input topics of the contract from the bag (sqlite3 or mcap, folder or single
 file), decodes them with the same code the ``pitch_estimator`` node uses
 (:mod:`tractor_pitch_ros.bag.contract`), feeds :class:`~tractor_pitch_ros.core.estimator.
-PitchEstimator` in the bag's order and writes one CSV row per estimate (one per IMU sample):
-the shared columns ``time_s, bf_share, bf_over_br, alpha, gamma_deg, h0_m, hsf_100_m,
-anti_dive_pct, pitch_pred_deg`` with ``<column>_std``, then the filter's body pitch
-``pitch_deg`` and the axle forces ``B_f_n, B_r_n``, ``mf_prime_nm`` (named as in
-``truth.csv``), beta, the pitch moment and the feedforward force. Undefined values (alpha
-before braking) are empty cells.
+PitchEstimator` in the bag's order and writes, as the estimates come (constant memory):
+
+- FILE.csv, one row per estimate (one per IMU sample): ``time_s`` (seconds since the
+  recording's first message) and ``stamp_ns`` (absolute stamp, integer ns), the shared
+  columns ``bf_share, bf_over_br, alpha, gamma_deg, h0_m, hsf_100_m, anti_dive_pct,
+  pitch_pred_deg`` with ``<column>_std``, then the filter's body pitch ``pitch_deg``, the
+  axle forces ``B_f_n, B_r_n``, ``mf_prime_nm`` (named as in ``truth.csv``), beta, the pitch
+  moment and the feedforward force. Undefined values (alpha before braking) are empty cells;
+- FILE.events.csv beside it, one row per braking or traction event
+  (:mod:`tractor_pitch_ros.core.events`), and a summary of them on stdout;
+- with ``--plot FILE.png`` the estimates with their +-1 std bands and min-max envelope,
+  events shaded, the truth overlaid when a ``truth.csv`` lies beside the bag;
+- with ``--bag-out DIR`` an mcap bag of the node's output topics (``/pitch_estimate``,
+  ``/pitch_markers``) stamped as the inputs.
 
 Topic names are remappable: ``--topic imu:=/tractor/imu`` (role ``:=`` name; the roles are
 wheel_torque, brake_torque, wheel_slip, ground_speed and imu); a name without a leading
 slash also matches the bag's ``/name``. ``--joints FL,FR,RL,RR`` sets the wheel joint names.
-``--plot FILE.png`` draws the estimates with their +-1 std bands, with the truth overlaid
-when a ``truth.csv`` lies beside the bag (``tractor-pitch simulate`` puts one there).
+``--jobs 2`` reads and decodes the bag in a second process beside the filter. Ctrl-C stops
+the run with every output whole (exit status 130).
 """
 
 from __future__ import annotations
@@ -467,7 +475,7 @@ def run(args: argparse.Namespace) -> int:
                      events=[(e.kind, e.start_time_s, e.end_time_s)
                              for e in outputs.events],
                      title=f'tractor-pitch analyze {args.bag.name}: estimates (dashed, '
-                     f'+-1 std, min-max envelope)'
+                     f'or min-max strokes where decimated; +-1 std)'
                      + (' and truth (solid)' if truth is not None else ''))
         except (OSError, ValueError) as err:
             raise ParameterError(f'cannot write the plot {args.plot}: {err}') from err
