@@ -164,6 +164,22 @@ def _draw(ax: Any, columns: Columns, column: str, scale: float, colour: str, lab
         ax.fill_between(t, mean - s, mean + s, color=colour, alpha=0.2, lw=0)
 
 
+def merged_spans(spans: Sequence[tuple[float, float]], pixels: int = 1000
+                 ) -> list[tuple[float, float]]:
+    """Join time spans that lie closer than one of ``pixels`` columns of their whole range."""
+    if not spans:
+        return []
+    ordered = sorted(spans)
+    gap = (max(e for _, e in ordered) - ordered[0][0]) / pixels
+    out = [ordered[0]]
+    for begin, end in ordered[1:]:
+        if begin - out[-1][1] <= gap:
+            out[-1] = (out[-1][0], max(out[-1][1], end))
+        else:
+            out.append((begin, end))
+    return out
+
+
 def _pyplot() -> Any:
     """Matplotlib's pyplot on the Agg backend, imported when a plot is drawn (0.5 s)."""
     import matplotlib
@@ -241,9 +257,13 @@ def plot_run(truth: Optional[Columns], estimate: Optional[Columns], path: str | 
         if not any(np.isfinite(v).any() for v in shown):
             ax.text(0.5, 0.5, 'undefined in this run (e.g. alpha without braking)',
                     transform=ax.transAxes, ha='center', va='center', color='0.4')
-        for kind, begin, end in events:
-            ax.axvspan(begin, end, color='tab:red' if kind == 'braking' else 'tab:green',
-                       alpha=0.08, lw=0)
+        for kind, colour in (('braking', 'tab:red'), ('traction', 'tab:green')):
+            spans = merged_spans([(b, e) for k, b, e in events if k == kind])
+            if spans:
+                # One collection per kind: thousands of axvspan patches cost ~20 kB each.
+                ax.broken_barh([(b, e - b) for b, e in spans], (0.0, 1.0),
+                               transform=ax.get_xaxis_transform(), color=colour, alpha=0.08,
+                               lw=0)
         ax.set_title(panel, fontsize=10)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
