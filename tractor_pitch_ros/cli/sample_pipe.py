@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import signal
+import types
 from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
@@ -58,15 +59,11 @@ def _unpack(item: tuple) -> Sample:
     return GroundSpeedSample(stamp, item[2])
 
 
-class _Origin:
-    ns: Any = None
-
-
 def _child(send: Any, produce: Producer) -> None:
     """Run ``produce`` and send ``('samples', origin, batch)``, then ``('end', bad)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     bad: dict[str, int] = {}
-    origin = _Origin()
+    origin = types.SimpleNamespace(ns=None)
     try:
         batch: list[tuple] = []
         for sample in produce(bad, origin):
