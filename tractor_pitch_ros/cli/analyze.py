@@ -194,6 +194,18 @@ class Origin:
         self.ns: Optional[int] = None
 
 
+def filter_origin_ns(first_ns: int) -> int:
+    """
+    Return the filter's time origin: the whole second (ns) in which the recording starts.
+
+    The filter runs on float seconds since it: full resolution for a Unix-time recording,
+    and the very stamps the node sees for one stamped from 0 (the simulator's), whose
+    estimates then equal the node's. (The filter's gates and staleness limits compare
+    times, so a shift by a fraction of a second can flip one of them.)
+    """
+    return first_ns - first_ns % 1_000_000_000
+
+
 def _first_stamp_ns(parse: Callable[[bytes], Any], raw: bytes, receive_ns: int) -> int:
     """Header stamp of the first message (its receive time if it has none that decodes)."""
     try:
@@ -210,8 +222,9 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
     """
     Decode the samples of a bag's input topics, in the bag's order (contract decoders).
 
-    Sample times are seconds since the header stamp of the bag's first input message, whose
-    integer nanoseconds go to ``origin.ns`` before the first sample is yielded. Messages the
+    The header stamp of the bag's first input message goes to ``origin.ns`` (integer ns)
+    before the first sample is yielded; sample times are seconds since
+    :func:`filter_origin_ns` of it, exact differences of the integer stamps. Messages the
     contract rejects (wrong names, lengths, stamps) are counted in ``bad`` by role and
     skipped, as the node does.
     """
@@ -229,7 +242,8 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
         origin.ns = _first_stamp_ns(parsers[first[0]], first[3], first[2])
         # Per topic, resolved once: its role, the CDR parser and the contract decoder.
         routes: dict[str, tuple[str, Callable[[bytes], Any], Callable[[Any], Sample]]] = {
-            topic: (role, parsers[topic], decoder(role, joint_names, origin.ns))
+            topic: (role, parsers[topic],
+                    decoder(role, joint_names, filter_origin_ns(origin.ns)))
             for topic, role in chosen.items()}
         bar = _Progress(sum(bag.topics[t].count for t in chosen), progress)
         due, done = bar.due, 0
@@ -277,8 +291,8 @@ class Interrupt:
 class Sink(Protocol):
     """Where :func:`analyze_bag` puts each estimate (with its absolute stamp)."""
 
-    def add(self, estimate: Estimate, stamp_ns: int) -> None:
-        """Take one estimate; ``stamp_ns`` = origin + its ``stamp_s`` in whole ns."""
+    def add(self, estimate: Estimate, stamp_ns: int, time_s: float) -> None:
+        """Take one estimate: its absolute stamp, and seconds since the first message."""
 
 
 class Analysis(NamedTuple):
@@ -315,6 +329,7 @@ def analyze_bag(bag_path: Path, make_estimator: Callable[[], PitchEstimator], si
     samples: Any = (ForkedSamples(produce, bad, origin) if reader_process
                     else produce(bad, origin))
     count = 0
+    first_ns = base_ns = 0
     try:
         estimator = make_estimator()
         process, add = estimator.process, sink.add
@@ -324,7 +339,11 @@ def analyze_bag(bag_path: Path, make_estimator: Callable[[], PitchEstimator], si
                 break
             estimate = process(sample)
             if estimate is not None:
-                add(estimate, origin.ns + round(estimate.stamp_s * 1e9))  # type: ignore
+                if not count:
+                    first_ns = origin.ns  # type: ignore[assignment]
+                    base_ns = filter_origin_ns(first_ns)
+                stamp = base_ns + round(estimate.stamp_s * 1e9)
+                add(estimate, stamp, (stamp - first_ns) * 1e-9)
                 count += 1
     finally:
         samples.close()  # stops the reader (process) of an interrupted run now
@@ -360,13 +379,14 @@ class Outputs:
         if self._bag_out is not None:
             self.bag = self._bag_out()
 
-    def add(self, estimate: Estimate, stamp_ns: int) -> None:
+    def add(self, estimate: Estimate, stamp_ns: int, time_s: float) -> None:
         """Write one estimate's row; record the event it closes."""
         if self._csv is None:
             self._open()
         row = estimate.as_row()
+        row['time_s'] = time_s
         row['stamp_ns'] = stamp_ns
-        self.last_time_s = estimate.stamp_s
+        self.last_time_s = time_s
         self._csv.add(row)  # type: ignore[union-attr]
         event = self.detector.feed(row)
         if event is not None:
