@@ -14,8 +14,8 @@ PitchEstimator` in the bag's order and writes, as the estimates come (constant m
   moment and the feedforward force. Undefined values (alpha before braking) are empty cells;
 - FILE.events.csv beside it, one row per braking or traction event
   (:mod:`tractor_pitch_ros.core.events`), and a summary of them on stdout;
-- with ``--plot FILE.png`` the estimates with their +-1 std bands and min-max envelope,
-  events shaded, the truth overlaid when a ``truth.csv`` lies beside the bag;
+- with ``--plot FILE.png`` the estimates with their +-1 std bands (min-max strokes where
+  decimated), events shaded, the truth overlaid when a ``truth.csv`` lies beside the bag;
 - with ``--bag-out DIR`` an mcap bag of the node's output topics (``/pitch_estimate``,
   ``/pitch_markers``) stamped as the inputs.
 
@@ -51,7 +51,7 @@ from tractor_pitch_ros.core.events import EventDetector
 from tractor_pitch_ros.core.measurements import Sample
 from tractor_pitch_ros.plots import PLOTTED_COLUMNS, Decimated, plot_run, utc_text
 
-if TYPE_CHECKING:  # imported when the run starts: the estimator's imports take 0.3-0.5 s
+if TYPE_CHECKING:  # imported once the reader runs: the estimator's imports take ~1 s of CPU
     from tractor_pitch_ros.core.estimator import Estimate, PitchEstimator
 
 
