@@ -1,29 +1,30 @@
 """
-``tractor-pitch analyze`` speed against real time (issue 4 target: at least 30x).
+``tractor-pitch analyze`` wall time against rosbags reading the same recording (issue 11).
 
-A simulated 4x4 -0.5 g braking bag at the standard profile's rates (IMU 500 Hz, brake torque
-and wheel speeds 200 Hz, radar and wheel slip 50 Hz; production sensors, and the
-instrumented set with 500 Hz hub torque) is analyzed as a user runs it: the CLI's own entry
-point, ``tractor-pitch analyze BAG --out FILE.csv``, in this process (config, bag opening,
-reading, decoding, the estimator, the rows and the CSV file), median of ``REPEATS`` runs
-after one warm-up. Printed: bag seconds per wall second, and where the time goes:
+Target: analyze at most 3x the time rosbags needs to read and deserialize every message of
+the same bag, both measured in this run, interleaved (the machine is shared; each figure
+is the median of ``--repeats``). The recording is the paper's -0.5 g braking run repeated
+and re-stamped to ``--seconds`` of Unix time (``long_bag.py``), standard sensors.
 
-- reading + decoding: ``bag_samples`` alone (bag opening included), per message;
-- the estimator alone: ``process`` over the decoded samples (construction included), per
-  IMU tick;
-- everything but the estimator: the run's own functions (``analyze_bag``, then the CSV
-  writer) with the estimator replaced by a stub that hands back the estimates a real one
-  computed beforehand: reading, decoding, rows and CSV, per message.
+Printed, per figure, wall time and the ratio to the rosbags floor:
 
-Interpreter start and imports are timed once with the console script in a subprocess; they
-do not grow with the bag.
+- rosbags floor: ``Reader.messages()`` and ``deserialize_cdr`` of every message (in this
+  process, imports done: the floor is as low as it gets);
+- analyze, as a user runs it: the console script in a subprocess (interpreter start and
+  imports included), ``--jobs 2`` (the default here: a reader process beside the filter)
+  and ``--jobs 1``; its CPU time (both processes) beside;
+- where the time goes, in this process: reading + decoding alone (``bag_samples``), and the
+  estimator alone over the decoded samples (``process``, construction included).
+
+``python bench/bench_analyze.py [--seconds 666] [--repeats 3]``
 """
 
 from __future__ import annotations
 
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
-import contextlib
-import io
+import argparse
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -32,108 +33,98 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from tractor_pitch_ros.bag.writer import write_bag, write_truth_csv
-from tractor_pitch_ros.cli import main as cli_main
-from tractor_pitch_ros.cli.analyze import analyze_bag, bag_samples
+from long_bag import long_bag
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.estimator import PitchEstimator
-from tractor_pitch_ros.sim.run import run_scenario
 
-TARGET = 30.0
-REPEATS = 5
+TARGET = 3.0
 
 
-CPU: dict[str, float] = {}
-"""
-Median process CPU time of the last :func:`_median_s` run by label.
-
-The machine is shared: wall time includes waiting for a core, CPU time does not; but CPU
-time counts every thread, and numpy's BLAS may run the estimator's products on two.
-"""
-
-
-def _median_s(label: str, run: Callable[[], Any]) -> float:
-    """Median wall time of ``REPEATS`` calls of ``run`` (CPU time kept in ``CPU[label]``)."""
-    times, cpu = [], []
-    for _ in range(REPEATS):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        run()
-        times.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    CPU[label] = statistics.median(cpu)
-    return statistics.median(times)
+def rosbags_floor(bag: Path) -> None:
+    """Read and deserialize every message with rosbags alone."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    deserialize = store.deserialize_cdr
+    with Reader(bag) as reader:
+        for conn, _, raw in reader.messages():
+            deserialize(raw, conn.msgtype)
 
 
-class _Replayed:
-    """Stands in for the estimator: returns the estimates a real one gave, in order."""
-
-    def __init__(self, estimates: list[Any]) -> None:
-        self._next = iter(estimates).__next__
-
-    def process(self, _sample: Any) -> Any:
-        return self._next()
-
-
-def _cli(bag: Path, out: Path) -> None:
-    with contextlib.redirect_stdout(io.StringIO()):
-        code = cli_main(['analyze', str(bag), '--out', str(out), '--no-progress'])
-    if code != 0:
-        raise RuntimeError(f'tractor-pitch analyze {bag} exited {code}')
-
-
-def _startup_s(bag: Path, out: Path) -> float:
-    """Wall time of the console script minus its own analysis (printed in its summary)."""
+def cli_command() -> list[str]:
+    """Return the console script, or ``python -m`` where it is not installed beside python."""
     script = Path(sys.executable).with_name('tractor-pitch')
-    command = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                     'tractor_pitch_ros.cli']
+    return [str(script)] if script.exists() else [sys.executable, '-m',
+                                                  'tractor_pitch_ros.cli']
+
+
+def run_cli(bag: Path, out: Path, jobs: int) -> tuple[float, float]:
+    """Wall and CPU time (the process and its reader) of the console script."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    done = subprocess.run(command + ['analyze', str(bag), '--out', str(out), '--no-progress'],
-                          capture_output=True, text=True, check=True)
-    total = time.perf_counter() - start
-    analysis = float(done.stdout.split(' s of bag in ')[1].split(' s ')[0])
-    return total - analysis
+    subprocess.run(cli_command() + ['analyze', str(bag), '--out', str(out), '--no-progress',
+                                    '--jobs', str(jobs)],
+                   check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return wall, cpu
+
+
+def timed(run: Callable[[], Any]) -> tuple[float, float]:
+    """Wall and CPU time of ``run()`` in this process."""
+    start, start_cpu = time.perf_counter(), time.process_time()
+    run()
+    return time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seconds', type=float, default=67.0, help='recording length, s')
+    parser.add_argument('--repeats', type=int, default=3)
+    args = parser.parse_args()
     params = load_params()
+    load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        for sensors in ('production', 'instrumented'):
-            bag, out = Path(tmp) / sensors, Path(tmp) / f'{sensors}.csv'
-            result = run_scenario(params, 'brake', -0.5, sensor_set=sensors, seed=0)
-            count = write_bag(bag, result.sensors)
-            duration = float(result.truth['time_s'][-1])
-            _cli(bag, out)                                   # warm-up
-            total = _median_s('total', lambda: _cli(bag, out))
-            read = _median_s('read', lambda: list(bag_samples(bag)))
-            samples = list(bag_samples(bag))
+        bag, out = Path(tmp) / 'bag', Path(tmp) / 'est.csv'
+        count = long_bag(bag, args.seconds)
+        figures: dict[str, list[tuple[float, float]]] = {
+            k: [] for k in ('floor', 'jobs2', 'jobs1', 'read', 'filter')}
+        samples: list[Any] = []
 
-            def estimate() -> None:
-                process = PitchEstimator(params).process
-                for sample in samples:
-                    process(sample)
-            filt = _median_s('filt', estimate)
+        def estimate() -> None:
             process = PitchEstimator(params).process
-            estimates = [process(sample) for sample in samples]
-            ticks = sum(e is not None for e in estimates)
+            for sample in samples:
+                process(sample)
+        for _ in range(args.repeats):
+            figures['floor'].append(timed(lambda: rosbags_floor(bag)))
+            for jobs in (2, 1):
+                figures[f'jobs{jobs}'].append(run_cli(bag, out, jobs))
+            samples.clear()
+            figures['read'].append(timed(lambda: samples.extend(bag_samples(bag))))
+            figures['filter'].append(timed(estimate))
+    load_end = os.getloadavg()
+    wall = {k: statistics.median(w for w, _ in v) for k, v in figures.items()}
+    cpu = {k: statistics.median(c for _, c in v) for k, v in figures.items()}
+    print(f'analyze speed: {args.seconds:.0f} s recording, {count} messages, median of '
+          f'{args.repeats}; load average {load_start[0]:.1f} -> {load_end[0]:.1f} on '
+          f'{os.cpu_count()} cores. Wall time, its ratio to the floor; CPU time (all '
+          f'processes), its ratio to the floor\'s CPU time')
 
-            def around() -> None:
-                columns, _ = analyze_bag(bag, _Replayed(estimates))  # type: ignore[arg-type]
-                write_truth_csv(out, columns)
-            rest = _median_s('rest', around)
-            print(f'{sensors:12s}: {duration:.2f} s of bag, {count} messages, analyzed in '
-                  f'{total:.3f} s = {duration / total:5.1f}x real time (target >= '
-                  f'{TARGET:.0f}x: {"met" if duration / total >= TARGET else "NOT met"}; '
-                  f'CPU time {CPU["total"] * 1e3:.0f} ms = {duration / CPU["total"]:.1f}x)\n'
-                  f'{"":14s}reading + decoding {read * 1e3:6.1f} ms = {duration / read:6.1f}x '
-                  f'({read / count * 1e6:5.1f} us/message; CPU {CPU["read"] / count * 1e6:5.1f})\n'
-                  f'{"":14s}estimator alone    {filt * 1e3:6.1f} ms = {duration / filt:6.1f}x '
-                  f'({filt / ticks * 1e6:5.1f} us/IMU tick; '
-                  f'CPU {CPU["filt"] / ticks * 1e6:5.1f})\n'
-                  f'{"":14s}all but estimator  {rest * 1e3:6.1f} ms = {duration / rest:6.1f}x '
-                  f'({rest / count * 1e6:5.1f} us/message; CPU {CPU["rest"] / count * 1e6:5.1f}: '
-                  f'read, decode, rows, CSV)')
-        print(f'process start and imports (once per run, not per message): '
-              f'{_startup_s(bag, out):.2f} s')
+    def line(label: str, key: str, note: str = '') -> None:
+        print(f'  {label:<30s} {wall[key]:7.2f} s {wall[key] / wall["floor"]:6.2f}x   CPU '
+              f'{cpu[key]:7.2f} s {cpu[key] / cpu["floor"]:6.2f}x{note}')
+    line('rosbags read + deserialize', 'floor', '  (the floor)')
+    for jobs in (2, 1):
+        ratio = wall[f'jobs{jobs}'] / wall['floor']
+        line(f'analyze --jobs {jobs}', f'jobs{jobs}',
+             f'  (target <= {TARGET:.0f}x wall: {"met" if ratio <= TARGET else "NOT met"}; '
+             f'{args.seconds / wall[f"jobs{jobs}"]:.1f}x real time)')
+    print('  in this process:')
+    line('  reading + decoding alone', 'read')
+    line('  estimator alone', 'filter', '  (the least --jobs 2 can take on idle cores)')
     return 0
 
 
