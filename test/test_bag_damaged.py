@@ -291,13 +291,14 @@ def test_a_cut_real_recorder_fixture_yields_its_first_messages(tmp_path, bag):
 
 @pytest.mark.parametrize('storage', SUFFIX)
 def test_analyze_reports_the_damage_and_writes_the_estimates_before_it(
-        sim_bags, tmp_path, capsys, storage):
+        sim_bags, tmp_path, capfd, storage):
+    # capfd: the damage line comes from the reader process (--jobs 2), on the shared stderr.
     intact = storage_of(sim_bags[storage])
     cut = cut_copy(intact, tmp_path / f'cut{SUFFIX[storage]}', intact.stat().st_size // 2)
     out = tmp_path / 'estimates.csv'
-    capsys.readouterr()
+    capfd.readouterr()
     assert main(['analyze', str(cut), '--out', str(out), '--no-progress']) == 0
-    err = capsys.readouterr().err.strip().splitlines()
+    err = capfd.readouterr().err.strip().splitlines()
     (line,) = [x for x in err if 'damaged recording' in x]
     assert line.startswith(f'analyze: bag {cut}: damaged recording (cut{SUFFIX[storage]}: '
                            f'cut short')
@@ -311,7 +312,7 @@ def test_analyze_reports_the_damage_and_writes_the_estimates_before_it(
 
     out.unlink()
     assert main(['analyze', str(cut), '--out', str(out), '--strict']) == 2
-    err = capsys.readouterr().err
+    err = capfd.readouterr().err
     assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
     assert '--strict refuses damaged recordings' in err and not out.exists()
 

@@ -63,9 +63,10 @@ class DrawbarForceModel(InputModel):
 
 
 # --- what would be its entry in bag/contract.py --------------------------------------------
-def drawbar_force_sample(msg: Any) -> DrawbarForceSample:
+def drawbar_force_sample(msg: Any, origin_ns: int = 0) -> DrawbarForceSample:
     """Decode a ``drawbar_force`` WrenchStamped."""
-    return DrawbarForceSample(contract.stamp_ns(msg) * 1e-9, float(msg.wrench.force.x))
+    return DrawbarForceSample((contract.stamp_ns(msg) - origin_ns) * 1e-9,
+                              float(msg.wrench.force.x))
 
 
 SPEC = contract.TopicSpec('drawbar_force', 'geometry_msgs/msg/WrenchStamped',

@@ -51,8 +51,9 @@ class TopicSpec:
 
     ``decode`` turns a message (any object with the type's attribute names) into the
     core's ``sample_type``; with ``per_joint`` it takes the wheel joint names as its second
-    argument. The estimator finds the role's measurement model by the sample type
-    (:data:`tractor_pitch_ros.core.models.INPUT_MODELS`).
+    argument, and it takes the keyword ``origin_ns``: the sample's ``stamp_s`` is seconds
+    after that absolute stamp (:func:`decoder`). The estimator finds the role's measurement
+    model by the sample type (:data:`tractor_pitch_ros.core.models.INPUT_MODELS`).
     """
 
     name: str

@@ -238,7 +238,7 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
     origin = Origin() if origin is None else origin
     with open_bag(bag_path, strict) as bag:
         if bag.damage:
-            print(f'analyze: {bag.damage_report()}', file=sys.stderr)
+            print(f'analyze: {bag.damage_report()}', file=sys.stderr, flush=True)
         chosen = select_topics(bag.topics, remaps)
         parsers = {topic: bag.decoder(bag.topics[topic].msgtype) for topic in chosen}
         messages = bag.messages(topics=list(chosen))

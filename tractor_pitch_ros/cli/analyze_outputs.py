@@ -175,9 +175,10 @@ class EstimatesBag:
         from rosbags.typesys import Stores, get_typestore
 
         from tractor_pitch_ros.bag.writer import METADATA_VERSION, prepare_bag_dir
-        from tractor_pitch_ros.nodes import estimator_node, outputs
+        from tractor_pitch_ros.node_parameters import ESTIMATOR_NODE_PARAMETERS
+        from tractor_pitch_ros.nodes import outputs
 
-        defaults = {name: default for name, default, *_ in estimator_node.NODE_PARAMETERS}
+        defaults = {name: default for name, default, *_ in ESTIMATOR_NODE_PARAMETERS}
         settings = {**defaults, **{k: v for k, v in node_values.items() if k in defaults}}
         self._frame_id = str(settings['frame_id'])
         self._marker_period_s = float(settings['marker_period_s'])
