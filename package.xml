@@ -28,6 +28,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-filterpy-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- `tractor-pitch batch` (optional): dask[distributed] and pyarrow have no rosdep key on
+       Jazzy (neither a system nor a pip key), so they are not declared here; install them
+       with pip where the batch runs (README, docs/batch.md). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

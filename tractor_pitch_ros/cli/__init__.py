@@ -16,7 +16,7 @@ from typing import Sequence
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - before numpy's first import
 from tractor_pitch_ros.core.errors import TractorPitchError
 
-SUBCOMMANDS = ('line', 'simulate', 'analyze')
+SUBCOMMANDS = ('line', 'simulate', 'analyze', 'batch')
 """Modules of this package that provide a subcommand each."""
 
 EXIT_USAGE = 2
