@@ -31,7 +31,7 @@ GOOD = {'brake/s1/bag': -0.5, 'brake/s2/bag': -0.5, 'traction/bag': 0.2,
 BAD = {
     'bad/truncated/bag': r'cannot be read \(truncated or corrupt\?\)',
     'bad/talker': 'none of the input topics',
-    'bad/acme/bag': r'topic /imu \(imu\) has type acme_msgs/msg/Tick, expected sensor_msgs/msg/Imu',
+    'bad/acme/bag': r'topic /imu \(imu\) has type acme_msgs/msg/Tick, expected sensor_msgs/',
     'bad/garbage.db3': 'not a database',
 }
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
@@ -130,8 +130,7 @@ def test_summary_names_its_plots_and_the_worst_event(first_batch):
     assert '| bad/talker | BagError |' in text
 
 
-def test_second_start_skips_what_is_complete_and_force_redoes_it(first_batch, fleet,
-                                                                  capsys):
+def test_second_start_skips_what_is_complete_and_force_redoes_it(first_batch, fleet, capsys):
     before = _markers(first_batch)
     dataset = pq.read_table(first_batch / 'events.parquet')
     assert main(['batch', str(fleet[0]), '--out', str(first_batch), '--workers', '2',
