@@ -4,6 +4,7 @@ import dataclasses
 import hashlib
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -139,3 +140,12 @@ def test_leftovers_of_a_killed_batch_are_removed(tmp_path):
 def test_fixture_bags_are_found():
     found = find_recordings([FIXTURES])
     assert {r.relative for r in found} >= {'mcap_talker', 'sqlite3_talker'}
+
+
+@pytest.mark.parametrize('module', ['distributed', 'pyarrow'])
+def test_without_dask_or_pyarrow_the_batch_says_what_to_install(module, tree, monkeypatch,
+                                                               capsys):
+    monkeypatch.setitem(sys.modules, module, None)  # makes `import module` fail
+    assert main(['batch', str(tree / 'fleet'), '--out', str(tree / 'out')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and f'({module} is missing): pip install' in err

@@ -31,7 +31,7 @@ from tractor_pitch_ros.cli.arguments import non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import TractorPitchError
 from tractor_pitch_ros.fleet import store
-from tractor_pitch_ros.fleet.cluster import Progress, open_client, run_tasks
+from tractor_pitch_ros.fleet.cluster import Progress, check_installed, open_client, run_tasks
 from tractor_pitch_ros.fleet.inputs import Recording, find_recordings
 from tractor_pitch_ros.fleet.summary import write_summary
 
@@ -87,6 +87,7 @@ def _poles(recordings: list[Recording]) -> dict[str, tuple[str, float]]:
 def run(args: argparse.Namespace) -> int:
     """Run the batch, write the dataset, the failures and the summary, print one line."""
     started = time.perf_counter()
+    check_installed()
     out: Path = args.out
     recordings = find_recordings(args.inputs, args.config, exclude=out)
     try:

@@ -36,10 +36,17 @@ class ClusterError(TractorPitchError, ConnectionError):
 def _distributed() -> Any:
     try:
         import distributed
+        import pyarrow  # noqa: F401 - for events.parquet, checked before any work is done
     except ImportError as err:
-        raise ClusterError('tractor-pitch batch needs dask.distributed: pip install '
-                           '"dask[distributed]" pyarrow (see docs/batch.md)') from err
+        raise ClusterError(f'tractor-pitch batch needs dask.distributed and pyarrow ('
+                           f'{err.name} is missing): pip install "dask[distributed]" pyarrow '
+                           f'(docs/batch.md)') from err
     return distributed
+
+
+def check_installed() -> None:
+    """Raise :class:`ClusterError` (one line saying what to install) without Dask or pyarrow."""
+    _distributed()
 
 
 @contextlib.contextmanager
