@@ -143,8 +143,8 @@ def test_fixture_bags_are_found():
 
 
 @pytest.mark.parametrize('module', ['distributed', 'pyarrow'])
-def test_without_dask_or_pyarrow_the_batch_says_what_to_install(module, tree, monkeypatch,
-                                                               capsys):
+def test_without_dask_or_pyarrow_the_batch_says_what_to_install(
+        module, tree, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, module, None)  # makes `import module` fail
     assert main(['batch', str(tree / 'fleet'), '--out', str(tree / 'out')]) == 2
     err = capsys.readouterr().err
