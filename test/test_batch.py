@@ -24,6 +24,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 
 from tractor_pitch_ros.cli import main  # noqa: E402
 from tractor_pitch_ros.config import shipped_config_path  # noqa: E402
+from tractor_pitch_ros.fleet.analyze_adapter import ESTIMATES_CSV  # noqa: E402
 from tractor_pitch_ros.fleet.store import DATASET_COLUMNS, MARKER  # noqa: E402
 
 GOOD = {'brake/s1/bag': -0.5, 'brake/s2/bag': -0.5, 'traction/bag': 0.2,
@@ -98,15 +99,17 @@ def test_every_good_recording_has_its_runs_folder_and_events(first_batch, fleet)
         mine = [r for r in rows if r['recording'] == rec]
         assert len(mine) == 1, mine  # one manoeuvre, one event
         assert mine[0]['kind'] == ('braking' if accel < 0 else 'traction')
-        np.testing.assert_allclose(mine[0]['accel_mean_g'], accel, atol=0.05)
-        assert mine[0]['start_stamp_ns'] == round(mine[0]['start_s'] * 1e9)
-        assert (first_batch / 'runs' / rec.replace('/', '__') / 'estimates.csv').is_file()
+        np.testing.assert_allclose(mine[0]['mean_accel_g'], accel, atol=0.05)
+        np.testing.assert_allclose((mine[0]['end_stamp_ns'] - mine[0]['start_stamp_ns']) * 1e-9,
+                                   mine[0]['duration_s'], atol=1e-6)
+        assert (first_batch / 'runs' / rec.replace('/', '__') / ESTIMATES_CSV).is_file()
     shipped = hashlib.sha256(shipped_config_path().read_bytes()).hexdigest()
     by_rec = {r['recording']: r for r in rows}
     assert by_rec['own_config/bag']['config_sha256'] == fleet[1]
     assert by_rec['brake/s1/bag']['config_sha256'] == shipped
     # Eq. 28 with the higher actual pole of own_config: a larger anti-dive percentage.
-    assert by_rec['own_config/bag']['anti_dive_pct'] > by_rec['brake/s1/bag']['anti_dive_pct']
+    own, paper = by_rec['own_config/bag'], by_rec['brake/s1/bag']
+    assert own['anti_dive_pct_mean'] > paper['anti_dive_pct_mean']
 
 
 def test_failures_have_their_rows_and_reasons(first_batch):

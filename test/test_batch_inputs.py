@@ -12,6 +12,7 @@ import pytest
 from tractor_pitch_ros.cli import main
 from tractor_pitch_ros.config import shipped_config_path
 from tractor_pitch_ros.fleet import store
+from tractor_pitch_ros.fleet.analyze_adapter import EVENT_COLUMNS, EVENTS_CSV
 from tractor_pitch_ros.fleet.inputs import BESIDE_CONFIG, InputsError, find_recordings
 
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
@@ -120,7 +121,7 @@ def test_only_a_folder_with_a_matching_marker_is_complete(tree, tmp_path):
     assert store.completed_rows(out, rec) is None
     filled = store.partial_run_dir(out, rec)
     filled.mkdir(parents=True)
-    (filled / 'events.csv').write_text('kind,start_s\n')
+    (filled / EVENTS_CSV).write_text(','.join(EVENT_COLUMNS) + '\n')
     marker = {'recording': rec.relative, 'config_sha256': rec.config_sha256}
     store.commit_run(out, rec, filled, marker)
     assert store.completed_rows(out, rec) == []

@@ -7,12 +7,13 @@ outputs in a folder: the estimates CSV (:data:`ESTIMATES_CSV`) and the events ta
 :func:`read_events` reads the events table back; the batch reads every recording's events
 through it, so the file's name and columns are defined here only.
 
-PROVISIONAL (until analyze's events table is merged): today's analyze writes no events
-table, so :func:`analyze_into` runs analyze's :func:`~tractor_pitch_ros.cli.analyze.
-analyze_bag` and detects the events itself (:func:`_provisional_events`). The merge replaces
-the body of :func:`analyze_into` by the call of analyze's own function, deletes
-:func:`_provisional_events`, and sets :data:`EVENTS_CSV` and :data:`EVENT_COLUMNS` to the
-names analyze writes.
+PROVISIONAL (until analyze's events table is merged): the analyze of this branch writes no
+events table, so :func:`analyze_into` runs its :func:`~tractor_pitch_ros.cli.analyze.
+analyze_bag` and detects the events itself (:func:`_provisional_events`), into the file and
+columns that analyze's events work defines (``<csv stem>.events.csv``, the columns of its
+``core/events.py``). The merge replaces the body of :func:`analyze_into` by the call of
+analyze's own function, deletes :func:`_provisional_events`, and imports
+:data:`EVENT_COLUMNS` from ``tractor_pitch_ros.core.events``.
 """
 
 from __future__ import annotations
@@ -33,24 +34,23 @@ from tractor_pitch_ros.core.params import GRAVITY_M_S2
 ESTIMATES_CSV = 'estimates.csv'
 """Analyze's CSV of the estimates, one row per estimate."""
 
-EVENTS_CSV = 'events.csv'
-"""Analyze's events table, one row per braking or traction event."""
+EVENTS_CSV = 'estimates.events.csv'
+"""Analyze's events table beside its CSV (``<csv stem>.events.csv``), one row per event."""
 
-EVENT_COLUMNS: Mapping[str, type] = {
-    'kind': str,                # 'braking' or 'traction'
-    'start_s': float,           # event start, s (analyze's time_s: the header stamp)
-    'end_s': float,             # event end, s
-    'start_stamp_ns': int,      # event start, absolute stamp, ns
-    'accel_mean_g': float,      # mean longitudinal acceleration over the event, g (< 0 braking)
-    'bf_share_mean': float,     # front share B_f/(B_f+B_r) of the steady phase, mean
-    'bf_share_std': float,      # ... and its standard deviation over the steady phase
-    'alpha_mean': float,        # driveline torque ratio alpha (Eq. 21), steady-phase mean
-    'hsf_100_m': float,         # h_sf for 100 % anti-dive/anti-lift (Eq. 28), steady mean, m
-    'anti_dive_pct': float,     # anti-dive (braking) / anti-lift (traction) % of actual pole
-    'peak_pitch_deg': float,    # pitch of largest magnitude over the event, deg, + nose down
-    'steady_pitch_deg': float,  # steady-phase mean pitch, deg
-}
-"""Columns of the events table and their types (the batch's dataset keeps them all)."""
+EVENT_COLUMNS: tuple[str, ...] = (
+    'event', 'kind', 'start_time_s', 'end_time_s', 'start_stamp_ns', 'end_stamp_ns',
+    'duration_s', 'mean_accel_g', 'steady_accel_g', 'steady_start_time_s',
+    'steady_end_time_s', 'steady_duration_s', 'bf_share_mean', 'bf_share_std', 'alpha_mean',
+    'alpha_std', 'hsf_100_m_mean', 'hsf_100_m_std', 'anti_dive_pct_mean', 'anti_dive_pct_std',
+    'pitch_peak_deg', 'pitch_steady_deg')
+"""Columns of analyze's events table, in its order (the batch's dataset keeps them all)."""
+
+
+def column_type(name: str) -> type:
+    """Python type of an events column: ``kind`` text, the counter and stamps int, else float."""
+    if name == 'kind':
+        return str
+    return int if name == 'event' or name.endswith('_ns') else float
 
 
 def analyze_into(bag: Path, out_dir: Path, config: Optional[Path]) -> None:
@@ -83,9 +83,13 @@ def read_events(out_dir: Path) -> list[dict[str, Any]]:
             rows = list(csv.DictReader(stream))
     except OSError as err:
         raise BagError(f'cannot read {path}: {err.strerror}') from err
-    return [{k: (kind(row[k]) if row.get(k) not in (None, '') else
-                 (None if kind is not float else float('nan')))
-             for k, kind in EVENT_COLUMNS.items()} for row in rows]
+    types = {name: column_type(name) for name in EVENT_COLUMNS}
+    try:
+        return [{k: types[k](row[k]) if row[k] else float('nan') for k in EVENT_COLUMNS}
+                for row in rows]
+    except (KeyError, TypeError, ValueError) as err:
+        raise BagError(f'{path}: not an events table of {", ".join(EVENT_COLUMNS)}: '
+                       f'{err}') from err
 
 
 _EVENT_THRESHOLD_G = 0.05
@@ -93,12 +97,12 @@ _MIN_EVENT_S = 0.3
 _STEADY_FRACTION = 0.8
 
 
-def _mean_std(values: np.ndarray) -> tuple[float, float]:
+def _mean_std(values: np.ndarray) -> list[float]:
     """Mean and std of the finite values; NaN when there is none (alpha before braking)."""
     finite = values[np.isfinite(values)]
     if not finite.size:
-        return float('nan'), float('nan')
-    return float(np.mean(finite)), float(np.std(finite))
+        return [float('nan'), float('nan')]
+    return [float(np.mean(finite)), float(np.std(finite))]
 
 
 def _provisional_events(columns: Mapping[str, np.ndarray], mass_kg: float
@@ -107,33 +111,28 @@ def _provisional_events(columns: Mapping[str, np.ndarray], mass_kg: float
     Braking and traction events of the estimates: PROVISIONAL, see the module docstring.
 
     The acceleration is -(B_f + B_r)/(m g) from the estimated axle forces; an event is a run
-    of at least 0.3 s beyond 0.05 g of one sign; its steady phase the samples within 80 % of
+    of at least 0.3 s beyond 0.05 g of one sign; its steady phase the rows within 80 % of
     the event's largest acceleration.
     """
     t = columns['time_s']
     accel = -(columns['B_f_n'] + columns['B_r_n']) / (mass_kg * GRAVITY_M_S2)
     sign = np.where(accel <= -_EVENT_THRESHOLD_G, -1,
                     np.where(accel >= _EVENT_THRESHOLD_G, 1, 0))
-    edges = np.flatnonzero(np.diff(sign)) + 1
-    bounds = np.concatenate(([0], edges, [sign.size]))
-    events = []
+    bounds = np.concatenate(([0], np.flatnonzero(np.diff(sign)) + 1, [sign.size]))
+    events: list[dict[str, Any]] = []
     for lo, hi in zip(bounds[:-1], bounds[1:]):
         if sign[lo] == 0 or t[hi - 1] - t[lo] < _MIN_EVENT_S:
             continue
         a = accel[lo:hi]
         steady = np.flatnonzero(np.abs(a) >= _STEADY_FRACTION * np.nanmax(np.abs(a))) + lo
         pitch = columns['pitch_deg'][lo:hi]
-        share_mean, share_std = _mean_std(columns['bf_share'][steady])
-        events.append({
-            'kind': 'braking' if sign[lo] < 0 else 'traction',
-            'start_s': float(t[lo]), 'end_s': float(t[hi - 1]),
-            'start_stamp_ns': int(round(t[lo] * 1e9)),
-            'accel_mean_g': float(np.mean(a)),
-            'bf_share_mean': share_mean, 'bf_share_std': share_std,
-            'alpha_mean': _mean_std(columns['alpha'][steady])[0],
-            'hsf_100_m': _mean_std(columns['hsf_100_m'][steady])[0],
-            'anti_dive_pct': _mean_std(columns['anti_dive_pct'][steady])[0],
-            'peak_pitch_deg': float(pitch[np.nanargmax(np.abs(pitch))]),
-            'steady_pitch_deg': _mean_std(columns['pitch_deg'][steady])[0],
-        })
+        values = [len(events) + 1, 'braking' if sign[lo] < 0 else 'traction',
+                  float(t[lo]), float(t[hi - 1]), round(t[lo] * 1e9), round(t[hi - 1] * 1e9),
+                  float(t[hi - 1] - t[lo]), float(np.mean(a)), float(np.median(accel[steady])),
+                  float(t[steady[0]]), float(t[steady[-1]]), float(t[steady[-1]] - t[steady[0]])]
+        for name in ('bf_share', 'alpha', 'hsf_100_m', 'anti_dive_pct'):
+            values += _mean_std(columns[name][steady])
+        values += [float(pitch[np.nanargmax(np.abs(pitch))]),
+                   _mean_std(columns['pitch_deg'][steady])[0]]
+        events.append(dict(zip(EVENT_COLUMNS, values)))
     return events

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Optional, Sequence
 
 from tractor_pitch_ros.core.errors import TractorPitchError
-from tractor_pitch_ros.fleet.analyze_adapter import EVENT_COLUMNS, read_events
+from tractor_pitch_ros.fleet.analyze_adapter import EVENT_COLUMNS, column_type, read_events
 from tractor_pitch_ros.fleet.inputs import Recording
 
 RUNS = 'runs'
@@ -41,7 +41,8 @@ _PARTIAL = '.partial-'
 BATCH_COLUMNS: dict[str, type] = {'recording': str, 'config_sha256': str}
 """Columns the batch adds to analyze's events table (``start_stamp_ns`` is analyze's)."""
 
-DATASET_COLUMNS: dict[str, type] = {**BATCH_COLUMNS, **EVENT_COLUMNS}
+DATASET_COLUMNS: dict[str, type] = {**BATCH_COLUMNS,
+                                    **{name: column_type(name) for name in EVENT_COLUMNS}}
 """Columns of ``events.parquet``, in order."""
 
 

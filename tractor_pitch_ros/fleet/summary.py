@@ -32,8 +32,8 @@ _KINDS = (('braking', 'o', 'tab:red'), ('traction', 's', 'tab:blue'))
 
 
 def _columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
-    keys = ('accel_mean_g', 'hsf_100_m', 'anti_dive_pct', 'bf_share_mean', 'bf_share_std',
-            'peak_pitch_deg')
+    keys = ('mean_accel_g', 'hsf_100_m_mean', 'anti_dive_pct_mean', 'bf_share_mean',
+            'bf_share_std', 'pitch_peak_deg')
     cols = {k: np.array([float(r[k]) for r in rows], dtype=float) for k in keys}
     cols['kind'] = np.array([r['kind'] for r in rows], dtype=object)
     cols['config'] = np.array([r['config_sha256'] for r in rows], dtype=object)
@@ -52,7 +52,7 @@ def _scatter(cols: Mapping[str, np.ndarray], y: np.ndarray, ax: Any,
         sel = cols['kind'] == kind
         if not sel.any():
             continue
-        ax.errorbar(cols['accel_mean_g'][sel], y[sel],
+        ax.errorbar(cols['mean_accel_g'][sel], y[sel],
                     yerr=None if yerr is None else yerr[sel], fmt=marker, color=colour,
                     ms=4, alpha=0.7, elinewidth=0.8, label=f'{kind} ({int(sel.sum())})')
     ax.axvline(0.0, color='0.6', lw=0.8)
@@ -72,7 +72,7 @@ def plot_summary(rows: Sequence[Mapping[str, Any]], poles: Mapping[str, tuple[st
     made = []
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    _scatter(cols, cols['hsf_100_m'] * 1e3, ax)
+    _scatter(cols, cols['hsf_100_m_mean'] * 1e3, ax)
     used = [(label, height) for sha, (label, height) in sorted(poles.items())
             if sha in set(cols['config'])]
     for (label, height), colour in zip(used, _POLE_COLOURS * len(used)):
@@ -85,7 +85,7 @@ def plot_summary(rows: Sequence[Mapping[str, Any]], poles: Mapping[str, tuple[st
     made.append(('h_sf for 100 % against acceleration', 'hsf_100_vs_accel.png'))
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    _scatter(cols, cols['anti_dive_pct'], ax)
+    _scatter(cols, cols['anti_dive_pct_mean'], ax)
     ax.axhline(100.0, ls='--', lw=1.0, color='k', label='100 % (no pitch from the forces)')
     ax.set_ylabel('anti-dive (braking) / anti-lift (traction) [%]')
     ax.set_title('Anti-dive/anti-lift of the actual pole (Eq. 28), steady phase')
@@ -104,10 +104,10 @@ def plot_summary(rows: Sequence[Mapping[str, Any]], poles: Mapping[str, tuple[st
 
     worst = worst_events(rows)
     fig, ax = plt.subplots(figsize=(7.5, 0.9 + 0.35 * max(len(worst), 1)))
-    labels = [f'{r["recording"]} @ {r["start_s"]:.2f} s ({r["accel_mean_g"]:+.2f} g)'
+    labels = [f'{r["recording"]} @ {r["start_time_s"]:.2f} s ({r["mean_accel_g"]:+.2f} g)'
               for r in worst]
     colours = [dict((k, c) for k, _, c in _KINDS).get(r['kind'], 'k') for r in worst]
-    ax.barh(range(len(worst)), [abs(r['peak_pitch_deg']) for r in worst], color=colours)
+    ax.barh(range(len(worst)), [abs(r['pitch_peak_deg']) for r in worst], color=colours)
     ax.set_yticks(range(len(worst)), labels, fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel('peak pitch magnitude [deg] (red: braking, blue: traction)')
@@ -123,7 +123,7 @@ def worst_events(rows: Sequence[Mapping[str, Any]], count: int = WORST
                  ) -> list[Mapping[str, Any]]:
     """Return the ``count`` events of largest peak pitch magnitude (NaN last)."""
     def key(row: Mapping[str, Any]) -> float:
-        value = abs(float(row['peak_pitch_deg']))
+        value = abs(float(row['pitch_peak_deg']))
         return -value if math.isfinite(value) else math.inf
     return sorted(rows, key=key)[:count]
 
@@ -156,9 +156,9 @@ def write_summary(out: Path, rows: Sequence[Mapping[str, Any]],
         for kind, _, _ in _KINDS:
             sel = cols['kind'] == kind
             if sel.any():
-                lines.append(f'| {kind} | {int(sel.sum())} | {_stats(cols["accel_mean_g"][sel])} '
-                             f'| {_stats(cols["hsf_100_m"][sel] * 1e3)} | '
-                             f'{_stats(cols["anti_dive_pct"][sel])} | '
+                lines.append(f'| {kind} | {int(sel.sum())} | {_stats(cols["mean_accel_g"][sel])} '
+                             f'| {_stats(cols["hsf_100_m_mean"][sel] * 1e3)} | '
+                             f'{_stats(cols["anti_dive_pct_mean"][sel])} | '
                              f'{_stats(cols["bf_share_mean"][sel])} |')
         lines += ['', 'Values are steady-phase means of each event: mean +- std (min .. max).',
                   '']
@@ -168,9 +168,9 @@ def write_summary(out: Path, rows: Sequence[Mapping[str, Any]],
                   '| recording | kind | start [s] | acceleration [g] | peak pitch [deg] | '
                   'steady pitch [deg] | anti-dive/lift [%] |', '|---|---|---|---|---|---|---|']
         for r in worst_events(rows):
-            lines.append(f'| {r["recording"]} | {r["kind"]} | {r["start_s"]:.2f} | '
-                         f'{r["accel_mean_g"]:+.3f} | {r["peak_pitch_deg"]:+.3f} | '
-                         f'{r["steady_pitch_deg"]:+.3f} | {r["anti_dive_pct"]:.1f} |')
+            lines.append(f'| {r["recording"]} | {r["kind"]} | {r["start_time_s"]:.2f} | '
+                         f'{r["mean_accel_g"]:+.3f} | {r["pitch_peak_deg"]:+.3f} | '
+                         f'{r["pitch_steady_deg"]:+.3f} | {r["anti_dive_pct_mean"]:.1f} |')
     if failures:
         lines += ['', '## Failures', '', '| recording | error | reason |', '|---|---|---|']
         lines += [f'| {f["recording"]} | {f["error"]} | {f["reason"].replace("|", "/")} |'
