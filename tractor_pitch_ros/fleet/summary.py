@@ -46,17 +46,31 @@ def _save(fig: Any, path: Path) -> None:
     plt.close(fig)
 
 
+def _config_colours(cols: Mapping[str, np.ndarray]) -> dict[str, str]:
+    """One colour per configuration present (the order of first appearance)."""
+    shas = list(dict.fromkeys(cols['config']))
+    return dict(zip(shas, _POLE_COLOURS * (len(shas) // len(_POLE_COLOURS) + 1)))
+
+
 def _scatter(cols: Mapping[str, np.ndarray], y: np.ndarray, ax: Any,
              yerr: np.ndarray | None = None) -> None:
+    """Events by kind (fill) and configuration (edge, when there is more than one)."""
+    colours = _config_colours(cols)
     for kind, marker, colour in _KINDS:
         sel = cols['kind'] == kind
         if not sel.any():
             continue
-        ax.errorbar(cols['mean_accel_g'][sel], y[sel],
-                    yerr=None if yerr is None else yerr[sel], fmt=marker, color=colour,
-                    ms=4, alpha=0.7, elinewidth=0.8, label=f'{kind} ({int(sel.sum())})')
+        x = cols['mean_accel_g'][sel]
+        if yerr is not None:
+            ax.errorbar(x, y[sel], yerr=yerr[sel], fmt='none', ecolor=colour, alpha=0.6,
+                        elinewidth=0.8)
+        edges = [colours[c] for c in cols['config'][sel]] if len(colours) > 1 else colour
+        ax.scatter(x, y[sel], marker=marker, color=colour, edgecolors=edges,
+                   linewidths=1.5 if len(colours) > 1 else 0.5, s=28, alpha=0.8,
+                   label=f'{kind} ({int(sel.sum())})')
     ax.axvline(0.0, color='0.6', lw=0.8)
-    ax.set_xlabel('mean longitudinal acceleration of the event [g]')
+    ax.set_xlabel('mean longitudinal acceleration of the event [g]'
+                  + ('; marker edge: configuration' if len(colours) > 1 else ''))
     ax.grid(alpha=0.3)
 
 
@@ -73,9 +87,8 @@ def plot_summary(rows: Sequence[Mapping[str, Any]], poles: Mapping[str, tuple[st
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     _scatter(cols, cols['hsf_100_m_mean'] * 1e3, ax)
-    used = [(label, height) for sha, (label, height) in sorted(poles.items())
-            if sha in set(cols['config'])]
-    for (label, height), colour in zip(used, _POLE_COLOURS * len(used)):
+    for sha, colour in _config_colours(cols).items():
+        label, height = poles.get(sha, (sha[:8], math.nan))
         ax.axhline(height * 1e3, ls='--', lw=1.0, color=colour,
                    label=f'actual pole h_sf, {label}')
     ax.set_ylabel('h_sf for 100 % [mm] (steady phase)')
@@ -147,7 +160,7 @@ def write_summary(out: Path, rows: Sequence[Mapping[str, Any]],
     configs = Counter(r['config_sha256'] for r in rows)
     for sha, n in configs.most_common():
         label, height = poles.get(sha, (sha[:12], math.nan))
-        lines.append(f'- config {label} (sha256 {sha[:12]}): {n} events, actual pole h_sf '
+        lines.append(f'- config {label} (sha256 {sha[:12]}): {n} event(s), actual pole h_sf '
                      f'{height * 1e3:.1f} mm')
     if rows:
         cols = _columns(rows)
