@@ -14,7 +14,8 @@
    resident memory of the client (this process) and of the scheduler process, and the
    scheduler's count of tasks; flat means the last row is within a few MB of the first.
 
-Run: ``python bench/bench_batch.py`` (about 3 minutes on 2 cores).
+Run: ``python bench/bench_batch.py [throughput] [memory]`` (both by default; about 3 minutes
+on 2 idle cores).
 """
 
 from __future__ import annotations
@@ -160,7 +161,8 @@ def memory(work: Path, source: Path) -> None:
 
 
 def main() -> None:
-    """Run both parts in a temporary folder."""
+    """Run both parts (or the one named on the command line) in a temporary folder."""
+    parts = sys.argv[1:] or ['throughput', 'memory']
     with tempfile.TemporaryDirectory(prefix='bench_batch_') as tmp:
         work = Path(tmp)
         with contextlib.redirect_stdout(open(os.devnull, 'w')):
@@ -168,8 +170,10 @@ def main() -> None:
             (work / 'short.yaml').write_text(SHORT_MANOEUVRE)
             cli_main(['simulate', '--out', str(work / 'short'), '--seed', '0',
                       '--manoeuvre', str(work / 'short.yaml')])
-        throughput(work, work / 'long')
-        memory(work, work / 'short')
+        if 'throughput' in parts:
+            throughput(work, work / 'long')
+        if 'memory' in parts:
+            memory(work, work / 'short')
         shutil.rmtree(work, ignore_errors=True)
 
 

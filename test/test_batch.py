@@ -5,7 +5,7 @@ A small fleet of simulated bags (mcap and sqlite3, braking and traction, one wit
 config.yaml) plus recordings that must fail (a truncated bag, a bag with none of the input
 topics, an input topic of an unknown type, a file that is no database): the failures get
 their rows and the others their events; a second start skips what is complete, --force
-does it again.
+does it again on a running cluster given by its scheduler's address.
 """
 
 import csv
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip('distributed')
+distributed = pytest.importorskip('distributed')
 pq = pytest.importorskip('pyarrow.parquet')
 
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
@@ -141,8 +141,12 @@ def test_second_start_skips_what_is_complete_and_force_redoes_it(first_batch, fl
     assert '4 already complete' in capsys.readouterr().out
     assert _markers(first_batch) == before
     _assert_same_dataset(first_batch / 'events.parquet', dataset)
-    assert main(['batch', str(fleet[0]), '--out', str(first_batch), '--force',
-                 '--workers', '2', '--no-progress']) == 0
+    # --force, this time on a running cluster that the batch reaches by its address.
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as cluster:
+        assert main(['batch', str(fleet[0]), '--out', str(first_batch), '--force',
+                     '--scheduler', cluster.scheduler_address, '--workers', '2',
+                     '--no-progress']) == 0
     assert '4 analysed, 0 already complete, 4 failed' in capsys.readouterr().out
     after = _markers(first_batch)
     assert sorted(after) == sorted(before)
