@@ -25,6 +25,8 @@ from tractor_pitch_ros.core.errors import TractorPitchError
 from tractor_pitch_ros.fleet.inputs import Recording
 from tractor_pitch_ros.fleet.task import Outcome, analyze_task, failed
 
+_RESIZE_EVERY = 16
+
 CONNECT_TIMEOUT_S = 30.0
 """How long to wait for a scheduler to answer (and for --workers to join it)."""
 
@@ -91,24 +93,26 @@ def run_tasks(client: Any, recordings: Sequence[Recording], out: Path,
     Analyse each recording on the cluster; yield the outcomes as they complete.
 
     A task lost with its worker (killed, out of memory: Dask gives up after its allowed
-    failures) is an outcome with its reason too. At most ``window`` tasks are in flight.
+    failures) is an outcome with its reason too. At most ``window`` tasks are in flight
+    (default: :func:`default_window`, looked at again every ``_RESIZE_EVERY`` results, so
+    workers that join a running cluster get work).
     """
     distributed = _distributed()
-    window = window or default_window(client)
     pending = iter(recordings)
     by_key: dict[str, Recording] = {}
     running = distributed.as_completed()
     batch, counter = uuid.uuid4().hex[:8], itertools.count()
 
-    def submit(recording: Recording) -> None:
-        future = client.submit(analyze_task, recording, out, pure=False,
-                               key=f'analyze-{batch}-{next(counter)}')
-        by_key[future.key] = recording
-        running.add(future)
+    def top_up(limit: int) -> None:
+        for recording in itertools.islice(pending, max(limit - len(by_key), 0)):
+            future = client.submit(analyze_task, recording, out, pure=False,
+                                   key=f'analyze-{batch}-{next(counter)}')
+            by_key[future.key] = recording
+            running.add(future)
 
-    for recording in itertools.islice(pending, window):
-        submit(recording)
-    for future in running:
+    limit = window or default_window(client)
+    top_up(limit)
+    for done, future in enumerate(running, 1):
         recording = by_key.pop(future.key)
         try:
             outcome = future.result()
@@ -116,9 +120,9 @@ def run_tasks(client: Any, recordings: Sequence[Recording], out: Path,
             outcome = failed(recording, err)
         future.release()
         del future
-        following = next(pending, None)
-        if following is not None:
-            submit(following)
+        if window is None and done % _RESIZE_EVERY == 0:
+            limit = default_window(client)
+        top_up(limit)
         yield outcome
 
 
