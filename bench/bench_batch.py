@@ -103,7 +103,7 @@ def throughput(work: Path, source: Path) -> None:
 
 @contextlib.contextmanager
 def existing_cluster(work: Path, workers: int) -> Iterator[tuple[str, int]]:
-    """A scheduler and ``workers`` worker processes on loopback, as ``dask`` starts them."""
+    """Start a scheduler and ``workers`` worker processes on loopback, as ``dask`` does."""
     dask = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
     scheduler_file = work / 'scheduler.json'
     env = {**os.environ, 'OPENBLAS_NUM_THREADS': '1'}

@@ -46,7 +46,7 @@ def _simulate(folder: Path, *extra: str) -> None:
 
 @pytest.fixture(scope='module')
 def fleet(tmp_path_factory):
-    """The fleet folder and the SHA-256 of the config beside own_config/bag."""
+    """Write the fleet; return its folder and the SHA-256 of own_config/bag's config."""
     root = tmp_path_factory.mktemp('fleet')
     _simulate(root / 'brake' / 's1', '--seed', '1')
     _simulate(root / 'brake' / 's2', '--seed', '2', '--storage', 'sqlite3')
@@ -72,7 +72,7 @@ def fleet(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def first_batch(fleet, tmp_path_factory):
-    """The output folder of a first batch over the fleet (2 local worker processes)."""
+    """Run a first batch over the fleet (2 local worker processes); its output folder."""
     out = tmp_path_factory.mktemp('out')
     assert main(['batch', str(fleet[0]), '--out', str(out), '--workers', '2',
                  '--no-progress']) == 0

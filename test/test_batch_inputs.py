@@ -21,7 +21,7 @@ if not FIXTURES.is_dir():  # a worktree under /work/wt
 
 
 def _bag(folder: Path, storage: str = 'mcap.mcap') -> Path:
-    """A stand-in bag folder (discovery looks at metadata.yaml and suffixes only)."""
+    """Make a stand-in bag folder (discovery looks at metadata.yaml and suffixes only)."""
     folder.mkdir(parents=True)
     (folder / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
     (folder / storage).write_bytes(b'')
