@@ -75,7 +75,8 @@ def _poles(recordings: list[Recording]) -> dict[str, tuple[str, float]]:
     for rec in recordings:
         if rec.config_sha256 in poles:
             continue
-        label = rec.config.name if rec.config is not None else 'paper tractor'
+        label = (f'{rec.config.parent.name}/{rec.config.name}' if rec.config is not None
+                 else 'paper tractor')
         try:
             height = load_params(rec.config).pole_height_m
         except TractorPitchError:

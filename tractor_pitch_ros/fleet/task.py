@@ -10,7 +10,6 @@ a batch of thousands of recordings moves little data through the scheduler.
 from __future__ import annotations
 
 import shutil
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -32,9 +31,6 @@ class Outcome:
     """Kind of failure (the exception's class name), None when it succeeded."""
     reason: str = ''
     """One line saying why it failed."""
-    elapsed_s: float = 0.0
-    skipped: bool = False
-    """True when a previous batch had already analysed it (nothing was run)."""
 
     def failure_row(self) -> dict[str, str]:
         """Its row of ``failures.csv``."""
@@ -50,7 +46,6 @@ def failed(recording: Recording, err: BaseException) -> Outcome:
 
 def analyze_task(recording: Recording, out: Path) -> Outcome:
     """Analyse one recording into ``out/runs/<name>/`` atomically; rows or reason."""
-    start = time.perf_counter()
     partial = store.partial_run_dir(out, recording)
     try:
         partial.mkdir(parents=True)
@@ -65,4 +60,4 @@ def analyze_task(recording: Recording, out: Path) -> Outcome:
     finally:
         if partial.exists():
             shutil.rmtree(partial, ignore_errors=True)
-    return Outcome(recording, rows, elapsed_s=time.perf_counter() - start)
+    return Outcome(recording, rows)
