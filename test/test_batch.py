@@ -21,6 +21,7 @@ distributed = pytest.importorskip('distributed')
 pq = pytest.importorskip('pyarrow.parquet')
 
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from tractor_pitch_ros.cli import main  # noqa: E402
 from tractor_pitch_ros.config import shipped_config_path  # noqa: E402
@@ -38,6 +39,16 @@ BAD = {
 FIXTURES = Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
 if not FIXTURES.is_dir():  # a worktree under /work/wt
     FIXTURES = Path('/work/shared/fixtures/rosbag2')
+
+
+def _talker(folder: Path) -> None:
+    """Write a bag with one std_msgs/String topic, as the demo talker records."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection('/topic', 'std_msgs/msg/String', typestore=store)
+        for k in range(3):
+            message = store.types['std_msgs/msg/String'](data=f'Hello World: {k}')
+            writer.write(conn, k * 10**9, store.serialize_cdr(message, conn.msgtype))
 
 
 def _simulate(folder: Path, *extra: str) -> None:
@@ -58,7 +69,10 @@ def fleet(tmp_path_factory):
     shutil.copytree(root / 'brake' / 's1' / 'bag', root / 'bad' / 'truncated' / 'bag')
     storage = root / 'bad' / 'truncated' / 'bag' / 'bag.mcap'
     storage.write_bytes(storage.read_bytes()[:storage.stat().st_size // 3])
-    shutil.copytree(FIXTURES / 'mcap_talker', root / 'bad' / 'talker')
+    if FIXTURES.is_dir():  # a real recorder's bag (rosbag2 fixtures of shared/)
+        shutil.copytree(FIXTURES / 'mcap_talker', root / 'bad' / 'talker')
+    else:
+        _talker(root / 'bad' / 'talker')
     with Writer(root / 'bad' / 'acme' / 'bag', version=9,
                 storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection('/imu', 'acme_msgs/msg/Tick', msgdef='int32 count',
