@@ -27,7 +27,7 @@ PLOTS = 'plots'
 WORST = 10
 """Events listed (and drawn) as the worst, by the magnitude of their peak pitch."""
 
-_POLE_COLOURS = ('k', 'tab:green', 'tab:purple', 'tab:orange', 'tab:brown')
+_CONFIG_COLOURS = ('k', 'tab:green', 'tab:purple', 'tab:orange', 'tab:brown')
 _KINDS = (('braking', 'o', 'tab:red'), ('traction', 's', 'tab:blue'))
 
 
@@ -49,7 +49,7 @@ def _save(fig: Any, path: Path) -> None:
 def _config_colours(cols: Mapping[str, np.ndarray]) -> dict[str, str]:
     """One colour per configuration present (the order of first appearance)."""
     shas = list(dict.fromkeys(cols['config']))
-    return dict(zip(shas, _POLE_COLOURS * (len(shas) // len(_POLE_COLOURS) + 1)))
+    return dict(zip(shas, _CONFIG_COLOURS * (len(shas) // len(_CONFIG_COLOURS) + 1)))
 
 
 def _scatter(cols: Mapping[str, np.ndarray], y: np.ndarray, ax: Any,
