@@ -10,7 +10,7 @@
    wall second: on a machine shared with other jobs, the ceiling of the speed-up).
 2. Memory: 1,000 short recordings (a 1.5 s braking manoeuvre) on a cluster started as an
    existing one is (``dask scheduler`` and ``dask worker`` processes on loopback, the batch
-   connecting with its address). Printed after 100, 250, 500, 750 and 1,000 recordings: the
+   connecting through the scheduler file, as ``--scheduler FILE`` does). Printed after 100, 250, 500, 750 and 1,000 recordings: the
    resident memory of the client (this process) and of the scheduler process, and the
    scheduler's count of tasks; flat means the last row is within a few MB of the first.
 
@@ -119,8 +119,7 @@ def existing_cluster(work: Path, workers: int) -> Iterator[tuple[str, int]]:
              str(scheduler_file), '--nworkers', str(workers), '--nthreads', '1',
              '--host', '127.0.0.1', '--no-dashboard'], env=env,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        import json
-        yield json.loads(scheduler_file.read_text())['address'], procs[0].pid
+        yield scheduler_file, procs[0].pid
     finally:
         for proc in reversed(procs):
             proc.terminate()
@@ -131,11 +130,11 @@ def memory(work: Path, source: Path) -> None:
     """Part 2: 1,000 short recordings; client and scheduler memory along the batch."""
     fleet = _fleet(source, work / 'fleet1000', MEMORY_RECORDINGS)
     recordings = find_recordings([fleet])
-    with existing_cluster(work, 2) as (address, scheduler_pid):
-        with open_client(address, 2) as client:
+    with existing_cluster(work, 2) as (scheduler_file, scheduler_pid):
+        with open_client(str(scheduler_file), 2) as client:  # as --scheduler FILE does
             print(f'\nmemory: {MEMORY_RECORDINGS} recordings of a 1.5 s braking bag on '
-                  f'`dask scheduler` + 2 `dask worker` processes at {address}; load average '
-                  f'{os.getloadavg()[0]:.2f}')
+                  f'`dask scheduler` + 2 `dask worker` processes at {client.scheduler.address}'
+                  f'; load average {os.getloadavg()[0]:.2f}')
             print('| recordings done | client RSS [MB] | scheduler RSS [MB] | scheduler '
                   'tasks | worker RSS [MB] | events held |')
             print('|---|---|---|---|---|---|')

@@ -57,8 +57,8 @@ def register(subparsers: Any) -> None:
                         help='ROS parameter YAML for recordings without a config.yaml beside '
                         'them (default: the paper tractor)')
     parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                        help='address of a running Dask scheduler (e.g. tcp://host:8786); '
-                        'default: a local cluster')
+                        help='address of a running Dask scheduler (e.g. tcp://host:8786) or '
+                        'its scheduler file (JSON); default: a local cluster')
     parser.add_argument('--workers', type=_positive, default=None, metavar='N',
                         help='local cluster: N worker processes (default: one per CPU); '
                         'with --scheduler: wait until N workers have joined')

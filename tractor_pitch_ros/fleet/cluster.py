@@ -57,8 +57,8 @@ def open_client(scheduler: Optional[str], workers: Optional[int]) -> Iterator[An
     Yield a connected :class:`distributed.Client`, closed (with its local cluster) on exit.
 
     Without ``scheduler``: a local cluster of ``workers`` processes (default: one per CPU).
-    With it: the scheduler at that address; ``workers`` then waits until that many workers
-    have joined.
+    With it: the scheduler at that address (or named in that scheduler file); ``workers``
+    then waits until that many workers have joined.
     """
     distributed = _distributed()
     if scheduler is None:
@@ -69,7 +69,10 @@ def open_client(scheduler: Optional[str], workers: Optional[int]) -> Iterator[An
             yield client
         return
     try:
-        client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        if Path(scheduler).is_file():  # a scheduler file (dask scheduler --scheduler-file)
+            client = distributed.Client(scheduler_file=scheduler, timeout=CONNECT_TIMEOUT_S)
+        else:
+            client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as err:
         raise ClusterError(f'--scheduler {scheduler}: cannot connect: {err}') from err
     with client:
