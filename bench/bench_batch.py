@@ -10,9 +10,10 @@
    wall second: on a machine shared with other jobs, the ceiling of the speed-up).
 2. Memory: 1,000 short recordings (a 1.5 s braking manoeuvre) on a cluster started as an
    existing one is (``dask scheduler`` and ``dask worker`` processes on loopback, the batch
-   connecting through the scheduler file, as ``--scheduler FILE`` does). Printed after 100, 250, 500, 750 and 1,000 recordings: the
-   resident memory of the client (this process) and of the scheduler process, and the
-   scheduler's count of tasks; flat means the last row is within a few MB of the first.
+   connecting through the scheduler file, as ``--scheduler FILE`` does). Printed after 100,
+   250, 500, 750 and 1,000 recordings: the resident memory of the client (this process) and
+   of the scheduler process, and the scheduler's count of tasks; flat means the last row is
+   within a few MB of the first.
 
 Run: ``python bench/bench_batch.py [throughput] [memory]`` (both by default; about 3 minutes
 on 2 idle cores).
