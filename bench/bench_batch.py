@@ -103,13 +103,19 @@ def throughput(work: Path, source: Path) -> None:
 
 
 @contextlib.contextmanager
-def existing_cluster(work: Path, workers: int) -> Iterator[tuple[str, int]]:
-    """Start a scheduler and ``workers`` worker processes on loopback, as ``dask`` does."""
+def existing_cluster(work: Path, workers: int) -> Iterator[tuple[Path, int]]:
+    """
+    Start a scheduler and ``workers`` worker processes, as ``dask`` does, on loopback only.
+
+    ``--host`` binds their Dask ports, ``--dashboard-address`` their HTTP servers (which run
+    without the dashboard too) to 127.0.0.1.
+    """
     dask = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
     scheduler_file = work / 'scheduler.json'
     env = {**os.environ, 'OPENBLAS_NUM_THREADS': '1'}
-    procs = [subprocess.Popen(dask + ['--host', '127.0.0.1', '--port', '0', '--no-dashboard',
-                                      '--scheduler-file', str(scheduler_file)], env=env,
+    loopback = ['--host', '127.0.0.1', '--no-dashboard', '--dashboard-address', '127.0.0.1:0']
+    procs = [subprocess.Popen(dask + loopback + ['--port', '0', '--scheduler-file',
+                                                 str(scheduler_file)], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         deadline = time.monotonic() + 60
@@ -117,9 +123,8 @@ def existing_cluster(work: Path, workers: int) -> Iterator[tuple[str, int]]:
             time.sleep(0.2)
         procs.append(subprocess.Popen(
             [sys.executable, '-m', 'distributed.cli.dask_worker', '--scheduler-file',
-             str(scheduler_file), '--nworkers', str(workers), '--nthreads', '1',
-             '--host', '127.0.0.1', '--no-dashboard'], env=env,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+             str(scheduler_file), '--nworkers', str(workers), '--nthreads', '1'] + loopback,
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         yield scheduler_file, procs[0].pid
     finally:
         for proc in reversed(procs):

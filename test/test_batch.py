@@ -113,7 +113,7 @@ def test_every_good_recording_has_its_runs_folder_and_events(first_batch, fleet)
         mine = [r for r in rows if r['recording'] == rec]
         assert len(mine) == 1, mine  # one manoeuvre, one event
         assert mine[0]['kind'] == ('braking' if accel < 0 else 'traction')
-        np.testing.assert_allclose(mine[0]['mean_accel_g'], accel, atol=0.05)
+        np.testing.assert_allclose(mine[0]['steady_accel_g'], accel, atol=0.02)
         np.testing.assert_allclose((mine[0]['end_stamp_ns'] - mine[0]['start_stamp_ns']) * 1e-9,
                                    mine[0]['duration_s'], atol=1e-6)
         assert (first_batch / 'runs' / rec.replace('/', '__') / ESTIMATES_CSV).is_file()

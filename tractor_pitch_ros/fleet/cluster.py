@@ -18,6 +18,7 @@ import os
 import sys
 import time
 import uuid
+import warnings
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
@@ -62,9 +63,12 @@ def open_client(scheduler: Optional[str], workers: Optional[int]) -> Iterator[An
     """
     distributed = _distributed()
     if scheduler is None:
-        cluster = distributed.LocalCluster(
-            n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-            host='127.0.0.1', dashboard_address=None, silence_logs=logging.ERROR)
+        with warnings.catch_warnings():  # its HTTP server's port taken: it picks another
+            warnings.filterwarnings('ignore', message='Port .* is already in use')
+            cluster = distributed.LocalCluster(
+                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                processes=True, host='127.0.0.1', dashboard_address=None,
+                silence_logs=logging.ERROR)
         with cluster, distributed.Client(cluster) as client:
             yield client
         return

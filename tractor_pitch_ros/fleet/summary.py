@@ -1,11 +1,11 @@
 """
 The fleet summary: ``DIR/summary.md`` and its plots in ``DIR/plots/``.
 
-Four plots of every event of the batch against its mean acceleration (g, the paper's sign:
-negative in braking): h_sf for 100 % (the paper's Fig. 10D across the fleet, with the actual
-pole of each configuration), the anti-dive or anti-lift percentage of the actual pole
-(Eq. 28), the front share of the longitudinal force B_f/(B_f+B_r) (Fig. 8) with its
-steady-phase spread, and the worst events by peak pitch.
+Four plots of every event of the batch against the acceleration of its steady phase (g, the
+paper's sign: negative in braking): h_sf for 100 % (the paper's Fig. 10D across the fleet,
+with the actual pole of each configuration), the anti-dive or anti-lift percentage of the
+actual pole (Eq. 28), the front share of the longitudinal force B_f/(B_f+B_r) (Fig. 8) with
+its steady-phase spread, and the worst events by peak pitch.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ _KINDS = (('braking', 'o', 'tab:red'), ('traction', 's', 'tab:blue'))
 
 
 def _columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
-    keys = ('mean_accel_g', 'hsf_100_m_mean', 'anti_dive_pct_mean', 'bf_share_mean',
+    keys = ('steady_accel_g', 'hsf_100_m_mean', 'anti_dive_pct_mean', 'bf_share_mean',
             'bf_share_std', 'pitch_peak_deg')
     cols = {k: np.array([float(r[k]) for r in rows], dtype=float) for k in keys}
     cols['kind'] = np.array([r['kind'] for r in rows], dtype=object)
@@ -60,7 +60,7 @@ def _scatter(cols: Mapping[str, np.ndarray], y: np.ndarray, ax: Any,
         sel = cols['kind'] == kind
         if not sel.any():
             continue
-        x = cols['mean_accel_g'][sel]
+        x = cols['steady_accel_g'][sel]
         if yerr is not None:
             ax.errorbar(x, y[sel], yerr=yerr[sel], fmt='none', ecolor=colour, alpha=0.6,
                         elinewidth=0.8)
@@ -69,7 +69,7 @@ def _scatter(cols: Mapping[str, np.ndarray], y: np.ndarray, ax: Any,
                    linewidths=1.5 if len(colours) > 1 else 0.5, s=28, alpha=0.8,
                    label=f'{kind} ({int(sel.sum())})')
     ax.axvline(0.0, color='0.6', lw=0.8)
-    ax.set_xlabel('mean longitudinal acceleration of the event [g]'
+    ax.set_xlabel('longitudinal acceleration of the steady phase [g]'
                   + ('; marker edge: configuration' if len(colours) > 1 else ''))
     ax.grid(alpha=0.3)
 
@@ -117,7 +117,7 @@ def plot_summary(rows: Sequence[Mapping[str, Any]], poles: Mapping[str, tuple[st
 
     worst = worst_events(rows)
     fig, ax = plt.subplots(figsize=(7.5, 0.9 + 0.35 * max(len(worst), 1)))
-    labels = [f'{r["recording"]} @ {r["start_time_s"]:.2f} s ({r["mean_accel_g"]:+.2f} g)'
+    labels = [f'{r["recording"]} @ {r["start_time_s"]:.2f} s ({r["steady_accel_g"]:+.2f} g)'
               for r in worst]
     colours = [dict((k, c) for k, _, c in _KINDS).get(r['kind'], 'k') for r in worst]
     ax.barh(range(len(worst)), [abs(r['pitch_peak_deg']) for r in worst], color=colours)
@@ -169,8 +169,9 @@ def write_summary(out: Path, rows: Sequence[Mapping[str, Any]],
         for kind, _, _ in _KINDS:
             sel = cols['kind'] == kind
             if sel.any():
-                lines.append(f'| {kind} | {int(sel.sum())} | {_stats(cols["mean_accel_g"][sel])} '
-                             f'| {_stats(cols["hsf_100_m_mean"][sel] * 1e3)} | '
+                lines.append(f'| {kind} | {int(sel.sum())} | '
+                             f'{_stats(cols["steady_accel_g"][sel])} | '
+                             f'{_stats(cols["hsf_100_m_mean"][sel] * 1e3)} | '
                              f'{_stats(cols["anti_dive_pct_mean"][sel])} | '
                              f'{_stats(cols["bf_share_mean"][sel])} |')
         lines += ['', 'Values are steady-phase means of each event: mean +- std (min .. max).',
@@ -182,7 +183,7 @@ def write_summary(out: Path, rows: Sequence[Mapping[str, Any]],
                   'steady pitch [deg] | anti-dive/lift [%] |', '|---|---|---|---|---|---|---|']
         for r in worst_events(rows):
             lines.append(f'| {r["recording"]} | {r["kind"]} | {r["start_time_s"]:.2f} | '
-                         f'{r["mean_accel_g"]:+.3f} | {r["pitch_peak_deg"]:+.3f} | '
+                         f'{r["steady_accel_g"]:+.3f} | {r["pitch_peak_deg"]:+.3f} | '
                          f'{r["pitch_steady_deg"]:+.3f} | {r["anti_dive_pct_mean"]:.1f} |')
     if failures:
         lines += ['', '## Failures', '', '| recording | error | reason |', '|---|---|---|']
