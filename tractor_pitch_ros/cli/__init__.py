@@ -28,6 +28,7 @@ SUBCOMMANDS = {
                'the estimates',
     'design': 'the front suspension pole that minimises the weighted pitch of a duty '
               'cycle',
+    'batch': 'analyze many recordings on Dask: events.parquet, failures.csv, summary.md',
 }
 """Modules of this package that provide a subcommand each, and their one-line help."""
 
