@@ -115,14 +115,6 @@ _NAN_LINE = [math.nan] * len(_LINE_OUTPUTS)
 """Every line output is undefined while no longitudinal force acts (paper Fig. 10)."""
 
 
-def _line_values(*line: float) -> list[float]:
-    """:data:`_LINE_OUTPUTS` of :func:`line_quantities` (same arguments), None as nan."""
-    q = line_quantities(*line)
-    return [math.nan if v is None else v
-            for v in (q.front_share, q.bf_over_br, q.gamma_deg, q.h0_m, q.hsf_100_m,
-                      q.anti_dive_pct)]
-
-
 class Outputs:
     """
     The outputs of the state at each tick, with their caches (Jacobian, standard deviations).
@@ -163,9 +155,12 @@ class Outputs:
         self._std_cache: Optional[tuple[Any, ...]] = None
 
     def _line(self, forces: list[float]) -> list[float]:
-        """Line outputs at (B_f, B_r, M_f') through the core (Eqs. 21-28)."""
-        m_f = 0.0 if self._rigid_axle else forces[2]
-        return _line_values(forces[0], forces[1], m_f, *self._line_constants)
+        """:data:`_LINE_OUTPUTS` at (B_f, B_r, M_f') through the core (Eqs. 21-28), None as nan."""
+        q = line_quantities(forces[0], forces[1], 0.0 if self._rigid_axle else forces[2],
+                            *self._line_constants)
+        return [math.nan if v is None else v
+                for v in (q.front_share, q.bf_over_br, q.gamma_deg, q.h0_m, q.hsf_100_m,
+                          q.anti_dive_pct)]
 
     def _line_jacobian(self, mean: list[float], cov: list[list[float]],
                        values: list[float], ticks: int) -> list[list[float]]:
@@ -198,8 +193,6 @@ class Outputs:
         (and re-evaluated when the regime changes); the values are always fresh.
         """
         cache = self._std_cache
-        if cache is not None and cache[0] == cov_updates and self._jac is not None:
-            return cache
         zi = FORCE_IDX
         amat = self._force_rows
         if cache is not None and cache[0] == cov_updates:
@@ -257,8 +250,10 @@ class Outputs:
         coasting = regime == 'coasting'
         # Every line output is undefined while coasting: the line is not evaluated.
         values = _NAN_LINE if coasting else self._line(mean)
-        (_, sub, _, line_std, bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd,
-         ff_sd) = self._output_stds(mean, values, coasting, p, ticks, cov_updates)
+        stds = self._std_cache
+        if stds is None or stds[0] != cov_updates or self._jac is None:
+            stds = self._output_stds(mean, values, coasting, p, ticks, cov_updates)
+        (_, sub, _, line_std, bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd, ff_sd) = stds
         # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
         # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f'). Before the
         # brakes act (and in traction) alpha is undefined (Fig. 10).
