@@ -52,6 +52,7 @@ from visualization_msgs.msg import MarkerArray
 from tractor_pitch_ros.bag import contract
 from tractor_pitch_ros.bag.player import set_realtime_priority
 from tractor_pitch_ros.bag.reader import stream_decoder
+from tractor_pitch_ros.console import EXIT_USAGE
 from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
@@ -568,7 +569,7 @@ def main(args: Optional[list[str]] = None) -> int:
         rclpy.init(args=args)
     except RuntimeError as err:  # rclpy's RCLError: malformed --ros-args, bad params file
         print(f'{NODE_NAME}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     node = None
     try:
         node = EstimatorNode()
@@ -578,7 +579,7 @@ def main(args: Optional[list[str]] = None) -> int:
         pass
     except TractorPitchError as err:
         print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         if node is not None:
             node.destroy_node()
