@@ -210,6 +210,90 @@ def prepare_bag_dir(path: Path) -> None:
     shutil.rmtree(path)
 
 
+class BagWriter:
+    """
+    A new bag folder kept open, to which time slices of the simulated topics are appended.
+
+    ``with BagWriter(path) as bag: bag.write(slice)`` for consecutive slices of one run
+    (``SensorData``, e.g. from ``sim.sensors.SensorSlicer``): each slice's messages are
+    merged into receive-time order and written, so only one slice is ever held as messages.
+    Every stamp of a slice must lie after the previous slice's last one; the bag is then the
+    one :func:`write_bag` writes from the slices joined, byte for byte. ``topic_names`` maps
+    input roles to topic names (default: the roles as absolute names, ``/imu``, as
+    ``ros2 bag record`` stores them); ``custom_data`` goes to the metadata's
+    ``custom_data`` map (string values). ``count`` is the number of messages written.
+    """
+
+    ROLES = ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu')
+    """Topic roles in connection order (ties between stamps keep this order)."""
+
+    def __init__(self, path: str | Path, storage: str = 'mcap',
+                 joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
+                 topic_names: Mapping[str, str] | None = None,
+                 custom_data: Mapping[str, str] | None = None) -> None:
+        """Check the storage; nothing is created before ``__enter__``."""
+        if storage not in STORAGES:
+            raise BagError(f'storage {storage!r} is not supported: choose '
+                           f'{", ".join(STORAGES)}')
+        self.path, self.storage = Path(path), storage
+        self.joint_names = tuple(joint_names)
+        self.topic_names = dict(topic_names or {})
+        self.custom_data = dict(custom_data or {})
+        self.count = 0
+        self._last_stamp = -1
+        self._writer: Writer | None = None
+        self._connections: list[Any] = []
+
+    def __enter__(self) -> 'BagWriter':
+        """Create the bag folder (a previous bag there is replaced) and its connections."""
+        prepare_bag_dir(self.path)
+        try:
+            writer = Writer(self.path, version=METADATA_VERSION,
+                            storage_plugin=STORAGES[self.storage])
+            for key, value in self.custom_data.items():
+                writer.set_custom_data(key, value)
+            writer.open()
+        except Exception as err:  # rosbags raises its own WriterError and OSErrors
+            raise BagError(f'cannot create bag {self.path}: {err}') from err
+        self._writer = writer
+        try:
+            self._connections = [
+                writer.add_connection(self.topic_names.get(role, f'/{role}'),
+                                      INPUT_TOPICS[role].msgtype, typestore=_TYPESTORE,
+                                      offered_qos_profiles=[SENSOR_QOS])
+                for role in self.ROLES]
+        except BaseException:
+            writer.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Close the bag (its metadata is written then)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def write(self, data: SensorData) -> int:
+        """Append one time slice of every topic; returns its message count."""
+        if self._writer is None:
+            raise BagError(f'bag {self.path} is not open (use BagWriter in a with statement)')
+        streams = [getattr(data, role) for role in self.ROLES]
+        raws = [_joint_messages(stream, self.joint_names) for stream in streams[:3]]
+        raws += [_speed_messages(streams[3]), _imu_messages(streams[4])]
+        cids, stamps, messages = _merged(list(range(len(streams))),
+                                         [stream.stamp_ns for stream in streams], raws)
+        if stamps and stamps[0] <= self._last_stamp:
+            raise BagError(f'bag {self.path}: a slice starts at stamp {stamps[0]} ns, not '
+                           f'after the previous slice\'s last stamp {self._last_stamp} ns')
+        write, connections = self._writer.write, self._connections
+        for cid, stamp, raw in zip(cids, stamps, messages):
+            write(connections[cid], stamp, raw)
+        if stamps:
+            self._last_stamp = stamps[-1]
+        self.count += len(messages)
+        return len(messages)
+
+
 def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
               joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
               topic_names: Mapping[str, str] | None = None,
@@ -217,48 +301,10 @@ def write_bag(path: str | Path, data: SensorData, storage: str = 'mcap',
     """
     Write every topic of ``data`` to a new bag folder ``path``; returns the message count.
 
-    ``topic_names`` maps input roles to topic names (default: the roles as absolute names,
-    ``/imu``, as ``ros2 bag record`` stores them);
-    ``custom_data`` goes to the metadata's ``custom_data`` map (string values).
+    One slice through :class:`BagWriter` (its arguments).
     """
-    if storage not in STORAGES:
-        raise BagError(f'storage {storage!r} is not supported: choose {", ".join(STORAGES)}')
-    path = Path(path)
-    prepare_bag_dir(path)
-    names = dict(topic_names or {})
-    streams: list[tuple[str, np.ndarray, list[bytes]]] = [
-        ('wheel_torque', data.wheel_torque.stamp_ns,
-         _joint_messages(data.wheel_torque, joint_names)),
-        ('brake_torque', data.brake_torque.stamp_ns,
-         _joint_messages(data.brake_torque, joint_names)),
-        ('wheel_slip', data.wheel_slip.stamp_ns, _joint_messages(data.wheel_slip, joint_names)),
-        ('ground_speed', data.ground_speed.stamp_ns, _speed_messages(data.ground_speed)),
-        ('imu', data.imu.stamp_ns, _imu_messages(data.imu)),
-    ]
-    try:
-        writer = Writer(path, version=METADATA_VERSION, storage_plugin=STORAGES[storage])
-        for key, value in (custom_data or {}).items():
-            writer.set_custom_data(key, value)
-        writer.open()
-    except Exception as err:  # rosbags raises its own WriterError and OSErrors
-        raise BagError(f'cannot create bag {path}: {err}') from err
-    count = 0
-    try:
-        connections = [writer.add_connection(names.get(role, f'/{role}'),
-                                             INPUT_TOPICS[role].msgtype,
-                                             typestore=_TYPESTORE,
-                                             offered_qos_profiles=[SENSOR_QOS])
-                       for role, _, _ in streams]
-        cids, stamps, raws = _merged(list(range(len(connections))),
-                                     [stamps for _, stamps, _ in streams],
-                                     [raw for _, _, raw in streams])
-        write = writer.write
-        for cid, stamp, raw in zip(cids, stamps, raws):
-            write(connections[cid], stamp, raw)
-        count = len(raws)
-    finally:
-        writer.close()
-    return count
+    with BagWriter(path, storage, joint_names, topic_names, custom_data) as bag:
+        return bag.write(data)
 
 
 def _merged(ids: Sequence[int], stamps: Sequence[np.ndarray], raws: Sequence[list[bytes]]
@@ -275,23 +321,37 @@ def _merged(ids: Sequence[int], stamps: Sequence[np.ndarray], raws: Sequence[lis
     return cid[order].tolist(), stamp[order].tolist(), [flat[i] for i in order.tolist()]
 
 
-def write_truth_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
-    """``truth.csv``: a header of column names, one row per step; NaN as an empty cell."""
-    path = Path(path)
+def truth_csv_text(columns: Mapping[str, np.ndarray], header: bool = True) -> str:
+    """
+    Rows of a truth CSV as text (with the header of column names, or without).
+
+    One row per entry of the columns; numbers as ``%.10g``; NaN as an empty cell. Slices of
+    a table formatted one by one and joined (header first only) are the table's text.
+    """
     keys = list(columns)
     table = np.column_stack([np.asarray(columns[k], dtype=float) for k in keys])
     # One % over the whole table, as Python floats: the formatting itself is what is left.
     line = ','.join(['%.10g'] * len(keys)) + '\n'
     body = (line * len(table)) % tuple(table.ravel().tolist())
-    text = ','.join(keys) + '\n' + body.replace('nan', '')
+    return (','.join(keys) + '\n' if header else '') + body.replace('nan', '')
+
+
+def write_truth_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
+    """``truth.csv``: a header of column names, one row per step; NaN as an empty cell."""
+    path = Path(path)
     try:
-        path.write_text(text, encoding='utf-8')
+        path.write_text(truth_csv_text(columns), encoding='utf-8')
     except OSError as err:
         raise BagError(f'cannot write {path}: {err.strerror}') from err
 
 
 def read_truth_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a truth (or analyze) CSV back: columns of floats, empty cells as NaN."""
+    """
+    Read a truth (or analyze) CSV back: columns of floats, empty cells as NaN.
+
+    A column with any other text in it (such as the ``phase`` of a validation truth) is
+    kept as an array of strings.
+    """
     path = Path(path)
     try:
         lines = path.read_text(encoding='utf-8').splitlines()
@@ -300,7 +360,18 @@ def read_truth_csv(path: str | Path) -> dict[str, np.ndarray]:
     if not lines:
         raise BagError(f'{path} is empty')
     keys = lines[0].split(',')
-    rows = [[float(c) if c else math.nan for c in line.split(',')] for line in lines[1:]
-            if line]
-    table = np.array(rows, dtype=float).reshape(len(rows), len(keys))
-    return {k: table[:, i] for i, k in enumerate(keys)}
+    rows = [line.split(',') for line in lines[1:] if line]
+    for number, row in enumerate(rows, start=2):
+        if len(row) != len(keys):
+            raise BagError(f'{path}: line {number} has {len(row)} cells, the header '
+                           f'{len(keys)}')
+    columns = list(zip(*rows)) if rows else [()] * len(keys)
+    return {key: _column(cells) for key, cells in zip(keys, columns)}
+
+
+def _column(cells: Sequence[str]) -> np.ndarray:
+    """Cells of one CSV column as floats (empty: NaN), or as strings if any is text."""
+    try:
+        return np.array([float(c) if c else math.nan for c in cells], dtype=float)
+    except ValueError:
+        return np.array(cells, dtype=str)

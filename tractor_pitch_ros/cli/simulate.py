@@ -12,17 +12,20 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
-from tractor_pitch_ros.bag.writer import STORAGES, prepare_bag_dir, write_bag, write_truth_csv
+import numpy as np
+
+from tractor_pitch_ros.bag.writer import STORAGES, BagWriter, prepare_bag_dir, truth_csv_text
 from tractor_pitch_ros.cli.arguments import add_accel_g, non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
 from tractor_pitch_ros.core.params import BRAKE_LOCATIONS, DRIVELINES
 from tractor_pitch_ros.sim.manoeuvres import load_manoeuvre
-from tractor_pitch_ros.sim.run import run_scenario
+from tractor_pitch_ros.sim.run import prepare_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, SENSOR_SETS
 
 
@@ -62,35 +65,13 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=run)
 
 
-TRUTH_ROWS_PER_PART = 25_000
-"""Rows of truth.csv formatted at a time (100 s of truth): the text of a long day is never
-held whole."""
-
-
-def write_truth_in_parts(path: Path, truth: dict[str, Any]) -> None:
-    """Write ``truth.csv`` part by part with :func:`write_truth_csv` (the same bytes)."""
-    part_path = path.with_name(path.name + '.part')
-    rows = len(truth['time_s'])
-    try:
-        with path.open('w', encoding='utf-8') as out:
-            for start in range(0, max(rows, 1), TRUTH_ROWS_PER_PART):
-                write_truth_csv(part_path, {key: column[start:start + TRUTH_ROWS_PER_PART]
-                                            for key, column in truth.items()})
-                text = part_path.read_text(encoding='utf-8')
-                out.write(text if start == 0 else text.split('\n', 1)[1])
-    except OSError as err:
-        raise BagError(f'cannot write {path}: {err.strerror}') from err
-    finally:
-        part_path.unlink(missing_ok=True)
-
-
-def describe(args: argparse.Namespace, params: Any, result: Any) -> dict[str, Any]:
+def describe(args: argparse.Namespace, params: Any, scenario: Any) -> dict[str, Any]:
     """Describe the run: options, vehicle configuration, the per-run sensor errors."""
     return {
-        'manoeuvre': result.manoeuvre.name, 'seed': args.seed, 'profile': args.profile,
+        'manoeuvre': scenario.manoeuvre.name, 'seed': args.seed, 'profile': args.profile,
         'sensors': args.sensors, 'rigid_tyres': args.rigid_tyres,
         'driveline': params.driveline, 'brake_location': params.brake_location,
-        'sensor_errors': dataclasses.asdict(result.errors),
+        'sensor_errors': dataclasses.asdict(scenario.errors),
     }
 
 
@@ -113,27 +94,47 @@ def run(args: argparse.Namespace) -> int:
         manoeuvre = 'day'
     else:
         manoeuvre = load_manoeuvre(args.manoeuvre)
-    result = run_scenario(params, manoeuvre, args.accel_g, profile=args.profile,
-                          sensor_set=args.sensors, seed=args.seed,
-                          rigid_tyres=args.rigid_tyres)
+    scenario = prepare_scenario(params, manoeuvre, args.accel_g, profile=args.profile,
+                                sensor_set=args.sensors, seed=args.seed,
+                                rigid_tyres=args.rigid_tyres)
     out: Path = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise BagError(f'cannot create output directory {out}: {err.strerror}') from err
     prepare_bag_dir(out / 'bag')   # refuse a foreign folder before anything is written
-    # The truth first, so that only the sensor topics are held while the bag is rendered.
-    write_truth_in_parts(out / 'truth.csv', result.truth)
-    name, duration = result.manoeuvre.name, float(result.truth['time_s'][-1])
+    truth_path = out / 'truth.csv'
+    record = describe(args, params, scenario)
+    plotted: list[dict[str, Any]] = []
+    duration = 0.0
+    try:
+        with truth_path.open('w', encoding='utf-8') as truth_csv, BagWriter(
+                out / 'bag', args.storage,
+                custom_data={'tractor_pitch_ros.simulation': json.dumps(record)}) as bag:
+            for k, piece in enumerate(scenario.slices()):
+                truth_csv.write(truth_csv_text(piece.truth, header=k == 0))
+                bag.write(piece.sensors)
+                duration = float(piece.truth['time_s'][-1])
+                if args.plot is not None:
+                    plotted.append(piece.truth)
+    except BaseException as err:
+        _remove_outputs(out)   # a diverged, failed or interrupted run leaves no output
+        if isinstance(err, OSError) and not isinstance(err, BagError):
+            raise BagError(f'cannot write {truth_path}: {err.strerror}') from err
+        raise
+    name = scenario.manoeuvre.name
     if args.plot is not None:
         from tractor_pitch_ros.plots import plot_run
-        plot_run(result.truth, None, args.plot, pole_height_m=params.pole_height_m,
+        truth = {key: np.concatenate([part[key] for part in plotted]) for key in plotted[0]}
+        plot_run(truth, None, args.plot, pole_height_m=params.pole_height_m,
                  title=f'{name}, {params.driveline}, brakes {params.brake_location} (truth)')
-    record, sensors = describe(args, params, result), result.sensors
-    del result
-    count = write_bag(out / 'bag', sensors, args.storage,
-                      custom_data={'tractor_pitch_ros.simulation': json.dumps(record)})
-    print(f'{name}: {duration:.2f} s simulated, {count} messages -> '
-          f'{out / "bag"} ({args.storage}), truth -> {out / "truth.csv"} '
+    print(f'{name}: {duration:.2f} s simulated, {bag.count} messages -> '
+          f'{out / "bag"} ({args.storage}), truth -> {truth_path} '
           f'({time.perf_counter() - started:.2f} s)')
     return 0
+
+
+def _remove_outputs(out: Path) -> None:
+    """Remove a partly written bag and truth.csv."""
+    shutil.rmtree(out / 'bag', ignore_errors=True)
+    (out / 'truth.csv').unlink(missing_ok=True)

@@ -20,7 +20,8 @@ own functions (:func:`~tractor_pitch_ros.core.antidive.anti_dive_line`,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Iterator, Sequence
 
 import numpy as np
 from scipy.optimize import fsolve
@@ -32,7 +33,8 @@ from tractor_pitch_ros.core.pitch import steady_pitch_rad, tyre_pitch_rad
 from tractor_pitch_ros.sim.manoeuvres import (
     Manoeuvre, WorkingDay, paper_braking, traction, working_day)
 from tractor_pitch_ros.sim.sensors import (
-    PROFILES, SENSOR_SETS, RunErrors, SensorData, draw_errors, simulate_sensors)
+    PROFILES, SENSOR_SETS, RunErrors, SensorData, SensorProfile, SensorSlicer,
+    concatenate_sensors, draw_errors)
 from tractor_pitch_ros.sim.tractor import (
     AUX_NAMES, STANDSTILL_M_S, STATE_NAMES, SimParams, TractorModel)
 from tractor_pitch_ros.sim.tyres import PRESETS as TYRE_PRESETS
@@ -131,12 +133,13 @@ def _check_state(t_s: float, y: list[float]) -> None:
                                   f'= {y[i]:.6g} (limit {limit:g}); no output written')
 
 
-def simulate(model: TractorModel, manoeuvre: Manoeuvre,
-             step_s: float = DEFAULT_STEP_S) -> Trajectory:
+def integrate(model: TractorModel, manoeuvre: Manoeuvre,
+              step_s: float = DEFAULT_STEP_S) -> Iterator[Trajectory]:
     """
-    Integrate ``manoeuvre`` on ``model`` with RK4; one row per step (and the initial one).
+    Integrate ``manoeuvre`` on ``model`` with RK4, in blocks of 10 s of consecutive rows.
 
-    Raises :class:`DivergenceError` at the first non-finite or runaway state.
+    One row per step (and the initial one); the blocks joined are :func:`simulate`'s
+    trajectory. Raises :class:`DivergenceError` at the first non-finite or runaway state.
     """
     if not 0.0 < step_s <= 0.01:
         raise ParameterError(f'integration step {step_s} s is out of range (0, 0.01] s')
@@ -146,7 +149,6 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
     y = initial_state(model, manoeuvre.initial_speed_m_s,
                       tuple(_actuators(hub_body, manoeuvre.torques(np.zeros(1)))[0].tolist()))
     _check_state(0.0, y)
-    blocks: list[tuple[np.ndarray, ...]] = []
     f = model.derivatives
     stop = manoeuvre.stop_speed_m_s
     h, h2, h6 = step_s, 0.5 * step_s, step_s / 6.0
@@ -176,12 +178,28 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
                                       f'({err}); no output written') from err
             _check_state((first + k + 1) * h, y)
         n = len(states)
-        blocks.append((np.array(states), np.array(aux), u_half[:2 * n:2]))
+        yield Trajectory(t_s=(first + np.arange(n)) * step_s, states=np.array(states),
+                         aux=np.array(aux), torques=u_half[:2 * n:2])
         if done:
             break
-    states_all, aux_all, torques = (np.concatenate(part) for part in zip(*blocks))
-    return Trajectory(t_s=np.arange(len(states_all)) * step_s, states=states_all, aux=aux_all,
-                      torques=torques)
+
+
+def join_trajectories(parts: Sequence[Trajectory]) -> Trajectory:
+    """Consecutive blocks of one trajectory joined."""
+    if len(parts) == 1:
+        return parts[0]
+    return Trajectory(*(np.concatenate([getattr(p, f.name) for p in parts])
+                        for f in fields(Trajectory)))
+
+
+def simulate(model: TractorModel, manoeuvre: Manoeuvre,
+             step_s: float = DEFAULT_STEP_S) -> Trajectory:
+    """
+    Integrate ``manoeuvre`` on ``model`` with RK4; one row per step (and the initial one).
+
+    Raises :class:`DivergenceError` at the first non-finite or runaway state.
+    """
+    return join_trajectories(list(integrate(model, manoeuvre, step_s)))
 
 
 def _cell(value: float | None) -> float:
@@ -296,6 +314,58 @@ class RunResult:
     errors: RunErrors
 
 
+@dataclass(frozen=True)
+class RunSlice:
+    """A time slice of a run: consecutive trajectory rows, their truth, the sensor samples."""
+
+    trajectory: Trajectory
+    truth: dict[str, np.ndarray]
+    sensors: SensorData
+
+
+SLICE_S = 60.0
+"""Simulated time of one slice, s (six integration blocks): a run that ends within it (every
+braking or traction run) is one slice; a long day is produced and written slice by slice."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A run set up and not yet integrated: the chosen manoeuvre, the drawn errors, the rng."""
+
+    params: TractorParams
+    manoeuvre: Manoeuvre
+    model: TractorModel
+    errors: RunErrors
+    sensor_profile: SensorProfile
+    sensor_set: str
+    rng: np.random.Generator
+    step_s: float
+
+    def slices(self, slice_s: float = SLICE_S) -> Iterator[RunSlice]:
+        """
+        Integrate and derive truth and sensors slice by slice (the rng is drawn as it goes).
+
+        Memory is that of one slice whatever the run's length; iterate once.
+        """
+        sensors = SensorSlicer(self.params, self.sensor_profile, self.errors,
+                               self.sensor_set, self.rng)
+        per_slice = max(1, int(round(slice_s / (_BLOCK_STEPS * self.step_s))))
+        blocks: list[Trajectory] = []
+        for block in integrate(self.model, self.manoeuvre, self.step_s):
+            blocks.append(block)
+            if len(blocks) == per_slice:
+                yield self._slice(blocks, sensors)
+                blocks = []
+        if blocks:
+            yield self._slice(blocks, sensors)
+
+    def _slice(self, blocks: list[Trajectory], sensors: SensorSlicer) -> RunSlice:
+        traj = join_trajectories(blocks)
+        truth = truth_table(self.params, traj)
+        angles = np.stack([traj.state('th_f'), traj.state('th_r')], axis=1)
+        return RunSlice(traj, truth, sensors.next(truth, angles))
+
+
 def build_model(params: TractorParams, profile: str = 'standard',
                 errors: RunErrors | None = None, rigid_tyres: bool = False,
                 phases: tuple[float, float, float] = (0.0, 2.1, 4.2)) -> TractorModel:
@@ -310,12 +380,13 @@ def build_model(params: TractorParams, profile: str = 'standard',
     return TractorModel(params, sim, TYRE_PRESETS[SURFACES[profile]])
 
 
-def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
-                 accel_g: float | None = None, *, profile: str = 'standard',
-                 sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
-                 step_s: float = DEFAULT_STEP_S) -> RunResult:
+def prepare_scenario(params: TractorParams,
+                     manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
+                     accel_g: float | None = None, *, profile: str = 'standard',
+                     sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
+                     step_s: float = DEFAULT_STEP_S) -> Scenario:
     """
-    Simulate one run end to end: draw the errors, integrate, derive truth and sensors.
+    Set one run up: draw the errors and the surface, build the model, choose the manoeuvre.
 
     ``manoeuvre`` is ``'brake'`` (the paper's run, ``accel_g`` default -0.5), ``'traction'``
     (``accel_g`` default 0.2), ``'day'`` (the default :class:`WorkingDay`), a
@@ -344,8 +415,24 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
     else:
         raise ManoeuvreError(f'unknown manoeuvre {manoeuvre!r}: brake, traction, day or a '
                              f'file')
-    traj = simulate(model, chosen, step_s)
-    truth = truth_table(params, traj)
-    angles = np.stack([traj.state('th_f'), traj.state('th_r')], axis=1)
-    sensors = simulate_sensors(params, truth, angles, sensor_profile, errors, sensor_set, rng)
-    return RunResult(params, chosen, traj, truth, sensors, errors)
+    chosen.check_for(params)
+    return Scenario(params, chosen, model, errors, sensor_profile, sensor_set, rng, step_s)
+
+
+def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
+                 accel_g: float | None = None, *, profile: str = 'standard',
+                 sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
+                 step_s: float = DEFAULT_STEP_S) -> RunResult:
+    """
+    Simulate one run end to end and hold it whole: :func:`prepare_scenario`, every slice.
+
+    The same trajectory, truth and sensors as the slices of :meth:`Scenario.slices` joined
+    (``tractor-pitch simulate`` writes those one by one).
+    """
+    scenario = prepare_scenario(params, manoeuvre, accel_g, profile=profile,
+                                sensor_set=sensor_set, seed=seed, rigid_tyres=rigid_tyres,
+                                step_s=step_s)
+    parts = list(scenario.slices())
+    truth = {key: np.concatenate([p.truth[key] for p in parts]) for key in TRUTH_COLUMNS}
+    return RunResult(params, scenario.manoeuvre, join_trajectories([p.trajectory for p in parts]),
+                     truth, concatenate_sensors([p.sensors for p in parts]), scenario.errors)

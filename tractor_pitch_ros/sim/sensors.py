@@ -37,8 +37,8 @@ the run) has a poorer radar (0.05 m/s, scale 2 %) and larger radius errors (1 %)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Optional
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -186,10 +186,11 @@ class SensorData:
         return sum(s.stamp_ns.size for s in streams)
 
 
-def sample_times(end_s: float, rate_hz: float) -> np.ndarray:
-    """Sample instants k / rate for k >= 1 up to ``end_s`` (no stamp at zero), s."""
+def sample_times(end_s: float, rate_hz: float, after_s: float = 0.0) -> np.ndarray:
+    """Sample instants k / rate in (``after_s``, ``end_s``] (no stamp at zero), s."""
+    first = int(np.floor(after_s * rate_hz + 1e-9)) + 1
     count = int(np.floor(end_s * rate_hz + 1e-9))
-    return np.arange(1, count + 1) / rate_hz
+    return np.arange(first, count + 1) / rate_hz
 
 
 def _to_ns(t_s: np.ndarray) -> np.ndarray:
@@ -202,8 +203,43 @@ def _noisy_torque(rng: np.random.Generator, true: np.ndarray, rel: float, abs_nm
     return true + sigma * rng.standard_normal(true.shape)
 
 
-def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples: np.ndarray,
-                   pulses: float, phase: float) -> np.ndarray:
+@dataclass
+class _EncoderTrack:
+    """
+    The unwound angle history of one axle that the encoder model still needs, rad.
+
+    ``mono`` is the angle made non-decreasing (its running maximum ``peak`` plus 1e-12 rad a
+    truth row, so that it can be inverted) from the run's first row; ``start`` is its first
+    value, the origin of the pulse count. Between slices only the rows within three pulse
+    pitches of the latest angle are kept: the edges a later sample can still look up.
+    """
+
+    t: np.ndarray = field(default_factory=lambda: np.empty(0))
+    mono: np.ndarray = field(default_factory=lambda: np.empty(0))
+    start: float = 0.0
+    peak: float = -np.inf
+    rows: int = 0
+
+    def extend(self, t: np.ndarray, angle: np.ndarray) -> None:
+        """Append the truth rows of the next slice."""
+        running = np.maximum.accumulate(np.maximum(angle, self.peak))
+        mono = running + np.arange(self.rows, self.rows + angle.size) * 1e-12
+        if self.rows == 0:
+            self.start = float(mono[0])
+        self.peak, self.rows = float(running[-1]), self.rows + angle.size
+        self.t, self.mono = np.concatenate([self.t, t]), np.concatenate([self.mono, mono])
+
+    def trim(self, pitch: float) -> None:
+        """Drop the rows no later edge lookup reaches (``pitch`` 0: ideal encoder)."""
+        if pitch == 0.0:
+            keep = self.mono.size - 1
+        else:
+            keep = max(0, int(np.searchsorted(self.mono, self.mono[-1] - 3.0 * pitch)) - 1)
+        self.t, self.mono = self.t[keep:], self.mono[keep:]
+
+
+def _encoder_speed(t: np.ndarray, track: _EncoderTrack, spin: np.ndarray,
+                   t_samples: np.ndarray, pulses: float, phase: float) -> np.ndarray:
     """
     Mean speed over the last full pulse interval before each sample (edge timing).
 
@@ -214,10 +250,10 @@ def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples
     if pulses == 0.0:
         return true
     pitch = 2.0 * np.pi / pulses
-    mono = np.maximum.accumulate(angle) + np.arange(angle.size) * 1e-12
-    counts = np.floor((np.interp(t_samples, t, mono) - mono[0]) / pitch - phase)
-    edge = np.interp(mono[0] + (counts + phase) * pitch, mono, t)
-    before = np.interp(mono[0] + (counts - 1.0 + phase) * pitch, mono, t)
+    mono, t_mono, start = track.mono, track.t, track.start
+    counts = np.floor((np.interp(t_samples, t_mono, mono) - start) / pitch - phase)
+    edge = np.interp(start + (counts + phase) * pitch, mono, t_mono)
+    before = np.interp(start + (counts - 1.0 + phase) * pitch, mono, t_mono)
     edge, before = np.round(edge * 1e6) * 1e-6, np.round(before * 1e6) * 1e-6
     with np.errstate(divide='ignore', invalid='ignore'):
         speed = np.where((counts >= 1.0) & (edge > before), pitch / (edge - before), true)
@@ -225,87 +261,147 @@ def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples
     return np.where(t_samples - edge > 0.25, 0.0, speed)
 
 
+class SensorSlicer:
+    """
+    Every topic from the truth, slice by slice in time: memory bounded by one slice.
+
+    Feed :meth:`next` consecutive slices of the truth columns (``run.TRUTH_COLUMNS``) and
+    the wheel angles; each call returns the samples stamped after the previous slice's last
+    truth row up to this slice's last row. The slices carry over what the models need from
+    the past (the last truth row for interpolation, the encoders' recent angles, the latest
+    wheel speed for the slip). The noise is drawn slice by slice in a fixed order (IMU,
+    encoders, hub torque, brake torque, radar), so the streams depend on the seed and on the
+    slicing: one slice for the whole run gives the draws of :func:`simulate_sensors`.
+    """
+
+    def __init__(self, params: TractorParams, profile: SensorProfile, errors: RunErrors,
+                 sensor_set: str, rng: np.random.Generator) -> None:
+        """Hold the run's constants; no slice seen yet."""
+        self.params, self.profile, self.errors, self.rng = params, profile, errors, rng
+        self.instrumented = sensor_set == 'instrumented'
+        self._last: dict[str, np.ndarray] = {}
+        self._tracks = [_EncoderTrack(), _EncoderTrack()]
+        self._last_speed = (np.empty(0), np.empty((0, 4)))
+
+    def next(self, truth: dict[str, np.ndarray], angles: np.ndarray) -> SensorData:
+        """
+        Return the topics of the next slice of the truth and the wheel angles.
+
+        ``angles`` is (N, 2): front and rear wheel angle at the truth instants, rad.
+        """
+        profile, errors, rng = self.profile, self.errors, self.rng
+        after = float(self._last['time_s'][0]) if self._last else 0.0
+        # The previous slice's last row brackets the first samples of this one.
+        ext = {key: np.concatenate([self._last[key], col]) if self._last else col
+               for key, col in truth.items()}
+        t = ext['time_s']
+        end = float(t[-1])
+        self._last = {key: col[-1:] for key, col in truth.items()}
+
+        def at(ts: np.ndarray, key: str) -> np.ndarray:
+            return np.interp(ts, t, ext[key])
+
+        # IMU at the centre of gravity.
+        t_imu = sample_times(end, profile.imu_rate_hz, after)
+        phi = np.radians(at(t_imu, 'pitch_deg'))
+        ax = at(t_imu, 'accel_x_m_s2')
+        az = at(t_imu, 'accel_up_m_s2')
+        f_x = ax * np.cos(phi) - (az + GRAVITY_M_S2) * np.sin(phi)
+        f_z = ax * np.sin(phi) + (az + GRAVITY_M_S2) * np.cos(phi)
+        n = t_imu.size
+        accel = np.stack([f_x + errors.accel_bias_m_s2, np.zeros(n), f_z], axis=1)
+        accel += profile.accel_noise_m_s2 * rng.standard_normal((n, 3))
+        gyro = np.zeros((n, 3))
+        gyro[:, 1] = np.radians(at(t_imu, 'pitch_rate_deg_s')) + errors.gyro_bias_rad_s
+        gyro += profile.gyro_noise_rad_s * rng.standard_normal((n, 3))
+        pitch = phi + profile.orientation_noise_rad * rng.standard_normal(n)
+        imu = ImuStream(_to_ns(t_imu), accel, gyro, pitch if self.instrumented else None,
+                        profile.accel_noise_m_s2 ** 2, profile.gyro_noise_rad_s ** 2,
+                        profile.orientation_noise_rad ** 2)
+
+        # Wheel encoders (200 Hz) and, instrumented, hub torque (500 Hz) on one topic.
+        t_wheel = sample_times(end, profile.wheel_rate_hz, after)
+        speeds = np.empty((t_wheel.size, 4))
+        spins = (ext['wheel_speed_front_rad_s'], ext['wheel_speed_rear_rad_s'])
+        pitch_rad = 2.0 * np.pi / profile.encoder_pulses if profile.encoder_pulses else 0.0
+        for axle, track in enumerate(self._tracks):
+            track.extend(truth['time_s'], angles[:, axle])
+        for i in range(4):
+            axle = 0 if i < 2 else 1
+            speeds[:, i] = _encoder_speed(t, self._tracks[axle], spins[axle], t_wheel,
+                                          profile.encoder_pulses, errors.encoder_phase[i])
+        for track in self._tracks:
+            track.trim(pitch_rad)
+        speeds += profile.wheel_noise_rad_s * rng.standard_normal(speeds.shape)
+        if self.instrumented:
+            t_hub = sample_times(end, profile.hub_rate_hz, after)
+            hub_true = np.stack([-0.5 * at(t_hub, 'front_wheel_torque_nm')] * 2
+                                + [-0.5 * at(t_hub, 'rear_wheel_torque_nm')] * 2, axis=1)
+            hub = _noisy_torque(rng, hub_true * np.asarray(errors.hub_gain),
+                                profile.hub_noise_rel, profile.hub_noise_nm)
+            wheel_ns = np.union1d(_to_ns(t_wheel), _to_ns(t_hub))
+            vel_present = np.isin(wheel_ns, _to_ns(t_wheel))
+            eff_present = np.isin(wheel_ns, _to_ns(t_hub))
+            velocity = np.full((wheel_ns.size, 4), np.nan)
+            velocity[vel_present] = speeds
+            effort = np.full((wheel_ns.size, 4), np.nan)
+            effort[eff_present] = hub
+            wheel = JointStream(wheel_ns, velocity=velocity, effort=effort,
+                                velocity_present=vel_present, effort_present=eff_present)
+        else:
+            wheel = JointStream(_to_ns(t_wheel), velocity=speeds)
+
+        # Brake torque from brake pressure, at each brake.
+        t_brake = sample_times(end, profile.brake_rate_hz, after)
+        front = 0.5 * at(t_brake, 'front_brake_nm') * errors.brake_gain[0]
+        rear = 0.5 * at(t_brake, 'rear_brake_nm') * errors.brake_gain[1]
+        brake_true = np.stack([front, front, rear, rear], axis=1)
+        brake = np.maximum(0.0, _noisy_torque(rng, brake_true, profile.brake_noise_rel,
+                                              profile.brake_noise_nm))
+        if self.params.brake_location == 'rear':
+            brake[:, :2] = 0.0
+        brake_stream = JointStream(_to_ns(t_brake), effort=brake)
+
+        # Radar, and the slip a controller derives from it and the latest encoder sample.
+        t_radar = sample_times(end, profile.radar_rate_hz, after)
+        v = at(t_radar, 'speed_m_s')
+        radar = v * errors.radar_scale + profile.radar_noise_m_s * rng.standard_normal(v.size)
+        t_known = np.concatenate([self._last_speed[0], t_wheel])
+        known = np.concatenate([self._last_speed[1], speeds])
+        latest = np.clip(np.searchsorted(t_known, t_radar + 1e-9) - 1, 0, t_known.size - 1)
+        radius = np.array([self.params.front_wheel_radius_m] * 2
+                          + [self.params.rear_wheel_radius_m] * 2)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            slip = (known[latest] * radius - radar[:, None]) / np.abs(radar)[:, None]
+        # A controller reports no slip near rest, where the ratio is singular (NaN: not
+        # measured).
+        slip[~np.isfinite(slip) | (np.abs(radar) < SLIP_MIN_SPEED_M_S)[:, None]] = np.nan
+        if t_wheel.size:
+            self._last_speed = (t_wheel[-1:], speeds[-1:])
+        slip_stream = JointStream(_to_ns(t_radar), position=slip)
+        return SensorData(wheel, brake_stream, slip_stream,
+                          SpeedStream(_to_ns(t_radar), radar), imu)
+
+
 def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles: np.ndarray,
                      profile: SensorProfile, errors: RunErrors, sensor_set: str,
                      rng: np.random.Generator) -> SensorData:
     """
-    Every topic from the truth columns (``run.TRUTH_COLUMNS``) and the wheel angles.
+    Every topic of a whole run from its truth columns (``run.TRUTH_COLUMNS``) at once.
 
     ``angles`` is (N, 2): front and rear wheel angle at the truth instants, rad.
     """
-    t = truth['time_s']
-    end = float(t[-1])
-    instrumented = sensor_set == 'instrumented'
+    return SensorSlicer(params, profile, errors, sensor_set, rng).next(truth, angles)
 
-    def at(ts: np.ndarray, key: str) -> np.ndarray:
-        return np.interp(ts, t, truth[key])
 
-    # IMU at the centre of gravity.
-    t_imu = sample_times(end, profile.imu_rate_hz)
-    phi = np.radians(at(t_imu, 'pitch_deg'))
-    ax = at(t_imu, 'accel_x_m_s2')
-    az = at(t_imu, 'accel_up_m_s2')
-    f_x = ax * np.cos(phi) - (az + GRAVITY_M_S2) * np.sin(phi)
-    f_z = ax * np.sin(phi) + (az + GRAVITY_M_S2) * np.cos(phi)
-    n = t_imu.size
-    accel = np.stack([f_x + errors.accel_bias_m_s2, np.zeros(n), f_z], axis=1)
-    accel += profile.accel_noise_m_s2 * rng.standard_normal((n, 3))
-    gyro = np.zeros((n, 3))
-    gyro[:, 1] = np.radians(at(t_imu, 'pitch_rate_deg_s')) + errors.gyro_bias_rad_s
-    gyro += profile.gyro_noise_rad_s * rng.standard_normal((n, 3))
-    pitch = phi + profile.orientation_noise_rad * rng.standard_normal(n)
-    imu = ImuStream(_to_ns(t_imu), accel, gyro, pitch if instrumented else None,
-                    profile.accel_noise_m_s2 ** 2, profile.gyro_noise_rad_s ** 2,
-                    profile.orientation_noise_rad ** 2)
-
-    # Wheel encoders (200 Hz) and, instrumented, hub torque (500 Hz) on one topic.
-    t_wheel = sample_times(end, profile.wheel_rate_hz)
-    speeds = np.empty((t_wheel.size, 4))
-    spins = (truth['wheel_speed_front_rad_s'], truth['wheel_speed_rear_rad_s'])
-    for i in range(4):
-        axle = 0 if i < 2 else 1
-        speeds[:, i] = _encoder_speed(t, angles[:, axle], spins[axle], t_wheel,
-                                      profile.encoder_pulses, errors.encoder_phase[i])
-    speeds += profile.wheel_noise_rad_s * rng.standard_normal(speeds.shape)
-    if instrumented:
-        t_hub = sample_times(end, profile.hub_rate_hz)
-        hub_true = np.stack([-0.5 * at(t_hub, 'front_wheel_torque_nm')] * 2
-                            + [-0.5 * at(t_hub, 'rear_wheel_torque_nm')] * 2, axis=1)
-        hub = _noisy_torque(rng, hub_true * np.asarray(errors.hub_gain), profile.hub_noise_rel,
-                            profile.hub_noise_nm)
-        wheel_ns = np.union1d(_to_ns(t_wheel), _to_ns(t_hub))
-        vel_present = np.isin(wheel_ns, _to_ns(t_wheel))
-        eff_present = np.isin(wheel_ns, _to_ns(t_hub))
-        velocity = np.full((wheel_ns.size, 4), np.nan)
-        velocity[vel_present] = speeds
-        effort = np.full((wheel_ns.size, 4), np.nan)
-        effort[eff_present] = hub
-        wheel = JointStream(wheel_ns, velocity=velocity, effort=effort,
-                            velocity_present=vel_present, effort_present=eff_present)
-    else:
-        wheel = JointStream(_to_ns(t_wheel), velocity=speeds)
-
-    # Brake torque from brake pressure, at each brake.
-    t_brake = sample_times(end, profile.brake_rate_hz)
-    front = 0.5 * at(t_brake, 'front_brake_nm') * errors.brake_gain[0]
-    rear = 0.5 * at(t_brake, 'rear_brake_nm') * errors.brake_gain[1]
-    brake_true = np.stack([front, front, rear, rear], axis=1)
-    brake = np.maximum(0.0, _noisy_torque(rng, brake_true, profile.brake_noise_rel,
-                                          profile.brake_noise_nm))
-    if params.brake_location == 'rear':
-        brake[:, :2] = 0.0
-    brake_stream = JointStream(_to_ns(t_brake), effort=brake)
-
-    # Radar, and the slip a controller derives from it and the encoders.
-    t_radar = sample_times(end, profile.radar_rate_hz)
-    v = at(t_radar, 'speed_m_s')
-    radar = v * errors.radar_scale + profile.radar_noise_m_s * rng.standard_normal(v.size)
-    latest = np.clip(np.searchsorted(t_wheel, t_radar + 1e-9) - 1, 0, t_wheel.size - 1)
-    radius = np.array([params.front_wheel_radius_m] * 2 + [params.rear_wheel_radius_m] * 2)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        slip = (speeds[latest] * radius - radar[:, None]) / np.abs(radar)[:, None]
-    # A controller reports no slip near rest, where the ratio is singular (NaN: not measured).
-    slip[~np.isfinite(slip) | (np.abs(radar) < SLIP_MIN_SPEED_M_S)[:, None]] = np.nan
-    slip_stream = JointStream(_to_ns(t_radar), position=slip)
-    return SensorData(wheel, brake_stream, slip_stream, SpeedStream(_to_ns(t_radar), radar),
-                      imu)
+def concatenate_sensors(parts: Sequence[SensorData]) -> SensorData:
+    """Join consecutive slices of :class:`SensorSlicer` into the topics of the whole run."""
+    def join(streams: Sequence[Any]) -> Any:
+        first = streams[0]
+        values = {}
+        for item in fields(first):
+            value = getattr(first, item.name)
+            values[item.name] = (np.concatenate([getattr(s, item.name) for s in streams])
+                                 if isinstance(value, np.ndarray) else value)
+        return type(first)(**values)
+    return SensorData(*(join([getattr(p, f.name) for p in parts]) for f in fields(SensorData)))
