@@ -11,9 +11,11 @@ Target (issue 3): at least 20x real time.
 
 Then stop-and-go days (issue 11): ``tractor-pitch simulate --manoeuvre`` of a day file (the
 default production sensors), each in its own process so that its wall and CPU time and its
-maximum resident memory are its own: a 1-minute day (4 events) and a longer one
-(``--day-minutes``, default 3 with 10 events, the ``day`` default; three events per minute
-for longer days), and the memory each extra simulated minute costs.
+maximum resident memory are its own: days of ``--day-minutes`` (default 1 and 3; a 1-minute
+day has 4 events, the 3-minute one 10, the ``day`` default, others three a minute), and the
+memory each extra simulated minute costs between the shortest and the longest. ``simulate``
+writes in 60 s slices, so the figure to watch is that max RSS stays flat in the day's length
+(``--day-minutes 1 5 30``; ``--days-only`` skips the braking runs).
 """
 
 from __future__ import annotations
@@ -79,27 +81,37 @@ def day_run(out: Path, minutes: float, events: int) -> tuple[float, float, float
     return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
 
 
-def days(minutes: float) -> None:
-    """Print the speed and memory of a 1-minute day and of a ``minutes`` one."""
-    events = 10 if minutes == 3.0 else max(2, 2 * round(1.5 * minutes))
-    with tempfile.TemporaryDirectory() as tmp:
-        runs = [(m, n, day_run(Path(tmp), m, n)) for m, n in ((1.0, 4), (minutes, events))]
-    for m, n, (wall, cpu, rss) in runs:
-        print(f'day {m:g} min, {n} events: {60 * m / wall:.1f}x real time wall '
-              f'({wall:.1f} s), {60 * m / cpu:.1f}x on CPU time, max RSS {rss:.0f} MB')
-    (m1, _, (_, _, rss1)), (m2, _, (_, _, rss2)) = runs
+def day_events(minutes: float) -> int:
+    """Events of the benchmark's day of ``minutes``: 4 for 1 min, 10 for 3, else 3 a minute."""
+    return {1.0: 4, 3.0: 10}.get(minutes, max(2, 2 * round(1.5 * minutes)))
+
+
+def days(minutes: list[float]) -> None:
+    """Print the speed and memory of a day of each length in ``minutes``."""
+    runs = []
+    for m in minutes:
+        with tempfile.TemporaryDirectory() as tmp:
+            wall, cpu, rss = day_run(Path(tmp), m, day_events(m))
+        runs.append((m, rss))
+        print(f'day {m:g} min, {day_events(m)} events: {60 * m / wall:.1f}x real time wall '
+              f'({wall:.1f} s), {60 * m / cpu:.1f}x on CPU time, max RSS {rss:.0f} MB '
+              f'(load {os.getloadavg()[0]:.2f})', flush=True)
+    (m1, rss1), (m2, rss2) = min(runs), max(runs)
     if m2 > m1:
-        print(f'  memory per extra simulated minute: {(rss2 - rss1) / (m2 - m1):.1f} MB')
+        print(f'  memory per extra simulated minute: {(rss2 - rss1) / (m2 - m1):.1f} MB '
+              f'({m1:g} to {m2:g} min; max RSS ratio {rss2 / rss1:.2f})')
 
 
 def main() -> int:
     """Print the cold and warm ratios of both paper runs, then the days' figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--day-minutes', type=float, default=3.0,
-                        help='length of the longer day (default 3)')
+    parser.add_argument('--day-minutes', type=float, nargs='+', default=[1.0, 3.0],
+                        metavar='MIN', help='lengths of the days to run (default 1 3)')
+    parser.add_argument('--days-only', action='store_true',
+                        help='skip the braking runs, run the days only')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        for accel_g in (-0.5, -0.3):
+        for accel_g in () if args.days_only else (-0.5, -0.3):
             ratios, cpu_ratios, writes = [], [], []
             for k in range(REPEATS):
                 sim_s, wall_s, cpu_s, count, write_s = one_run(Path(tmp), accel_g)
