@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,13 @@ def scenario(sensor_set: str, seed: int = 5, profile=NO_WHITE_NOISE):
     return dataclasses.replace(setup, sensor_profile=profile)
 
 
+@functools.lru_cache(maxsize=None)
+def slices(sensor_set: str, slice_s: float, white_noise: bool = False) -> list:
+    """Return the slices of the short day with seed 5 (computed once per module)."""
+    return list(scenario(sensor_set, profile=STANDARD if white_noise else NO_WHITE_NOISE)
+                .slices(slice_s))
+
+
 def streams(data) -> dict[str, np.ndarray]:
     out = {}
     for role in ('wheel_torque', 'brake_torque', 'wheel_slip', 'ground_speed', 'imu'):
@@ -50,8 +58,7 @@ def streams(data) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize('sensor_set', ['production', 'instrumented'])
 def test_slices_of_any_length_give_the_sensors_of_the_whole_run(sensor_set):
-    whole = list(scenario(sensor_set).slices(slice_s=600.0))
-    sliced = list(scenario(sensor_set).slices(slice_s=10.0))
+    whole, sliced = slices(sensor_set, 600.0), slices(sensor_set, 10.0)
     assert (len(whole), len(sliced)) == (1, 4)
     a, b = streams(whole[0].sensors), streams(concatenate_sensors([s.sensors for s in sliced]))
     assert a.keys() == b.keys()
@@ -67,7 +74,7 @@ def test_slices_of_any_length_give_the_sensors_of_the_whole_run(sensor_set):
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_a_bag_written_slice_by_slice_is_the_bag_of_the_slices_joined(tmp_path, storage):
-    pieces = [s.sensors for s in scenario('instrumented', profile=STANDARD).slices(10.0)]
+    pieces = [s.sensors for s in slices('instrumented', 10.0, white_noise=True)]
     with BagWriter(tmp_path / 'sliced', storage) as bag:
         for piece in pieces:
             bag.write(piece)
@@ -78,14 +85,15 @@ def test_a_bag_written_slice_by_slice_is_the_bag_of_the_slices_joined(tmp_path, 
 
 def test_the_noise_of_a_sliced_run_is_the_same_for_one_seed_only():
     def imu_accel(seed: int) -> np.ndarray:
-        parts = scenario('production', seed, STANDARD).slices(10.0)
+        parts = scenario('instrumented', seed, STANDARD).slices(10.0)
         return np.concatenate([s.sensors.imu.accel for s in parts])
-    np.testing.assert_array_equal(imu_accel(3), imu_accel(3))
-    assert not np.array_equal(imu_accel(3), imu_accel(4))
+    once = np.concatenate([s.sensors.imu.accel for s in slices('instrumented', 10.0, True)])
+    np.testing.assert_array_equal(imu_accel(5), once)
+    assert not np.array_equal(imu_accel(6), once)
 
 
 def test_a_slice_that_does_not_follow_the_previous_one_is_refused(tmp_path):
-    first, second = [s.sensors for s in scenario('production').slices(10.0)][:2]
+    first, second = [s.sensors for s in slices('production', 10.0)][:2]
     with BagWriter(tmp_path / 'bag') as bag:
         bag.write(second)
         with pytest.raises(BagError, match='not after the previous slice'):

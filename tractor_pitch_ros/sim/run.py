@@ -19,6 +19,7 @@ own functions (:func:`~tractor_pitch_ros.core.antidive.anti_dive_line`,
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, fields
 from typing import Iterator, Sequence
@@ -343,12 +344,13 @@ class Scenario:
 
     def slices(self, slice_s: float = SLICE_S) -> Iterator[RunSlice]:
         """
-        Integrate and derive truth and sensors slice by slice (the rng is drawn as it goes).
+        Integrate and derive truth and sensors slice by slice, ``slice_s`` of time each.
 
-        Memory is that of one slice whatever the run's length; iterate once.
+        Memory is that of one slice whatever the run's length. The noise is drawn from a
+        copy of the scenario's generator: every iteration gives the same run.
         """
         sensors = SensorSlicer(self.params, self.sensor_profile, self.errors,
-                               self.sensor_set, self.rng)
+                               self.sensor_set, copy.deepcopy(self.rng))
         per_slice = max(1, int(round(slice_s / (_BLOCK_STEPS * self.step_s))))
         blocks: list[Trajectory] = []
         for block in integrate(self.model, self.manoeuvre, self.step_s):
