@@ -11,6 +11,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from tractor_pitch_ros.bag.writer import BagWriter, read_truth_csv, write_bag
+from tractor_pitch_ros.cli import main
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError
 from tractor_pitch_ros.plots import plot_run
@@ -116,3 +117,15 @@ def test_a_truth_csv_row_of_the_wrong_width_is_one_line(tmp_path):
     path.write_text('time_s,pitch_deg\n0,0.5\n0.004\n')
     with pytest.raises(BagError, match=r'truth.csv: line 3 has 1 cells, the header 2'):
         read_truth_csv(path)
+
+
+def test_a_run_diverging_after_its_first_slice_leaves_no_output(tmp_path, capsys):
+    path = tmp_path / 'late_runaway.yaml'
+    path.write_text('initial_speed_m_s: 2.0\nduration_s: 63.0\nstop_speed_m_s: 0.0\n'
+                    'profile:\n  time_s: [0.0, 61.0, 61.3, 63.0]\n'
+                    '  drive_nm: [0, 0, 200000, 200000]\n')
+    out = tmp_path / 'out'
+    assert main(['simulate', '--manoeuvre', str(path), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'diverged at t = 61.' in err, err
+    assert not (out / 'bag').exists() and not (out / 'truth.csv').exists()
