@@ -66,3 +66,9 @@
     implement_x_m: -1.0                 # CG forward of the rear axle (negative: behind)
     implement_height_m: 0.8
     implement_pitch_inertia_kg_m2: 0.0
+    # Active front suspension (issue #14): a force actuator in parallel with k_f, r_f, positive
+    # lifting the body's front; without a command its force is 0 (a passive tractor)
+    front_actuator_bandwidth_hz: 8.0      # first-order bandwidth
+    front_actuator_delay_s: 0.002         # transport delay
+    front_actuator_force_limit_n: 15000.0   # +- force limit
+    front_actuator_rate_limit_n_s: 100000.0  # rate limit

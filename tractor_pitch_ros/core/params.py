@@ -118,6 +118,16 @@ class TractorParams:
     implement_pitch_inertia_kg_m2: float = num(0.0, 'kg m^2', 'implement pitch moment of '
                                                'inertia about its own centre of gravity',
                                                0.0, 1.0e8)
+    front_actuator_bandwidth_hz: float = num(
+        8.0, 'Hz', 'active front suspension: first-order bandwidth of the force actuator in '
+        'parallel with the spring-damper', 0.0, 1000.0, low_open=True)
+    front_actuator_delay_s: float = num(0.002, 's', 'active front suspension: transport '
+                                        'delay from command to force', 0.0, 1.0)
+    front_actuator_force_limit_n: float = num(15000.0, 'N', 'active front suspension: largest '
+                                              'actuator force either way', 0.0, 1.0e7)
+    front_actuator_rate_limit_n_s: float = num(100000.0, 'N/s', 'active front suspension: '
+                                               'largest rate of change of the actuator force',
+                                               0.0, 1.0e10, low_open=True)
 
     def __post_init__(self) -> None:
         """Validate every field and the combinations (e.g. the CG inside the wheelbase)."""

@@ -147,9 +147,9 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
                       tuple(_actuators(hub_body, manoeuvre.torques(np.zeros(1)))[0].tolist()))
     _check_state(0.0, y)
     blocks: list[tuple[np.ndarray, ...]] = []
-    f = model.derivatives
+    f, step = model.derivatives, model.rk4_step
     stop = manoeuvre.stop_speed_m_s
-    h, h2, h6 = step_s, 0.5 * step_s, step_s / 6.0
+    h = step_s
     done = False
     for first in range(0, steps + 1, _BLOCK_STEPS):
         last = min(first + _BLOCK_STEPS, steps + 1)
@@ -165,12 +165,8 @@ def simulate(model: TractorModel, manoeuvre: Manoeuvre,
             if first + k == steps or (stop > 0.0 and y[1] <= stop):
                 done = True
                 break
-            ua, ub = u_list[2 * k + 1], u_list[2 * k + 2]
             try:
-                k2, _ = f([a + h2 * b for a, b in zip(y, k1)], *ua)
-                k3, _ = f([a + h2 * b for a, b in zip(y, k2)], *ua)
-                k4, _ = f([a + h * b for a, b in zip(y, k3)], *ub)
-                y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
+                y = step(y, k1, u_list[2 * k], u_list[2 * k + 1], u_list[2 * k + 2], h)
             except (ArithmeticError, ValueError) as err:   # math domain errors, overflow
                 raise DivergenceError(f'the simulation diverged at t = {(first + k) * h:.3f} s '
                                       f'({err}); no output written') from err

@@ -38,7 +38,7 @@ the run) has a poorer radar (0.05 m/s, scale 2 %) and larger radius errors (1 %)
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -225,6 +225,18 @@ def _encoder_speed(t: np.ndarray, angle: np.ndarray, spin: np.ndarray, t_samples
     return np.where(t_samples - edge > 0.25, 0.0, speed)
 
 
+def imu_specific_force(accel_x: Any, accel_up: Any, phi: Any) -> tuple[Any, Any]:
+    """
+    Specific force (f_x, f_z) along the pitched body axes at the centre of gravity, m/s^2.
+
+    ``accel_x``, ``accel_up``: the body's acceleration forward and up; ``phi``: pitch, rad,
+    nose down (floats or arrays).
+    """
+    f_x = accel_x * np.cos(phi) - (accel_up + GRAVITY_M_S2) * np.sin(phi)
+    f_z = accel_x * np.sin(phi) + (accel_up + GRAVITY_M_S2) * np.cos(phi)
+    return f_x, f_z
+
+
 def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles: np.ndarray,
                      profile: SensorProfile, errors: RunErrors, sensor_set: str,
                      rng: np.random.Generator) -> SensorData:
@@ -245,8 +257,7 @@ def simulate_sensors(params: TractorParams, truth: dict[str, np.ndarray], angles
     phi = np.radians(at(t_imu, 'pitch_deg'))
     ax = at(t_imu, 'accel_x_m_s2')
     az = at(t_imu, 'accel_up_m_s2')
-    f_x = ax * np.cos(phi) - (az + GRAVITY_M_S2) * np.sin(phi)
-    f_z = ax * np.sin(phi) + (az + GRAVITY_M_S2) * np.cos(phi)
+    f_x, f_z = imu_specific_force(ax, az, phi)
     n = t_imu.size
     accel = np.stack([f_x + errors.accel_bias_m_s2, np.zeros(n), f_z], axis=1)
     accel += profile.accel_noise_m_s2 * rng.standard_normal((n, 3))

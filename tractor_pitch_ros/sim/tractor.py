@@ -208,13 +208,17 @@ class TractorModel:
                 self.l_f, self.l_r, self.fz_f0, self.fz_r0, self.re_f, self.re_r)
 
     def derivatives(self, y: Sequence[float], m_hub: float, m_body: float, m_rear: float,
-                    m_drive: float) -> tuple[list[float], tuple[float, ...]]:
+                    m_drive: float, actuator_n: float = 0.0
+                    ) -> tuple[list[float], tuple[float, ...]]:
         """
         State derivative and the auxiliary signals of :data:`AUX_NAMES`.
 
         ``m_hub``, ``m_body``: front brake torque at the hub inputs or on the body; ``m_rear``:
         rear brake torque; ``m_drive``: drive torque at the rear hub inputs (all axle totals,
-        N m, at the brakes, ahead of the hub reductions).
+        N m, at the brakes, ahead of the hub reductions). ``actuator_n``: force F_a of an
+        active front suspension's actuator in parallel with the spring-damper, N, positive
+        lifting the body's front (it adds to the suspension force F_f, so the pitch moment
+        about O becomes Q - l F_a).
         """
         x, v, w_f, w_r, _, _, bs_f, bs_r, phi, dphi, d_r, dd_r, d_f = y
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
@@ -246,7 +250,7 @@ class TractorModel:
         m_pitch = mf_prime if self.independent else 0.0
         f_zf = (h_sf * b_f - m_pitch - i_f * wd_f) / l_sf
         if self.rigid:
-            f_f = k_f * wb * phi + c_f * wb * dphi
+            f_f = k_f * wb * phi + c_f * wb * dphi + actuator_n
             phidd = (h * (b_f + b_r) - r_r * b_r - h_sf * b_f + m_r + m_pitch
                      - wb * f_f - (wb - l_sf) * f_zf) / j_o
             dz_f = f_f + f_zf
@@ -256,8 +260,9 @@ class TractorModel:
             accel_up = -l_r * phidd
         else:
             s = d_r + wb * phi - d_f
-            dd_f = (c_f * (dd_r + wb * dphi) + k_f * s + f_zf - k_tf2 * d_f) / (c_f + c_tf2)
-            f_f = k_f * s + c_f * (dd_r + wb * dphi - dd_f)
+            dd_f = ((c_f * (dd_r + wb * dphi) + k_f * s + actuator_n + f_zf - k_tf2 * d_f)
+                    / (c_f + c_tf2))
+            f_f = k_f * s + actuator_n + c_f * (dd_r + wb * dphi - dd_f)
             dz_r = k_tr2 * d_r + c_tr2 * dd_r
             dz_f = f_f + f_zf
             phidd = ((h - r_r) * b_r + l_r * dz_r + m_r - l_f * f_f
@@ -278,6 +283,23 @@ class TractorModel:
         aux = (mf_prime, hub, fz_f, fz_r, slip_f, slip_r, accel_x, accel_up, m_f, m_r,
                wd_f, wd_r, b_f, b_r)
         return deriv, aux
+
+    def rk4_step(self, y: list[float], k1: list[float], u_start: Sequence[float],
+                 u_mid: Sequence[float], u_end: Sequence[float], step_s: float,
+                 actuator_n: float = 0.0) -> list[float]:
+        """
+        One classical Runge-Kutta step of ``step_s`` from ``y`` (whose derivative is ``k1``).
+
+        ``u_start``, ``u_mid``, ``u_end``: the torques of :meth:`derivatives` at the step's
+        start, middle and end; the actuator force ``actuator_n`` is held over the step.
+        """
+        f = self.derivatives
+        h2 = 0.5 * step_s
+        k2, _ = f([a + h2 * b for a, b in zip(y, k1)], *u_mid, actuator_n)
+        k3, _ = f([a + h2 * b for a, b in zip(y, k2)], *u_mid, actuator_n)
+        k4, _ = f([a + step_s * b for a, b in zip(y, k3)], *u_end, actuator_n)
+        h6 = step_s / 6.0
+        return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
 
 
 def _brake_share(spin_rad_s: float, other_nm: float, capacity_nm: float
