@@ -29,6 +29,8 @@ setup(
             'tractor-pitch = tractor_pitch_ros.cli:main',
             'pitch_estimator = tractor_pitch_ros.nodes.estimator_node:main',
             'bag_replay = tractor_pitch_ros.nodes.replay_node:main',
+            'tractor_sim = tractor_pitch_ros.nodes.sim_node:main',
+            'suspension_controller = tractor_pitch_ros.nodes.controller_node:main',
         ],
     },
 )

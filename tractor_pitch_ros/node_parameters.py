@@ -16,10 +16,13 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
+from tractor_pitch_ros.core.control import CONTROLLER_FIELD_NAMES
 from tractor_pitch_ros.core.params import FIELD_NAMES
 
 ESTIMATOR_NODE = 'pitch_estimator'
 REPLAY_NODE = 'bag_replay'
+SIM_NODE = 'tractor_sim'
+CONTROLLER_NODE = 'suspension_controller'
 
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 """What every rclpy node of this ROS distribution (Jazzy) declares by itself."""
@@ -56,6 +59,30 @@ ESTIMATOR_NODE_PARAMETERS: tuple[
 """
 ``pitch_estimator``'s own parameters beside the vehicle's and the filter's: (name, default,
 description, read_only, range).
+"""
+
+
+SIM_NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (
+    ('manoeuvre', 'brake', 'the run: brake (the paper\'s braking run) or traction', True, None),
+    ('accel_g', 0.0, 'longitudinal acceleration of the run in g with the paper\'s sign '
+     '(negative braking); 0: the manoeuvre\'s default (-0.5 g braking, +0.2 g traction) [g]',
+     True, (-1.5, 1.5)),
+    ('seed', 0, 'seed of the per-run sensor errors and the noise', True, (0, 2 ** 31 - 1)),
+    ('profile', 'standard', 'sensor error profile: standard, noise-free or field-soil', True,
+     None),
+    ('wait_for_subscribers', 0, 'before the run, wait until imu and '
+     'front_suspension_force_command have this many subscribers and publishers together '
+     '(e.g. 3: estimator, controller and the controller\'s command) [nodes]', True, (0, 100)),
+    ('wait_timeout_s', 30.0, 'longest wait for the subscribers; then the run starts anyway [s]',
+     True, (0.0, 3600.0)),
+    ('out_dir', '', 'folder for truth.csv (with the actuator columns), latency.csv and the '
+     'bag of the published inputs at the end of the run; empty: nothing written', True, None),
+    ('exit_when_done', True, 'leave after the run (a test or the CLI); false: stay up', True,
+     None),
+)
+"""
+``tractor_sim``'s own parameters beside the vehicle's: (name, default, description,
+read_only, range).
 """
 
 
@@ -123,6 +150,8 @@ def _estimator_names(*, settings: bool) -> tuple[str, ...]:
 SUITE_NODES = {
     ESTIMATOR_NODE: _estimator_names,
     REPLAY_NODE: lambda *, settings: tuple(o.name for o in REPLAY_OPTIONS),
+    SIM_NODE: lambda *, settings: FIELD_NAMES + tuple(p[0] for p in SIM_NODE_PARAMETERS),
+    CONTROLLER_NODE: lambda *, settings: CONTROLLER_FIELD_NAMES,
 }
 """Each node of the suite and the function that lists the names it declares."""
 

@@ -17,7 +17,7 @@ import tractor_pitch_ros.one_blas_thread  # noqa: F401 - before numpy's first im
 from tractor_pitch_ros.console import EXIT_USAGE, ArgumentParser, UsageError
 from tractor_pitch_ros.core.errors import TractorPitchError
 
-SUBCOMMANDS = ('line', 'simulate', 'analyze', 'design')
+SUBCOMMANDS = ('line', 'simulate', 'analyze', 'design', 'closed_loop')
 """Modules of this package that provide a subcommand each."""
 
 

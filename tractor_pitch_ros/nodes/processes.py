@@ -93,6 +93,14 @@ def start_replay(env: dict[str, str], bag: Path, options: Sequence[str] = (),
     return _start(cmd, env, None, log)
 
 
+def start_node(module: str, env: dict[str, str], ros_args: Sequence[str] = (),
+               log: Optional[Path] = None) -> subprocess.Popen:
+    """Start ``python -m tractor_pitch_ros.nodes.MODULE --ros-args ROS_ARGS`` as a child."""
+    cmd = [sys.executable, '-m', f'tractor_pitch_ros.nodes.{module}', '--ros-args',
+           *ros_args]
+    return _start(cmd, env, None, log)
+
+
 def _start(cmd: list[str], env: dict[str, str], cpu: Optional[int],
            log: Optional[Path]) -> subprocess.Popen:
     out = open(log, 'w', encoding='utf-8') if log is not None else subprocess.DEVNULL

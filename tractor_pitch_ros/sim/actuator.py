@@ -49,7 +49,7 @@ class ForceActuator:
         self._commands.append((t_s + self.delay_s, force_n))
 
     def _delayed(self, t_s: float) -> float:
-        """The delayed, force-limited command u_d at ``t_s`` (consumes older commands)."""
+        """Return the delayed, force-limited command u_d at ``t_s`` (drops older commands)."""
         while self._commands and self._commands[0][0] <= t_s + 1e-12:
             self._delayed_n = self._commands.popleft()[1]
         limit = self.force_limit_n

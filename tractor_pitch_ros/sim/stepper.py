@@ -139,7 +139,7 @@ class LiveSensors:
         self._speeds: Optional[np.ndarray] = None
 
     def samples(self, stepper: Stepper) -> list[LiveSample]:
-        """The samples due at the stepper's current step (none at t = 0)."""
+        """Return the samples due at the stepper's current step (none at t = 0)."""
         k = stepper.index
         if k == 0:
             return []

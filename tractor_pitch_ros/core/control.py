@@ -1,0 +1,113 @@
+"""
+Reference controller of an active front suspension (issue #14).
+
+Feedforward from the estimator plus pitch feedback, with saturation, anti-windup and a
+smooth fade of a stale feedforward.
+
+The command (N, positive lifts the body's front, like the actuator force F_a) is::
+
+    u = w F_ff + k_p phi + k_d phi' + I,        I' = k_i phi (while not winding up)
+    u_cmd = clip(u, -F_max, F_max)
+
+with F_ff the estimator's front force that holds the body level (``pitch_feedforward``
+``force.z``: Q/l of Eq. 25 plus the tyres' part of Eq. 39), phi the estimated body pitch
+(rad, nose down positive), phi' the IMU pitch rate (rad/s) and w in [0, 1] the weight of the
+feedforward. A nose-down pitch asks for a lifting force, so the gains are positive.
+
+Anti-windup: the integral stops growing while the command is saturated in the direction it
+pushes (conditional integration), and is itself held within +-F_max. Fade: w rises to 1 and
+falls to 0 linearly over ``fade_time_s``: it falls while the feedforward is older than
+``stale_after_s`` or undefined (NaN), holding the last defined value, and rises again once a
+fresh one arrives. A NaN input never reaches the command: a NaN pitch drops the P term and
+holds the integral, a NaN rate drops the D term.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from tractor_pitch_ros.core.fields import choice, num, validate
+
+CONTROLLER_MODES = ('passive', 'feedback', 'feedforward', 'both')
+"""passive: command 0; feedback: PD(+I) only; feedforward: F_ff only; both: the sum."""
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Gains and limits of the reference controller (SI units)."""
+
+    mode: str = choice('both', 'what the command contains: passive (0), feedback, '
+                       'feedforward or both', CONTROLLER_MODES)
+    pitch_gain_n_rad: float = num(8.0e5, 'N/rad', 'k_p: command per rad of estimated body '
+                                  'pitch', 0.0, 1.0e9)
+    pitch_rate_gain_n_s_rad: float = num(2.5e4, 'N s/rad', 'k_d: command per rad/s of IMU '
+                                         'pitch rate', 0.0, 1.0e9)
+    pitch_integral_gain_n_rad_s: float = num(1.6e6, 'N/(rad s)', 'k_i: integral of the '
+                                             'estimated body pitch', 0.0, 1.0e10)
+    feedforward_gain: float = num(1.0, '1', 'weight of the estimator\'s feedforward force',
+                                  0.0, 2.0)
+    force_limit_n: float = num(15000.0, 'N', 'saturation of the command either way',
+                               0.0, 1.0e7, low_open=True)
+    stale_after_s: float = num(0.1, 's', 'a feedforward older than this fades out',
+                               0.0, 60.0, low_open=True)
+    fade_time_s: float = num(0.3, 's', 'time the feedforward takes to fade fully in or out',
+                             0.0, 60.0, low_open=True)
+
+    def __post_init__(self) -> None:
+        """Validate every field (ParameterError naming it)."""
+        validate(self, qualify=True)
+
+
+CONTROLLER_FIELD_NAMES: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(ControllerSettings))
+"""The parameters of ``suspension_controller`` (its gains and limits)."""
+
+
+class SuspensionController:
+    """The controller's state: integral, feedforward weight, last feedforward and its time."""
+
+    def __init__(self, settings: ControllerSettings) -> None:
+        """Start at rest: no integral, no feedforward (weight 0)."""
+        self.settings = settings
+        self.integral_n = 0.0
+        self.weight = 0.0
+        self.feedforward_n = 0.0
+        self._ff_time_s = -math.inf
+        self._last_s: float | None = None
+        self._feedback = settings.mode in ('feedback', 'both')
+        self._feedforward = settings.mode in ('feedforward', 'both')
+
+    def set_feedforward(self, t_s: float, force_n: float) -> None:
+        """Take the estimator's feedforward force at ``t_s``; NaN (undefined) is ignored."""
+        if math.isfinite(force_n):
+            self.feedforward_n = force_n
+            self._ff_time_s = t_s
+
+    def update(self, t_s: float, pitch_rad: float, pitch_rate_rad_s: float) -> float:
+        """Return the command at ``t_s`` (always finite, within the force limit), N."""
+        s = self.settings
+        dt = 0.0 if self._last_s is None else max(0.0, t_s - self._last_s)
+        self._last_s = t_s
+        if s.mode == 'passive':
+            return 0.0
+        fresh = t_s - self._ff_time_s <= s.stale_after_s
+        rate = dt / s.fade_time_s
+        self.weight = min(1.0, self.weight + rate) if fresh else max(0.0, self.weight - rate)
+        u = s.feedforward_gain * self.weight * self.feedforward_n if self._feedforward else 0.0
+        pitch_ok = math.isfinite(pitch_rad)
+        if self._feedback:
+            if pitch_ok:
+                u += s.pitch_gain_n_rad * pitch_rad
+            if math.isfinite(pitch_rate_rad_s):
+                u += s.pitch_rate_gain_n_s_rad * pitch_rate_rad_s
+            u += self.integral_n
+        limit = s.force_limit_n
+        command = min(limit, max(-limit, u))
+        if self._feedback and pitch_ok:
+            step = s.pitch_integral_gain_n_rad_s * pitch_rad * dt
+            winding = (u > limit and step > 0.0) or (u < -limit and step < 0.0)
+            if not winding:
+                self.integral_n = min(limit, max(-limit, self.integral_n + step))
+        return command
