@@ -6,6 +6,9 @@ configuration. Part 2 runs the whole suite end to end: it simulates the paper's 
 braking run into a bag, starts ``pitch_estimator`` and ``bag_replay`` as separate processes
 over loopback DDS (own ROS domain), records the estimator's output here, prints estimated
 against true line and pitch over the steady braking phase and writes a PNG of the run.
+Part 3 closes the loop: ``tractor_sim``, ``pitch_estimator`` and ``suspension_controller`` as
+three processes, the 4x2 -0.5 g run with the front brakes on the body, passive and with the
+reference controller (feedforward plus feedback), both in one plot.
 """
 
 from __future__ import annotations
@@ -236,6 +239,28 @@ def end_to_end(out: Path) -> None:
     print(f'\nPlot of the run: {png.resolve()}')
 
 
+def closed_loop(out: Path) -> None:
+    """Part 3: passive against the reference controller, three nodes over DDS, one plot."""
+    from tractor_pitch_ros.cli.closed_loop import plot_runs, run_closed_loop
+
+    print('\nClosed loop: tractor_sim -> pitch_estimator -> suspension_controller -> '
+          'tractor_sim (separate processes, loopback DDS), 4x2 -0.5 g, brakes on the body')
+    runs = []
+    for controller in ('passive', 'both'):
+        run = run_closed_loop(out / f'closed_loop_{controller}', controller=controller,
+                              accel_g=-0.5,
+                              overrides={'driveline': '4x2', 'brake_location': 'body'})
+        s = run.summary
+        print(f'  {controller:8s} steady pitch {s["steady_pitch_deg"]:+.3f} deg, peak '
+              f'{s["peak_pitch_deg"]:+.3f} deg, actuator peak {s["peak_force_n"]:.0f} N, '
+              f'loop latency p99 {s["loop_latency_p99_ms"]:.1f} ms')
+        runs.append(run)
+    png = out / 'demo_closed_loop.png'
+    plot_runs(runs, png, title='make demo: passive against active front suspension '
+              '(4x2 -0.5 g, brakes on the body)')
+    print(f'\nPlot of the closed loop: {png.resolve()}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; ``--out`` is where its files go."""
     parser = argparse.ArgumentParser(prog='make demo', description=__doc__)
@@ -245,6 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         print_paper_tables()
         end_to_end(args.out)
+        closed_loop(args.out)
     except TractorPitchError as err:
         print(f'demo: error: {err}', file=sys.stderr)
         return 2

@@ -95,9 +95,14 @@ def handler(args: argparse.Namespace) -> int:
 
 def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'brake',
                     accel_g: Optional[float] = None, config: Optional[Path] = None,
-                    overrides: Optional[Mapping[str, str]] = None, seed: int = 0,
+                    overrides: Optional[Mapping[str, object]] = None, seed: int = 0,
                     controller_parameters: Sequence[str] = ()) -> ClosedLoopRun:
-    """Run the three nodes over loopback DDS once; return the figures and the columns."""
+    """
+    Run the three nodes over loopback DDS once; return the figures and the columns.
+
+    ``overrides``: vehicle parameters (typed values) over the config, for all three nodes;
+    ``controller_parameters``: ``name:=value`` pairs for the controller (gains).
+    """
     from tractor_pitch_ros.nodes import processes   # rclpy: only when a run is made
 
     params = load_params(config).replace(**dict(overrides or {}))

@@ -40,11 +40,11 @@ class ControllerSettings:
 
     mode: str = choice('both', 'what the command contains: passive (0), feedback, '
                        'feedforward or both', CONTROLLER_MODES)
-    pitch_gain_n_rad: float = num(8.0e5, 'N/rad', 'k_p: command per rad of estimated body '
+    pitch_gain_n_rad: float = num(3.0e5, 'N/rad', 'k_p: command per rad of estimated body '
                                   'pitch', 0.0, 1.0e9)
-    pitch_rate_gain_n_s_rad: float = num(2.5e4, 'N s/rad', 'k_d: command per rad/s of IMU '
+    pitch_rate_gain_n_s_rad: float = num(2.0e4, 'N s/rad', 'k_d: command per rad/s of IMU '
                                          'pitch rate', 0.0, 1.0e9)
-    pitch_integral_gain_n_rad_s: float = num(1.6e6, 'N/(rad s)', 'k_i: integral of the '
+    pitch_integral_gain_n_rad_s: float = num(6.0e5, 'N/(rad s)', 'k_i: integral of the '
                                              'estimated body pitch', 0.0, 1.0e10)
     feedforward_gain: float = num(1.0, '1', 'weight of the estimator\'s feedforward force',
                                   0.0, 2.0)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Optional
+from typing import Any, Optional
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
@@ -57,9 +57,9 @@ def _stamp_s(msg: object) -> float:
 class ControllerNode(Node):
     """Subscribes to imu, pitch_estimate, pitch_feedforward; publishes the command."""
 
-    def __init__(self) -> None:
-        """Declare the gains, then subscribe and advertise."""
-        super().__init__(CONTROLLER_NODE)
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare the gains, then subscribe and advertise (``kwargs``: rclpy's Node's)."""
+        super().__init__(CONTROLLER_NODE, **kwargs)
         names = declare_fields(self, ControllerSettings)
         self._warn_foreign_keys()
         self.settings = ControllerSettings(**current_values(self, names))

@@ -56,6 +56,12 @@ tyres carry dZ_r = 2 (k_tr d_r + c_tr d_r'), the front wheel centre is a massles
 tyre and suspension (suspension compression s = d_r + l phi - d_f), and the body heaves:
 m (d_r'' + l_r phi'') = -(dZ_r + F_f + F_zf). Vertical loads are F_z = F_z,static + dZ.
 
+Active front suspension (issue #14): an actuator force F_a (positive lifts the body's front)
+in parallel with the spring-damper adds to F_f everywhere F_f acts (body, front wheel node),
+so the rigid-tyre pitch equation reads (J + m l_r^2) phi'' + l F_f = Q - l F_a - ...; the
+actuator's own dynamics are :mod:`tractor_pitch_ros.sim.actuator`. F_a = 0 leaves every
+output unchanged.
+
 Longitudinal: m v' = -(B_f + B_r) (no rolling resistance or drag, as the paper's validation
 model, Section 4). Tyres: slip k = (w R_e - v)/|v| with the true effective rolling radius
 R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|, regular at
