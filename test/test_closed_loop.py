@@ -1,6 +1,7 @@
 """
-The closed loop over real DDS: tractor_sim, pitch_estimator and suspension_controller as
-three processes (issue #14), and the new nodes' parameters.
+The closed loop over real DDS, and the new nodes' parameters (issue #14).
+
+tractor_sim, pitch_estimator and suspension_controller run as three processes.
 """
 
 import json

@@ -165,7 +165,8 @@ def test_what_rcl_refuses_is_one_line_naming_the_file_and_line(tmp_path, body, m
      '/**/ros__parameters/accel_noise_m_s: unknown parameter; did you mean accel_noise_m_s2?'),
     ('pitch_estimater:\n  ros__parameters:\n    mass_kg: 2.5e3\n',
      'pitch_estimater: no node of the suite has this name (they are pitch_estimator, '
-     'bag_replay, or /** for all); did you mean pitch_estimator?'),
+     'bag_replay, tractor_sim, suspension_controller, or /** for all); did you mean '
+     'pitch_estimator?'),
 ])
 def test_a_key_no_node_of_the_suite_declares_is_refused_with_the_closest_name(
         tmp_path, body, message):
