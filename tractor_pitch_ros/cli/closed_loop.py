@@ -28,7 +28,7 @@ import numpy as np
 from tractor_pitch_ros.cli.arguments import add_accel_g
 from tractor_pitch_ros.config import load_params, shipped_config_path
 from tractor_pitch_ros.core.control import CONTROLLER_MODES
-from tractor_pitch_ros.core.errors import InputError, ParameterError
+from tractor_pitch_ros.core.errors import InputError, ManoeuvreError, ParameterError
 from tractor_pitch_ros.core.params import DRIVELINES
 
 BRAKES = ('hub', 'body')
@@ -108,6 +108,10 @@ def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'br
     params = load_params(config).replace(**dict(overrides or {}))
     if controller not in CONTROLLER_MODES:
         raise ParameterError(f'controller {controller!r}: choose {", ".join(CONTROLLER_MODES)}')
+    if accel_g is not None and (accel_g >= 0.0 if manoeuvre == 'brake' else accel_g <= 0.0):
+        raise ManoeuvreError(f'--accel-g = {accel_g}: a {manoeuvre} run needs a '
+                             f'{"negative" if manoeuvre == "brake" else "positive"} '
+                             f'acceleration')
     out.mkdir(parents=True, exist_ok=True)
     for stale in ('truth.csv', 'latency.csv', 'run.json'):
         (out / stale).unlink(missing_ok=True)

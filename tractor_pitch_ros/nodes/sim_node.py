@@ -33,6 +33,7 @@ from typing import Any, Optional
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -69,7 +70,8 @@ class SimNode(Node):
         super().__init__(SIM_NODE)
         vehicle = declare_fields(self, TractorParams)
         for name, default, doc, read_only, _ in SIM_NODE_PARAMETERS:
-            self.declare_parameter(name, default)
+            self.declare_parameter(name, default, ParameterDescriptor(
+                name=name, description=doc, read_only=read_only))
         warn_undeclared_overrides(self, SIM_NODE)
         self.params = TractorParams.from_mapping(current_values(self, vehicle))
         cfg = current_values(self, tuple(p[0] for p in SIM_NODE_PARAMETERS))
@@ -109,7 +111,6 @@ class SimNode(Node):
         self.create_subscription(WrenchStamped, COMMAND_TOPIC, self._on_command,
                                  qos_profile_sensor_data)
         self.epoch_ns = 0
-        self.done = threading.Event()
 
     def _on_command(self, msg: WrenchStamped) -> None:
         stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
@@ -169,7 +170,6 @@ class SimNode(Node):
                                f'{len(latency)} commands applied')
         if self.cfg['out_dir']:
             self._write(Path(self.cfg['out_dir']), rows, samples, latency)
-        self.done.set()
 
     def _publish(self, sample: LiveSample, force_n: float) -> None:
         total = self.epoch_ns + sample.stamp_ns

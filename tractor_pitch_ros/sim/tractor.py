@@ -58,8 +58,9 @@ m (d_r'' + l_r phi'') = -(dZ_r + F_f + F_zf). Vertical loads are F_z = F_z,stati
 
 Active front suspension (issue #14): an actuator force F_a (positive lifts the body's front)
 in parallel with the spring-damper adds to F_f everywhere F_f acts (body, front wheel node),
-so the rigid-tyre pitch equation reads (J + m l_r^2) phi'' + l F_f = Q - l F_a - ...; the
-actuator's own dynamics are :mod:`tractor_pitch_ros.sim.actuator`. F_a = 0 leaves every
+so the rigid-tyre pitch equation above reads (J + m l_r^2) phi'' + l F_f = Q - l F_a - ...
+with F_f the spring-damper's force: the pitch moment about O is Q - l F_a. The actuator's
+own dynamics are :mod:`tractor_pitch_ros.sim.actuator`. F_a = 0 leaves every
 output unchanged.
 
 Longitudinal: m v' = -(B_f + B_r) (no rolling resistance or drag, as the paper's validation
