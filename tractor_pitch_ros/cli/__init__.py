@@ -29,6 +29,8 @@ SUBCOMMANDS = {
     'design': 'the front suspension pole that minimises the weighted pitch of a duty '
               'cycle',
     'batch': 'analyze many recordings on Dask: events.parquet, failures.csv, summary.md',
+    'closed-loop': 'simulator, estimator and controller over loopback DDS: passive against '
+                   'active suspension',
 }
 """Modules of this package that provide a subcommand each, and their one-line help."""
 
@@ -53,10 +55,11 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         if argv is not None and name != chosen:
             subparsers.add_parser(name, help=help_text)
             continue
+        module_name = f'{__name__}.{name.replace("-", "_")}'
         try:
-            module = importlib.import_module(f'{__name__}.{name}')
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as err:
-            if err.name != f'{__name__}.{name}':
+            if err.name != module_name:
                 raise
             continue
         module.register(subparsers)

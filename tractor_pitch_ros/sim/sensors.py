@@ -261,6 +261,18 @@ def _encoder_speed(t: np.ndarray, track: _EncoderTrack, spin: np.ndarray,
     return np.where(t_samples - edge > 0.25, 0.0, speed)
 
 
+def imu_specific_force(accel_x: Any, accel_up: Any, phi: Any) -> tuple[Any, Any]:
+    """
+    Specific force (f_x, f_z) along the pitched body axes at the centre of gravity, m/s^2.
+
+    ``accel_x``, ``accel_up``: the body's acceleration forward and up; ``phi``: pitch, rad,
+    nose down (floats or arrays).
+    """
+    f_x = accel_x * np.cos(phi) - (accel_up + GRAVITY_M_S2) * np.sin(phi)
+    f_z = accel_x * np.sin(phi) + (accel_up + GRAVITY_M_S2) * np.cos(phi)
+    return f_x, f_z
+
+
 class SensorSlicer:
     """
     Every topic from the truth, slice by slice in time: memory bounded by one slice.
@@ -306,8 +318,7 @@ class SensorSlicer:
         phi = np.radians(at(t_imu, 'pitch_deg'))
         ax = at(t_imu, 'accel_x_m_s2')
         az = at(t_imu, 'accel_up_m_s2')
-        f_x = ax * np.cos(phi) - (az + GRAVITY_M_S2) * np.sin(phi)
-        f_z = ax * np.sin(phi) + (az + GRAVITY_M_S2) * np.cos(phi)
+        f_x, f_z = imu_specific_force(ax, az, phi)
         n = t_imu.size
         accel = np.stack([f_x + errors.accel_bias_m_s2, np.zeros(n), f_z], axis=1)
         accel += profile.accel_noise_m_s2 * rng.standard_normal((n, 3))
