@@ -14,7 +14,9 @@ code on ``PYTHONPATH``::
 
 ``compare`` prints the largest absolute difference per run (``-v``: per field), whether the
 nan patterns and the health records agree (rejection reasons compared in snake_case), and
-exits 1 unless everything is within 1e-12.
+exits 1 unless everything is within 1e-12. Fields and input roles that only one version has
+(a new output, a new input that the bags do not carry: nothing accepted or rejected) are
+listed, not compared.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -80,10 +83,24 @@ def record(folder: Path, tag: str) -> None:
 
 def _health(path: Path) -> str:
     record = json.loads(path.read_text())
-    for counts in record['inputs'].values():
+    for role, counts in list(record['inputs'].items()):
+        if counts[:3] == [0, {}, 0]:
+            del record['inputs'][role]      # a role the bag does not carry
+            continue
         counts[1] = {OLD_REASONS.get(reason, reason).replace(' ', '_'): n
                      for reason, n in counts[1].items()}
     return json.dumps(record, sort_keys=True)
+
+
+def _common_fields(ra: Any, rb: Any) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Return the rows of both versions on the fields they share; print the others."""
+    fa, fb = list(ra['fields']), list(rb['fields'])
+    common = [f for f in fa if f in fb]
+    only = sorted(set(fa) ^ set(fb))
+    if only:
+        print(f'  fields of one version only (not compared): {", ".join(only)}')
+    return (ra['rows'][:, [fa.index(f) for f in common]],
+            rb['rows'][:, [fb.index(f) for f in common]], common)
 
 
 def compare(folder: Path, a: str, b: str, verbose: bool) -> int:
@@ -93,7 +110,10 @@ def compare(folder: Path, a: str, b: str, verbose: bool) -> int:
     for sensors, name, *_ in RUNS:
         stem = f'{sensors}_{name}'
         ra, rb = (np.load(folder / f'{tag}_{stem}.npz') for tag in (a, b))
-        x, y = ra['rows'], rb['rows']
+        if ra['rows'].shape[0] != rb['rows'].shape[0]:
+            print(f'{stem}: {ra["rows"].shape[0]} against {rb["rows"].shape[0]} estimates')
+            return 1
+        x, y, fields = _common_fields(ra, rb)
         if x.shape != y.shape:
             print(f'{stem}: {x.shape[0]} against {y.shape[0]} estimates')
             return 1
@@ -105,13 +125,13 @@ def compare(folder: Path, a: str, b: str, verbose: bool) -> int:
         nis = float(np.abs(ra['nis'] - rb['nis']).max())
         worst = max(worst, float(column.max()), nis)
         same = same and nan_same and health_same
-        where = f' ({ra["fields"][column.argmax()]})' if column.max() else ''
+        where = f' ({fields[column.argmax()]})' if column.max() else ''
         print(f'{stem:22s} {x.shape[0]:5d} estimates: max |difference| {column.max():.3g}'
               f'{where}, NIS {nis:.3g}, nan pattern '
               f'{"same" if nan_same else "DIFFERENT"}, health '
               f'{"same" if health_same else "DIFFERENT"}')
         if verbose:
-            for field, value in zip(ra['fields'], column):
+            for field, value in zip(fields, column):
                 print(f'    {field:32s} {value:.3g}')
     print(f'largest absolute difference {worst:.3g} (tolerance {TOLERANCE:g})')
     return 0 if same and worst <= TOLERANCE else 1

@@ -12,6 +12,7 @@ from tractor_pitch_ros.core.measurements import (
 from tractor_pitch_ros.core.models import INPUT_MODELS, ROLE_ORDER
 from tractor_pitch_ros.core.models.base import Prior, SensorFacts
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
+from tractor_pitch_ros.core.models.suspension_force import SuspensionForceSample
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import N_STATES, STATE, STATE_NAMES, X
 from tractor_pitch_ros.core.vehicle import VehicleModel
@@ -23,8 +24,15 @@ SAMPLES = {
                                       np.array([9.0, 9.1, 7.0, 7.05])),
     'wheel_slip': WheelSlipSample(1.0, np.array([-0.04, -0.05, -0.03, math.nan])),
     'ground_speed': GroundSpeedSample(1.0, 8.0),
+    'front_suspension_force': SuspensionForceSample(1.0, 2500.0),
 }
 """A sample of each role with every row present (one slip wheel unmeasured)."""
+
+INPUTS_WITHOUT_ROWS = ('front_suspension_force',)
+"""Inputs of the process model, not measurements: their samples add no row of the update
+(the actuator force drives the pitch dynamics; its terms are checked against the ODE by
+central differences in ``test_suspension_force.py``)."""
+ROW_MODELS = [m for m in INPUT_MODELS if m.role not in INPUTS_WITHOUT_ROWS]
 
 SETUPS = [('4x4', 'hub'), ('4x2', 'hub'), ('4x4', 'body')]
 
@@ -103,7 +111,7 @@ def assert_jacobian_matches(add, x: np.ndarray, tolerance: tuple[float, float] =
 
 
 @pytest.mark.parametrize('driveline,brakes', SETUPS)
-@pytest.mark.parametrize('model_class', INPUT_MODELS, ids=ROLE_ORDER)
+@pytest.mark.parametrize('model_class', ROW_MODELS, ids=[m.role for m in ROW_MODELS])
 @pytest.mark.parametrize('age_s', [0.0, 0.012])
 def test_input_model_jacobian(model_class, driveline, brakes, age_s):
     params = load_params().replace(driveline=driveline, brake_location=brakes)
@@ -117,6 +125,16 @@ def test_input_model_jacobian(model_class, driveline, brakes, age_s):
     tolerance = AGED_TOLERANCE.get(model.role, EXACT) if age_s else EXACT
     for x in grid_of_states(12, seed=len(model.role)):
         assert_jacobian_matches(add, x, tolerance)
+
+
+def test_every_input_has_a_sample_here_and_the_row_less_ones_add_no_row():
+    assert set(SAMPLES) == set(ROLE_ORDER)
+    for model_class in INPUT_MODELS:
+        if model_class.role in INPUTS_WITHOUT_ROWS:
+            model = model_class(VehicleModel.from_params(load_params()), EstimatorSettings())
+            h, _ = model_rows(lambda prior, rows: model.assimilate(
+                SAMPLES[model.role], 0.0, prior, SensorFacts(), rows), grid_of_states(1, 0)[0])
+            assert h.size == 0
 
 
 @pytest.mark.parametrize('driveline,brakes', SETUPS)

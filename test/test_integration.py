@@ -16,7 +16,7 @@ import pytest
 from tractor_pitch_ros.bag.contract import INPUT_TOPICS
 from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.nodes import processes
-from tractor_pitch_ros.nodes.outputs import values_by_name
+from tractor_pitch_ros.nodes.outputs import values_by_name, wire_name
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -98,11 +98,15 @@ def test_one_estimate_per_imu_message_at_the_same_stamps_as_analyze(run):
 def test_published_estimates_equal_analyze_on_the_same_bag(run):
     columns = [c for c in run['rows'][0] if c != 'time_s']
     published = [values_by_name(m) for m in run['estimates']]
-    shared = [c for c in columns if c in published[0]]
+    # The CSV keeps degrees for people; the wire carries radians (*_rad).
+    shared = [c for c in columns if wire_name(c) in published[0]]
     assert len(shared) >= 18, shared
+    assert 'gamma_deg' in shared and 'pitch_pred_deg_std' in shared
     for column in shared:
-        node = np.array([p[column] for p in published])
+        node = np.array([p[wire_name(column)] for p in published])
         offline = np.array([float(r[column]) if r[column] != '' else np.nan
                             for r in run['rows']])
+        if '_deg' in column:
+            offline = np.radians(offline)
         np.testing.assert_allclose(node, offline, rtol=1e-6, atol=1e-9, equal_nan=True,
                                    err_msg=column)

@@ -1,5 +1,12 @@
 """
-A new input touches the contract, one model module and its test: shown with a throwaway one.
+A new input touches three places and its test: shown with a throwaway one.
+
+The three: its topic in the contract (``bag/contract.py``), one model module in
+``core/models/`` and its line in ``INPUT_MODELS`` (``core/models/__init__.py``). An input
+that drives the process model rather than measuring a state touches the scheduler too:
+``front_suspension_force`` (the actuator's force in Eq. 25) is such an input, and added the
+input response to ``core/vehicle.py``, its use in the prediction to ``core/estimator.py`` and
+the predicted pitch's term to ``core/outputs.py``.
 
 A drawbar load cell (``drawbar_force``, geometry_msgs/msg/WrenchStamped, ``wrench.force.x``:
 the total longitudinal braking force on the tractor, N) is added here as a real input would

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -59,6 +60,35 @@ def test_values_by_name_reads_the_serialised_output_back():
     values = outputs.values_by_name(deserialize_message(raw, JointState))
     assert values['regime'] == 1.0 and values['alpha_defined'] == 1.0
     for name, attribute in outputs.VALUE_FIELDS:
-        np.testing.assert_array_equal(values[name], getattr(estimate, attribute))
-        np.testing.assert_array_equal(values[f'{name}_std'], getattr(estimate,
-                                                                     f'{attribute}_std'))
+        # SI on the wire: what the estimate (and the CSV) holds in degrees goes in radians.
+        scale = math.pi / 180.0 if attribute.endswith('_deg') else 1.0
+        assert name.endswith('_rad') == attribute.endswith('_deg')
+        np.testing.assert_allclose(values[name], getattr(estimate, attribute) * scale,
+                                   rtol=1e-15)
+        np.testing.assert_allclose(values[f'{name}_std'],
+                                   getattr(estimate, f'{attribute}_std') * scale, rtol=1e-15)
+
+
+def test_the_numeric_output_names_no_degrees():
+    assert not [n for n in outputs.OUTPUT_NAMES if 'deg' in n]
+    assert {'gamma_rad', 'pitch_rad', 'pitch_pred_rad', 'feedforward_front_force_n',
+            'feedforward_tyre_force_n', 'pitch_moment_nm'} <= set(outputs.OUTPUT_NAMES)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'abc', 'abcd', 'front_axle', 'vorderachse_ä'])
+def test_the_serialised_feedforward_is_the_wrench_stamped_rclpy_would_send(frame_id):
+    estimate = SimpleNamespace(feedforward_front_force_n=1234.5, feedforward_tyre_force_n=321.25,
+                               pitch_moment_nm=2567.75)
+    estimate.level_front_force_n = 1234.5 + 321.25
+    stamp = Time(sec=1_765_000_000, nanosec=123_456_789)
+    raw = outputs.FeedforwardOutput(frame_id)(estimate, stamp)
+    got = deserialize_message(raw, WrenchStamped)
+    want = WrenchStamped()
+    want.header.stamp = stamp
+    want.header.frame_id = frame_id
+    want.wrench.force.z = 1555.75     # Q / l plus the tyres' part: holds the body level
+    want.wrench.torque.y = 2567.75    # Q about the rear axle
+    assert got == want
+    ref = serialize_message(want)
+    assert len(raw) == len(ref)
+    assert all(raw[i] == 0 for i in range(len(raw)) if raw[i] != ref[i])

@@ -31,6 +31,9 @@ ESTIMATOR_NODE_PARAMETERS: tuple[
      'entries are matched by these names', False, None),
     ('frame_id', 'base_link', 'vehicle frame of the output and the markers (origin at the '
      'rear axle centre O, x forward, z up)', False, None),
+    ('feedforward_frame_id', 'front_axle', 'front axle frame of pitch_feedforward (x forward, '
+     'z up; force.z the front force that holds the body level, torque.y Q about the rear '
+     'axle)', False, None),
     ('input_timeout_s', 0.5, 'an input silent for longer than this (wall time) is reported '
      'stale on /diagnostics [s]', False, (0.001, 3600.0)),
     ('future_stamp_tolerance_s', 0.5, 'a message stamped further than this ahead of the node '

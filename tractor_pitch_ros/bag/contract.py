@@ -20,6 +20,10 @@ imu              sensor_msgs/msg/Imu             linear_acceleration.x, angular_
                                                  orientation (optional measured pitch)
 ===============  ==============================  =============================================
 
+``front_suspension_force`` (geometry_msgs/msg/WrenchStamped): ``wrench.force.z``, the force
+of an active front suspension's actuator, N, positive lifts the body's front (measured, or
+the command where that is all there is); absent on a passive tractor.
+
 Entries are matched by joint name, never by position; ``nan`` means "not measured" and an
 empty array means the field is not carried.
 """
@@ -38,6 +42,7 @@ from tractor_pitch_ros.core.errors import InputError
 from tractor_pitch_ros.core.measurements import (
     BrakeTorqueSample, GroundSpeedSample, ImuSample, Sample, WheelSlipSample,
     WheelTorqueSample)
+from tractor_pitch_ros.core.models.suspension_force import SuspensionForceSample
 
 DEFAULT_JOINT_NAMES = ('front_left_wheel_joint', 'front_right_wheel_joint',
                        'rear_left_wheel_joint', 'rear_right_wheel_joint')
@@ -169,6 +174,16 @@ def ground_speed_sample(msg: Any, role: str = 'ground_speed') -> GroundSpeedSamp
     return GroundSpeedSample(stamp, speed)
 
 
+def suspension_force_sample(msg: Any, role: str = 'front_suspension_force'
+                            ) -> SuspensionForceSample:
+    """Decode a ``front_suspension_force`` WrenchStamped (``wrench.force.z``, N)."""
+    stamp = _check_stamp(role, msg)
+    force = float(msg.wrench.force.z)
+    if math.isinf(force):
+        raise InputError(f'{role}: wrench.force.z is infinite', reason='infinite_value')
+    return SuspensionForceSample(stamp, force)
+
+
 def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """Pitch about +y (REP-103, nose down positive) of a unit quaternion, rad."""
     sinp = 2.0 * (w * y - z * x)
@@ -203,6 +218,10 @@ INPUT_TOPICS: dict[str, TopicSpec] = {
     'ground_speed': TopicSpec('ground_speed', 'geometry_msgs/msg/TwistStamped',
                               'radar ground speed (twist.linear.x, m/s)',
                               GroundSpeedSample, ground_speed_sample),
+    'front_suspension_force': TopicSpec(
+        'front_suspension_force', 'geometry_msgs/msg/WrenchStamped',
+        "active front suspension's actuator force (wrench.force.z, N, + lifts the front)",
+        SuspensionForceSample, suspension_force_sample),
     'imu': TopicSpec('imu', 'sensor_msgs/msg/Imu',
                      'longitudinal specific force, pitch rate, optional orientation',
                      ImuSample, imu_sample),

@@ -41,6 +41,7 @@ from tractor_pitch_ros.core.models import ROLE_ORDER, InputModel
 from tractor_pitch_ros.core.models.base import Prior, SensorFacts
 from tractor_pitch_ros.core.models.imu import ImuModel, strapdown_rate
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
+from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel
 from tractor_pitch_ros.core.outputs import (  # noqa: F401 - the estimator's public names
     CSV_COLUMNS, EXTRA_COLUMNS, JACOBIAN_TICKS, Estimate, Outputs)
 from tractor_pitch_ros.core.params import TractorParams
@@ -50,7 +51,9 @@ from tractor_pitch_ros.core.state import (
     process_psd)
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
-_FD, _TH, _MBR = X.Fd, X.th, X.Mbr
+_FD, _TH, _MBR, _PHI, _DPHI = X.Fd, X.th, X.Mbr, X.phi, X.dphi
+PASSIVE_PITCH_MODEL = 'passive suspension assumed (no front_suspension_force)'
+"""``FilterHealth.pitch_model`` while no actuator force drives the pitch model."""
 
 __all__ = ['CSV_COLUMNS', 'EXTRA_COLUMNS', 'JACOBIAN_TICKS', 'ROLE_ORDER', 'SETTING_NAMES',
            'Estimate', 'EstimatorSettings', 'FilterHealth', 'InputHealth', 'PitchEstimator']
@@ -87,6 +90,9 @@ class FilterHealth:
     unobservable: tuple[str, ...]
     covariance_condition: float
     state: dict[str, tuple[float, float]]
+    pitch_model: str = PASSIVE_PITCH_MODEL
+    """What the pitch path assumes of the front suspension: passive, or the actuator's
+    force (``front_suspension_force``) in Eq. (25)."""
 
     @property
     def ok(self) -> bool:
@@ -136,6 +142,9 @@ class PitchEstimator:
         self._stale_limit = {m.role: m.stale_limit_s for m in self._models.values()}
         self._imu: ImuModel = self._models[ImuModel.sample_type]  # type: ignore[assignment]
         self._pseudo = PseudoMeasurements(self.model, s)
+        self._suspension: Optional[SuspensionForceModel] = self._models.get(  # type: ignore
+            SuspensionForceModel.sample_type)
+        self._force_responses: dict[int, tuple[float, float]] = {}
         self.facts = SensorFacts()
         a = self.model.continuous()
         self._disc = Discretiser(a, process_psd(s, self.model), (X.Fd, X.Md))
@@ -182,6 +191,7 @@ class PitchEstimator:
         self._fd_sum = 0.0
         self._tick_period = 0.002
         self._gyro_rate = 0.0
+        self._suspension_live = False
 
     def reset(self, reason: str) -> None:
         """Forget the state (back to the priors) and the buffered samples; count the reset."""
@@ -247,9 +257,15 @@ class PitchEstimator:
                                        inp.last_stamp_s, self._stale(role, t))
         std = self._ekf.std()
         state = {name: (float(self.x[i]), float(std[i])) for i, name in enumerate(STATE_NAMES)}
+        pitch_model = PASSIVE_PITCH_MODEL
+        if self._suspension_live:
+            pitch_model = (f'active suspension: front_suspension_force '
+                           f'{self.facts.suspension_force_n:.0f} N in Eq. (25)')
+        elif self._suspension is not None and self._inputs[self._suspension.role].accepted:
+            pitch_model = 'passive suspension assumed (front_suspension_force stale)'
         return FilterHealth(inputs, self._ticks, self._resets, self._last_reset_reason, t,
                             self._sensor_set(t), self._unobservable(t), self._ekf.condition(),
-                            state)
+                            state, pitch_model)
 
     # ----------------------------------------------------------------- bookkeeping
     def _stale(self, role: str, t: float) -> bool:
@@ -295,6 +311,12 @@ class PitchEstimator:
         ekf = self._ekf
         self._fd_sum += abs(ekf.x.item(_FD)) * dt
         ekf.predict_mean(self._disc(dt)[0])
+        force = self.facts.suspension_force_n
+        if force:
+            # The actuator's force, held over the interval, drives the suspension pitch.
+            d_phi, d_rate = self._suspension_force_response(dt)
+            ekf.x[_PHI] += d_phi * force
+            ekf.x[_DPHI] += d_rate * force
         # Strapdown: the gyro rate of this tick interval drives the body pitch.
         ekf.x[_TH] += self._gyro_rate * dt
         self._t = t
@@ -322,6 +344,9 @@ class PitchEstimator:
         self._fd_sum = 0.0
         ekf.predict_covariance(*self._process_step(dt, jerk, drive))
         ekf.add_noise(X.th, (s.gyro_noise_rad_s / MRAD) ** 2 * dt * self._tick_period)
+        if self._suspension_live:
+            ekf.add_noise(_DPHI, self._suspension.rate_psd(  # type: ignore[union-attr]
+                self.model, self.facts.suspension_force_n) * dt)
         # The pitch model's error drifts slowly, fast only while the forces change.
         ekf.add_noise(X.pe, ((s.pitch_model_drift_rad_s / MRAD) ** 2
                              + (s.transient_pitch_s * fd / MRAD) ** 2
@@ -330,6 +355,23 @@ class PitchEstimator:
         ekf.add_noise(X.Bf, (s.front_share_change_sd * fd * dt) ** 2)
         ekf.cap()
         self._t_cov = self._t
+
+    def _suspension_force_response(self, dt: float) -> tuple[float, float]:
+        """(phi, phi') per N of actuator force over ``dt`` (cached per microsecond step)."""
+        key = int(round(dt * 1e6))
+        response = self._force_responses.get(key)
+        if response is None:
+            response = self.model.suspension_force_response(dt)
+            if len(self._force_responses) < 1024:
+                self._force_responses[key] = response
+        return response
+
+    def _hold_suspension_force(self, t: float) -> None:
+        """Set the actuator force of the outputs at ``t`` and the next interval (0 if stale)."""
+        sus = self._suspension
+        self._suspension_live = sus is not None and not self._stale(sus.role, t)
+        self.facts.suspension_force_n = (self.facts.suspension_force_measured_n
+                                         if self._suspension_live else 0.0)
 
     def _process_step(self, dt: float, jerk_psd: float, drive_psd: float
                       ) -> tuple[Transition, np.ndarray]:
@@ -443,4 +485,6 @@ class PitchEstimator:
             self._nis_count = result.dof
 
     def _estimate(self, t: float) -> Estimate:
+        if self._suspension is not None:
+            self._hold_suspension_force(t)
         return self._outputs_at(t, self._ticks, self._cov_updates)

@@ -23,7 +23,7 @@ from tractor_pitch_ros.core.ekf import GatedEKF
 from tractor_pitch_ros.core.models.base import SensorFacts
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm, \
-    predicted_pitch_rad
+    pitch_stiffness_nm_per_rad, predicted_pitch_rad, tyre_pitch_rad
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import KN, MRAD, X
 from tractor_pitch_ros.core.vehicle import VehicleModel
@@ -42,7 +42,8 @@ CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m',
 EXTRA_COLUMNS = {'pitch_deg': 'pitch_deg', 'B_f_n': 'braking_front_n', 'B_r_n': 'braking_rear_n',
                  'mf_prime_nm': 'front_driveline_torque_nm', 'beta': 'beta',
                  'pitch_moment_nm': 'pitch_moment_nm',
-                 'feedforward_front_force_n': 'feedforward_front_force_n'}
+                 'feedforward_front_force_n': 'feedforward_front_force_n',
+                 'feedforward_tyre_force_n': 'feedforward_tyre_force_n'}
 """Further columns of :meth:`Estimate.as_row` (each with ``_std``) and their fields; the
 forces are named as in ``truth.csv``."""
 
@@ -92,6 +93,13 @@ class Estimate(NamedTuple):
     pitch_moment_nm_std: float
     feedforward_front_force_n: float
     feedforward_front_force_n_std: float
+    feedforward_tyre_force_n: float
+    feedforward_tyre_force_n_std: float
+
+    @property
+    def level_front_force_n(self) -> float:
+        """Return the front force that holds the body level: Q / l plus the tyres' part, N."""
+        return self.feedforward_front_force_n + self.feedforward_tyre_force_n
 
     def as_row(self) -> dict[str, float]:
         """Return the CSV row: shared columns first, then the extra ones, each with ``_std``."""
@@ -121,6 +129,26 @@ def _line_values(*line: float) -> list[float]:
     return [math.nan if v is None else v
             for v in (q.front_share, q.bf_over_br, q.gamma_deg, q.h0_m, q.hsf_100_m,
                       q.anti_dive_pct)]
+
+
+def tyre_levelling_force_n(params: TractorParams, total_braking_n: float) -> float:
+    """
+    Front force that extends the suspension by the front's drop from the tyres, N.
+
+    The body pitch is the suspension's plus the tyres' (Section 6: the tyre pitch adds by
+    superposition, Table 4): theta = phi + phi_tyres, with phi_tyres = F h / (2 k_tf l_f^2
+    + 2 k_tr l_r^2) of Eq. (39), F = B_f + B_r. The tyres lower the body's front, against the
+    rear axle O, by l phi_tyres. With an actuator force F_a the steady suspension pitch is
+    phi = (Q - l F_a) / (k_f l^2) (Eq. 25 with the actuator's moment about O); the body is
+    level, theta = 0, when phi = -phi_tyres, i.e. F_a = Q / l + k_f l phi_tyres: Q / l
+    (:func:`~tractor_pitch_ros.core.pitch.cancelling_front_force_n`) cancels the suspension
+    pitch, and k_f l phi_tyres, the suspension stiffness k_f times the front's drop
+    l phi_tyres, extends the suspension by that drop. The actuator's force is internal to
+    body and axle: the tyre loads and phi_tyres do not depend on it. Without this part a
+    pole on the 100 % line (Q = 0) still leaves the body pitched by the tyres.
+    """
+    return (pitch_stiffness_nm_per_rad(params) / params.wheelbase_m
+            * tyre_pitch_rad(params, total_braking_n))
 
 
 class Outputs:
@@ -153,6 +181,9 @@ class Outputs:
         self._q_coef = [pitch_moment_nm(params, f) for f in unit]
         self._ff_coef = [cancelling_front_force_n(params, f) for f in unit]
         self._pred_coef = [predicted_pitch_rad(params, f) for f in unit]
+        self._tyre_ff_coef = [tyre_levelling_force_n(params, f.total_n) for f in unit]
+        # Steady suspension pitch per newton of actuator force: -l / (k_f l^2) (Eq. 25).
+        self._pred_per_actuator_n = -params.wheelbase_m / pitch_stiffness_nm_per_rad(params)
         self.clear()
 
     def clear(self) -> None:
@@ -226,7 +257,8 @@ class Outputs:
             # model's own (the state p_e).
             math.degrees(math.hypot(_quad_sd(self._pred_coef, cov),
                                     math.sqrt(max(p.item(_PE, _PE), 0.0)) * MRAD)),
-            _quad_sd(self._q_coef, cov), _quad_sd(self._ff_coef, cov))
+            _quad_sd(self._q_coef, cov), _quad_sd(self._ff_coef, cov),
+            _quad_sd(self._tyre_ff_coef, cov))
         return self._std_cache
 
     def estimate(self, t: float, ticks: int, cov_updates: int) -> Estimate:
@@ -258,7 +290,7 @@ class Outputs:
         # Every line output is undefined while coasting: the line is not evaluated.
         values = _NAN_LINE if coasting else self._line(mean)
         (_, sub, _, line_std, bf_sd, br_sd, mf_sd, pitch_sd, pred_sd, q_sd,
-         ff_sd) = self._output_stds(mean, values, coasting, p, ticks, cov_updates)
+         ff_sd, tyre_ff_sd) = self._output_stds(mean, values, coasting, p, ticks, cov_updates)
         # alpha by its definition, Eq. (21): M_f'/M_brk with the true hub brake torque (the
         # line's own alpha assumes massless wheels, M_brk = tau R_f B_f - M_f'). Before the
         # brakes act (and in traction) alpha is undefined (Fig. 10).
@@ -285,16 +317,19 @@ class Outputs:
         share, ratio, gamma, h0, hsf, pct = values
         share_sd, ratio_sd, gamma_sd, h0_sd, hsf_sd, pct_sd = line_std
         # Predicted pitch (steady suspension plus tyres of the estimated forces, Eqs. 25, 39,
-        # Table 4), the pitch moment and the feedforward force: linear in (B_f, B_r, M_f').
+        # Table 4; with an actuator's force F_a the suspension's is (Q - l F_a) / (k_f l^2)),
+        # the pitch moment and the feedforward forces: linear in (B_f, B_r, M_f').
+        pred = _dot(self._pred_coef, mean) + self._pred_per_actuator_n * facts.suspension_force_n
         # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
         # strapdown gyro pitch; named as the true pitch of truth.csv.
         return Estimate(
             t, regime, bool(alpha_defined), b_f, bf_sd, b_r, br_sd, m_f, mf_sd,
             share, share_sd, ratio, ratio_sd, alpha, alpha_sd, beta, beta_sd, gamma, gamma_sd,
             h0, h0_sd, hsf, hsf_sd, pct, pct_sd,
-            math.degrees(_dot(self._pred_coef, mean)), pred_sd,
+            math.degrees(pred), pred_sd,
             math.degrees(x.item(_TH) * MRAD), pitch_sd,
-            _dot(self._q_coef, mean), q_sd, _dot(self._ff_coef, mean), ff_sd)
+            _dot(self._q_coef, mean), q_sd, _dot(self._ff_coef, mean), ff_sd,
+            _dot(self._tyre_ff_coef, mean), tyre_ff_sd)
 
 
 def _dot(a: list[float], b: list[float]) -> float:

@@ -15,6 +15,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import expm
 
 from tractor_pitch_ros.core.antidive import AxleForces
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
@@ -186,13 +187,32 @@ class VehicleModel:
                      * self.front_wheel_inertia_kg_m2 * self.front_spin_per_force)
         return row
 
+    def suspension_force_response(self, dt_s: float) -> tuple[float, float]:
+        """
+        (phi, phi') after ``dt_s`` from rest per newton of actuator force F_a held over it.
+
+        mrad and mrad/s per N: the zero-order-hold input response of J phi'' + r_f l^2 phi'
+        + k_f l^2 phi = Q - l F_a (Eq. 25 with an active suspension, J about O), the matrix
+        exponential of [[A, b], [0, 0]] dt with A the pitch block of :meth:`continuous` and
+        b = (0, -l / J). Nothing else of the state depends on phi, so the block suffices.
+        """
+        j = self.inertia_kg_m2
+        m = np.zeros((3, 3))
+        m[0, 1] = 1.0
+        m[1, 0] = -self.pitch_stiffness_nm_rad / j
+        m[1, 1] = -self.pitch_damping_nms_rad / j
+        m[1, 2] = -self.wheelbase_m / j / MRAD
+        e = expm(m * dt_s)
+        return float(e[0, 2]), float(e[1, 2])
+
     def continuous(self) -> np.ndarray:
         """
         Return A of x' = A x + w (w white noise of the filter's PSDs).
 
         v' = -F/m; F'' = white jerk; B_f' = share_0 F' + white (the front force follows the
         total at the nominal brake split plus a random walk); pitch: J phi'' + r_f l^2 phi' +
-        k_f l^2 phi = Q (Eq. 25); biases, gains and compliances are random walks.
+        k_f l^2 phi = Q (Eq. 25; an actuator's - l F_a enters as a known input,
+        :meth:`suspension_force_response`); biases, gains and compliances are random walks.
         """
         a = np.zeros((N_STATES, N_STATES))
         a[X.v, X.F] = -KN / self.mass_kg

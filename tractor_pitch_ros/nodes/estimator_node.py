@@ -36,6 +36,7 @@ from typing import Any, Callable, Optional
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
 from rclpy.clock import Clock, ClockType
@@ -51,7 +52,7 @@ from visualization_msgs.msg import MarkerArray
 
 from tractor_pitch_ros.bag import contract
 from tractor_pitch_ros.bag.player import set_realtime_priority
-from tractor_pitch_ros.bag.reader import stream_decoder
+from tractor_pitch_ros.bag.reader import VIEWS, stream_decoder
 from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
@@ -148,6 +149,9 @@ class EstimatorNode(Node):
                                 history=qos_profile_sensor_data.history)
         self._out = self.create_publisher(JointState, OUTPUT_TOPIC, depth)
         self._numeric = outputs.NumericOutput(self._config.node['frame_id'])
+        self._feedforward_out = self.create_publisher(WrenchStamped, outputs.FEEDFORWARD_TOPIC,
+                                                      depth)
+        self._feedforward = outputs.FeedforwardOutput(self._config.node['feedforward_frame_id'])
         self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, 10)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._stats: dict[str, InputStats] = {}
@@ -166,7 +170,8 @@ class EstimatorNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(
             f'estimating from {", ".join(s.topic for s in self._stats.values())}; publishing '
-            f'{self._out.topic_name}, {self._markers.topic_name}, {DIAGNOSTICS_TOPIC}')
+            f'{self._out.topic_name}, {self._feedforward_out.topic_name}, '
+            f'{self._markers.topic_name}, {DIAGNOSTICS_TOPIC}')
 
     # --- parameters -----------------------------------------------------------------------
 
@@ -259,6 +264,7 @@ class EstimatorNode(Node):
             self._clock_read_ns = -(1 << 62)  # the future-stamp tolerance may have changed
             self._decoders = self._make_decoders(config.node['joint_names'])
             self._numeric = outputs.NumericOutput(config.node['frame_id'])
+            self._feedforward = outputs.FeedforwardOutput(config.node['feedforward_frame_id'])
             if rebuild:
                 self._estimator = PitchEstimator(config.params, config.settings)
                 self._resets_seen = 0
@@ -391,6 +397,7 @@ class EstimatorNode(Node):
         node = self._config.node
         frame_id = node['frame_id']
         self._out.publish(self._numeric(estimate, stamp))
+        self._feedforward_out.publish(self._feedforward(estimate, stamp))
         self._estimates += 1
         self._last_estimate = estimate
         due = estimate.stamp_s - self._last_marker_s
@@ -498,7 +505,9 @@ def _cdr_parser(role: str) -> Callable[[bytes], Any]:
         except Exception as err:  # rclpy raises RuntimeError, TypeError, ... for bad bytes
             raise InputError(f'{role}: the message is no {contract.INPUT_TOPICS[role].msgtype} '
                              f'({err})', reason='malformed') from err
-    return stream_decoder(contract.INPUT_TOPICS[role].msgtype, fallback)
+    msgtype = contract.INPUT_TOPICS[role].msgtype
+    # A type without a view (WrenchStamped: one message every few ticks) goes to rclpy.
+    return stream_decoder(msgtype, fallback) if msgtype in VIEWS else fallback
 
 
 def apply_realtime_priority(node: EstimatorNode) -> None:

@@ -4,10 +4,13 @@ Message builders of the estimator node: numeric output, RViz markers, diagnostic
 The numeric output is a ``sensor_msgs/JointState`` used as the stamped, name-indexed array of
 common_interfaces (as the input contract uses it for slip): ``name[i]`` names a quantity,
 ``position[i]`` is its value, ``velocity`` and ``effort`` are empty (not carried). The names
-are the shared CSV column names of ``tractor-pitch analyze`` (``bf_share``, ``gamma_deg``,
-...) plus the forces and moments in SI units, each followed by its ``_std`` entry; an
-undefined quantity (alpha and gamma before braking, paper Fig. 10) is NaN. The field-by-field
-table is in ``docs/node.md``.
+are the CSV column names of ``tractor-pitch analyze`` (``bf_share``, ...) plus the forces
+and moments, each followed by its ``_std`` entry, all in SI units on the wire (REP-103): an
+angle the CSV carries in degrees (``gamma_deg``, ``pitch_deg``) is here in radians, named
+``*_rad``. An undefined quantity (alpha and gamma before braking, paper Fig. 10) is NaN.
+The controller's feedforward is also a ``geometry_msgs/WrenchStamped`` on
+``pitch_feedforward`` (:class:`FeedforwardOutput`). The field-by-field table is in
+``docs/node.md``.
 """
 
 from __future__ import annotations
@@ -30,14 +33,26 @@ OUTPUT_TOPIC = 'pitch_estimate'
 """Numeric output (relative, remappable)."""
 MARKER_TOPIC = 'pitch_markers'
 """RViz markers (relative, remappable)."""
+FEEDFORWARD_TOPIC = 'pitch_feedforward'
+"""The controller's feedforward, a WrenchStamped in the front axle frame (relative)."""
 DIAGNOSTICS_TOPIC = '/diagnostics'
 """Diagnostics, absolute as the diagnostics aggregator expects."""
 
-VALUE_FIELDS: tuple[tuple[str, str], ...] = (
+
+def wire_name(column: str) -> str:
+    """Return the message name of a CSV column: ``*_deg(_std)`` becomes ``*_rad(_std)``."""
+    for deg, rad in (('_deg', '_rad'), ('_deg_std', '_rad_std')):
+        if column.endswith(deg):
+            return column[:-len(deg)] + rad
+    return column
+
+
+VALUE_FIELDS: tuple[tuple[str, str], ...] = tuple(
+    (wire_name(column), attribute) for column, attribute in
     tuple((column, column) for column in CSV_COLUMNS[1:]) + tuple(EXTRA_COLUMNS.items()))
 """(message name, ``Estimate`` attribute) of each quantity: the names are the CSV columns of
 ``tractor-pitch analyze`` (the shared columns, then the estimator's extra ones, forces named
-as in ``truth.csv``); each is followed by ``<name>_std``."""
+as in ``truth.csv``), angles in radians as ``*_rad``; each is followed by ``<name>_std``."""
 
 STATUS_FIELDS: tuple[str, ...] = ('alpha_defined', 'regime')
 """Status entries: ``alpha_defined`` 1/0; ``regime`` +1 braking, -1 traction, 0 coasting."""
@@ -51,6 +66,17 @@ OUTPUT_NAMES: tuple[str, ...] = tuple(
 
 _ATTRIBUTES = tuple(a for _, attribute in VALUE_FIELDS for a in (attribute, f'{attribute}_std'))
 _VALUES = operator.attrgetter(*_ATTRIBUTES)
+_DEGREE_SLOTS = tuple(i for i, a in enumerate(_ATTRIBUTES) if a.endswith(('_deg', '_deg_std')))
+"""Positions of the values the ``Estimate`` holds in degrees (sent in radians)."""
+_RAD_PER_DEG = math.pi / 180.0
+
+
+def _si_values(estimate: Any) -> list[float]:
+    """Return the values of :data:`VALUE_FIELDS` and their std, angles in radians."""
+    values = list(_VALUES(estimate))
+    for i in _DEGREE_SLOTS:
+        values[i] *= _RAD_PER_DEG
+    return values
 
 
 def estimate_values(estimate: Any) -> list[float]:
@@ -60,7 +86,7 @@ def estimate_values(estimate: Any) -> list[float]:
     The estimate's quantities are floats, NaN where undefined (one C-level attribute fetch:
     this runs at the IMU rate).
     """
-    values = list(_VALUES(estimate))
+    values = _si_values(estimate)
     values.append(1.0 if estimate.alpha_defined else 0.0)
     values.append(REGIME_CODES.get(estimate.regime, math.nan))
     return values
@@ -113,13 +139,40 @@ class NumericOutput:
     def __call__(self, estimate: Any, stamp: Time) -> bytes:
         """Serialise ``estimate``, stamped with the input time ``stamp``."""
         return self._cdr.pack(b'\x00\x01\x00\x00', stamp.sec, stamp.nanosec, self._fixed,
-                              *_VALUES(estimate), 1.0 if estimate.alpha_defined else 0.0,
+                              *_si_values(estimate), 1.0 if estimate.alpha_defined else 0.0,
                               REGIME_CODES.get(estimate.regime, math.nan), 0, 0)
 
 
 def values_by_name(msg: JointState) -> dict[str, float]:
     """Invert :class:`NumericOutput` for consumers: quantity name -> value."""
     return dict(zip(msg.name, msg.position))
+
+
+class FeedforwardOutput:
+    """
+    Builder of ``pitch_feedforward``, a serialised (CDR) ``geometry_msgs/WrenchStamped``.
+
+    In the front axle frame ``frame_id`` (x forward, z up, REP-103): ``wrench.force.z`` is
+    the front force that holds the body level, N (positive lifts the body's front: Q / l
+    plus the tyres' part, ``Estimate.level_front_force_n``); ``wrench.torque.y`` is the
+    pitch moment Q about the rear axle O, N m (positive about +y, nose down, Eq. 25); the
+    other components are 0. As :class:`NumericOutput`, the bytes before the values are laid
+    out once; they deserialise to the same message (tested).
+    """
+
+    def __init__(self, frame_id: str) -> None:
+        raw = frame_id.encode()
+        payload = bytearray(8)  # header.stamp
+        payload.extend(struct.pack('<I', len(raw) + 1) + raw + b'\0')
+        payload.extend(bytes(-len(payload) % 8))  # the Vector3 doubles align to 8
+        self._fixed = bytes(payload[8:])
+        self._cdr = struct.Struct(f'<4siI{len(self._fixed)}s6d')
+
+    def __call__(self, estimate: Any, stamp: Time) -> bytes:
+        """Serialise the feedforward of ``estimate``, stamped with the input time."""
+        return self._cdr.pack(b'\x00\x01\x00\x00', stamp.sec, stamp.nanosec, self._fixed,
+                              0.0, 0.0, estimate.level_front_force_n,
+                              0.0, estimate.pitch_moment_nm, 0.0)
 
 
 # --- RViz markers ---------------------------------------------------------------------------

@@ -15,11 +15,13 @@ from tractor_pitch_ros.core.models.base import InputModel
 from tractor_pitch_ros.core.models.brake_torque import BrakeTorqueModel
 from tractor_pitch_ros.core.models.ground_speed import GroundSpeedModel
 from tractor_pitch_ros.core.models.imu import ImuModel
+from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel
 from tractor_pitch_ros.core.models.wheel_slip import WheelSlipModel
 from tractor_pitch_ros.core.models.wheel_torque import WheelTorqueModel
 
 INPUT_MODELS: tuple[type[InputModel], ...] = (
-    WheelTorqueModel, BrakeTorqueModel, WheelSlipModel, GroundSpeedModel, ImuModel)
+    WheelTorqueModel, BrakeTorqueModel, WheelSlipModel, GroundSpeedModel, SuspensionForceModel,
+    ImuModel)
 """The input models, in the order samples with equal stamps are assimilated (IMU last)."""
 
 ROLE_ORDER: tuple[str, ...] = tuple(model.role for model in INPUT_MODELS)

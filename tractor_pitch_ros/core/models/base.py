@@ -33,6 +33,10 @@ class SensorFacts:
     """The last ``wheel_torque`` sample carried a hub torque."""
     wheel_speed_recent: bool = False
     """The last ``wheel_torque`` sample carried a wheel speed."""
+    suspension_force_measured_n: float = math.nan
+    """The last accepted ``front_suspension_force``, N (nan: none since the last reset)."""
+    suspension_force_n: float = 0.0
+    """The actuator force F_a the pitch model applies now, N (0 without a live input)."""
 
     def clear(self) -> None:
         """Forget every fact (at a reset)."""

@@ -1,0 +1,83 @@
+"""
+``front_suspension_force``: the force of an active front suspension's actuator, an input of Eq. 25.
+
+An actuator in parallel with the front spring-damper acts between the front axle and the body
+with the arm l about the rear axle O, as the spring force does (Eq. 2). With its force F_a
+(N, positive lifts the body's front) the pitch equation of the suspension becomes::
+
+    J phi'' + r_f l^2 phi' + k_f l^2 phi = Q - l F_a            (Eq. 25 with the actuator)
+
+so the steady pitch is (Q - l F_a) / (k_f l^2). F_a is internal to the sprung and unsprung
+masses: at equilibrium the tyre loads, hence the tyre pitch of Eq. (39), do not change with
+it, and Q (the braking forces) neither. The filter therefore takes F_a as a known input of
+the suspension pitch's dynamics (as the gyro is the input of the strapdown pitch), not as a
+measurement of a state: the measured body pitch the actuator causes is explained by F_a,
+and cannot be read as a change of the force split. The force's own error (a measurement's,
+or the lag of an actuator behind its command where only the command is known) enters as
+process noise of phi' (:meth:`SuspensionForceModel.rate_psd`).
+
+Without the input (a passive tractor) the pitch path assumes F_a = 0 and says so in the
+filter's health (``pitch_model``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+from tractor_pitch_ros.core.ekf import Rows
+from tractor_pitch_ros.core.models.base import InputModel, Prior, SensorFacts
+from tractor_pitch_ros.core.state import MRAD
+from tractor_pitch_ros.core.vehicle import VehicleModel
+
+ROLE = 'front_suspension_force'
+
+
+@dataclass(frozen=True)
+class SuspensionForceSample:
+    """``front_suspension_force``: actuator force F_a, N (positive lifts the body's front)."""
+
+    stamp_s: float
+    force_n: float
+
+
+class SuspensionForceModel(InputModel):
+    """
+    The actuator force as the input of the suspension pitch (Eq. 25 with Q - l F_a).
+
+    A sample adds no row: it sets the force the prediction applies from then on (the last
+    sample in stamp order, held until the next, dropped to 0 when the input goes stale).
+    """
+
+    role = ROLE
+    sample_type = SuspensionForceSample
+    stale_setting = 'stale_wheel_s'
+    max_force_n = 1.0e5
+    """Forces beyond this are out of range, N (ten times the paper tractor's weight share)."""
+    relative_error = 0.05
+    """Error of the force as the pitch sees it, relative (a command's lag, a load cell's gain)."""
+    absolute_error_n = 50.0
+    """Its absolute part, N."""
+
+    def assimilate(self, sample: SuspensionForceSample, age_s: float, prior: Prior,
+                   facts: SensorFacts, rows: Rows) -> Optional[str]:
+        """Take the force for the prediction; refuse a non-finite or out-of-range one."""
+        force = sample.force_n
+        if not math.isfinite(force):
+            return 'not_finite'
+        if abs(force) > self.max_force_n:
+            return 'out_of_range'
+        facts.suspension_force_measured_n = force
+        return None
+
+    def rate_psd(self, vehicle: VehicleModel, force_n: float) -> float:
+        """
+        PSD of the white noise the force's error adds to phi', (mrad/s)^2 / s.
+
+        An error e of F_a accelerates the pitch by l e / J (Eq. 25); correlated over
+        ``model_error_time_s`` T it random-walks phi' with the PSD (l e / J)^2 T.
+        """
+        error = self.relative_error * abs(force_n) + self.absolute_error_n
+        return ((vehicle.wheelbase_m * error / vehicle.inertia_kg_m2 / MRAD) ** 2
+                * self.settings.model_error_time_s)
