@@ -13,6 +13,10 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <!-- config.py finds the installed config/ through the ament index -->
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/tractor_pitch.launch.py (ros2 launch, launch_ros) -->
+  <exec_depend>ros2launch</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
@@ -30,6 +34,7 @@
   <!-- the same rosbags as requirements.txt: the reader and writer are tested with it -->
   <exec_depend version_eq="0.11.9">python3-rosbags-pip</exec_depend>
 
+  <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

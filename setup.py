@@ -12,7 +12,8 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
-        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}', ['package.xml', 'LICENSE']),
+        (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/config/design', glob('config/design/*.yaml')),
         (f'share/{PACKAGE}/config/manoeuvres', glob('config/manoeuvres/*.yaml')),
@@ -29,6 +30,8 @@ setup(
             'tractor-pitch = tractor_pitch_ros.cli:main',
             'pitch_estimator = tractor_pitch_ros.nodes.estimator_node:main',
             'bag_replay = tractor_pitch_ros.nodes.replay_node:main',
+            'tractor_sim = tractor_pitch_ros.nodes.sim_node:main',
+            'suspension_controller = tractor_pitch_ros.nodes.controller_node:main',
         ],
     },
 )
