@@ -32,16 +32,18 @@ from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.estimator import PitchEstimator
 from tractor_pitch_ros.demo import BANDS, compare, read_csv, simulate, steady_phase
 from tractor_pitch_ros.nodes import processes
-from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES
+from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES, csv_name, wire_name
 
 COLUMNS = tuple(dict.fromkeys(b.column for b in BANDS))
-_INDEX = [OUTPUT_NAMES.index(c) for c in COLUMNS]
+_INDEX = [OUTPUT_NAMES.index(wire_name(c)) for c in COLUMNS]
+_SCALE = [csv_name(wire_name(c))[1] for c in COLUMNS]
+"""Radians on the wire to the CSV's degrees."""
 
 
 def _keep(msg) -> tuple[float, ...]:
     """Only the stamp and the compared quantities: a 10-minute run stays small."""
     return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
-            *(msg.position[i] for i in _INDEX))
+            *(msg.position[i] * k for i, k in zip(_INDEX, _SCALE)))
 
 
 def rss_kib(pid: int) -> int:

@@ -25,7 +25,7 @@ import numpy as np
 from tractor_pitch_ros import paper, plots
 from tractor_pitch_ros.config import load_params, shipped_config_path
 from tractor_pitch_ros.core.errors import TractorPitchError
-from tractor_pitch_ros.nodes import processes
+from tractor_pitch_ros.nodes import outputs, processes
 
 SEED = 1
 """Seed of the demo's simulated run (sensor noise and per-run constant errors)."""
@@ -199,12 +199,17 @@ def record_run(bag: Path, out: Path) -> tuple[list, dict[str, dict[str, str]]]:
 
 
 def write_estimates(estimates: list, path: Path) -> dict[str, np.ndarray]:
-    """Write the recorded output as CSV (``time_s`` plus every output name); return columns."""
+    """
+    Write the recorded output as CSV (``time_s`` plus every output); return the columns.
+
+    The CSV is for people: the message's radians (``*_rad``) become the CSV's degrees
+    (``*_deg``), the names those of ``analyze``.
+    """
     if not estimates:
         raise TractorPitchError('the estimator published nothing; see estimator.log')
-    names = list(estimates[0].name)
-    table = np.array([[m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, *m.position]
-                      for m in estimates])
+    names, scales = zip(*map(outputs.csv_name, estimates[0].name))
+    table = np.array([[m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                       *(np.asarray(m.position) * scales)] for m in estimates])
     with open(path, 'w', newline='', encoding='utf-8') as handle:
         writer = csv.writer(handle)
         writer.writerow(['time_s', *names])

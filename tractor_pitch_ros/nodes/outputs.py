@@ -47,6 +47,14 @@ def wire_name(column: str) -> str:
     return column
 
 
+def csv_name(name: str) -> tuple[str, float]:
+    """Invert :func:`wire_name`: the CSV column of a message name and its factor to it."""
+    for rad, deg in (('_rad', '_deg'), ('_rad_std', '_deg_std')):
+        if name.endswith(rad):
+            return name[:-len(rad)] + deg, 180.0 / math.pi
+    return name, 1.0
+
+
 VALUE_FIELDS: tuple[tuple[str, str], ...] = tuple(
     (wire_name(column), attribute) for column, attribute in
     tuple((column, column) for column in CSV_COLUMNS[1:]) + tuple(EXTRA_COLUMNS.items()))
