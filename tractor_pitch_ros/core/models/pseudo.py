@@ -25,7 +25,10 @@ def pitch_relation_row(model: VehicleModel) -> np.ndarray:
 
     The strapdown pitch equals the suspension pitch of Eq. (25) plus the tyre pitch of
     Eq. (39) up to the model error pe, a slowly varying state: a constant model error then
-    cannot pass for a gyro bias.
+    cannot pass for a gyro bias. An active suspension's force F_a enters through phi, whose
+    dynamics carry Q - l F_a (:mod:`~tractor_pitch_ros.core.models.suspension_force`); the
+    tyre pitch does not depend on it (the force is internal to body and axle), so the row
+    is the same with and without the actuator.
     """
     row = np.zeros(N_STATES)
     row[X.th] = 1.0

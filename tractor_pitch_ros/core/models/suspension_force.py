@@ -31,8 +31,6 @@ from tractor_pitch_ros.core.models.base import InputModel, Prior, SensorFacts
 from tractor_pitch_ros.core.state import MRAD
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
-ROLE = 'front_suspension_force'
-
 
 @dataclass(frozen=True)
 class SuspensionForceSample:
@@ -50,11 +48,11 @@ class SuspensionForceModel(InputModel):
     sample in stamp order, held until the next, dropped to 0 when the input goes stale).
     """
 
-    role = ROLE
+    role = 'front_suspension_force'
     sample_type = SuspensionForceSample
     stale_setting = 'stale_wheel_s'
     max_force_n = 1.0e5
-    """Forces beyond this are out of range, N (ten times the paper tractor's weight share)."""
+    """Forces beyond this are out of range, N (four times the paper tractor's weight)."""
     relative_error = 0.05
     """Error of the force as the pitch sees it, relative (a command's lag, a load cell's gain)."""
     absolute_error_n = 50.0
