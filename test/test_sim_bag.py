@@ -39,8 +39,10 @@ def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage
     counts: dict[str, int] = {}
     efforts = orientations = 0
     with Reader(bag) as reader:
+        # Every input of the contract but an active suspension's force: the tractor is passive.
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            f'/{role}': spec.msgtype for role, spec in INPUT_TOPICS.items()}
+            f'/{role}': spec.msgtype for role, spec in INPUT_TOPICS.items()
+            if role != 'front_suspension_force'}
         for conn in reader.connections:
             (qos,) = conn.ext.offered_qos_profiles
             assert (qos.reliability.name, qos.durability.name) == ('BEST_EFFORT', 'VOLATILE')
