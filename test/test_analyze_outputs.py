@@ -126,9 +126,12 @@ def test_bag_out_holds_the_nodes_output_topics_equal_to_the_csv(bags, tmp_path):
                 estimates.append(dict(zip(msg.name, msg.position.tolist())))
                 stamps.append(timestamp)
     assert stamps == [int(row[1]) for row in _csv_rows(out)[1:]]
-    for column in ('bf_share', 'alpha', 'hsf_100_m', 'pitch_deg', 'B_f_n_std'):
+    for column in ('bf_share', 'alpha', 'hsf_100_m', 'B_f_n_std'):
         np.testing.assert_allclose([e[column] for e in estimates], rows[column],
                                    rtol=1e-9, equal_nan=True, err_msg=column)
+    # On the wire in radians (REP-103), in the CSV in degrees.
+    np.testing.assert_allclose(np.degrees([e['pitch_rad'] for e in estimates]),
+                               rows['pitch_deg'], rtol=1e-9, equal_nan=True)
 
 
 def test_ctrl_c_leaves_a_complete_csv_and_events_table_of_what_was_processed(tmp_path):

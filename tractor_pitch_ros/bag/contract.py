@@ -177,10 +177,10 @@ def ground_speed_sample(msg: Any, role: str = 'ground_speed', origin_ns: int = 0
     return GroundSpeedSample(stamp, speed)
 
 
-def suspension_force_sample(msg: Any, role: str = 'front_suspension_force'
-                            ) -> SuspensionForceSample:
+def suspension_force_sample(msg: Any, role: str = 'front_suspension_force',
+                            origin_ns: int = 0) -> SuspensionForceSample:
     """Decode a ``front_suspension_force`` WrenchStamped (``wrench.force.z``, N)."""
-    stamp = _check_stamp(role, msg)
+    stamp = _check_stamp(role, msg, origin_ns)
     force = float(msg.wrench.force.z)
     if math.isinf(force):
         raise InputError(f'{role}: wrench.force.z is infinite', reason='infinite_value')
