@@ -108,3 +108,65 @@ def test_reported_std_are_consistent_with_the_errors_over_seeded_runs():
         assert q['nees_low'] <= q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f}'
         assert q['cover2'] >= 0.75, f'{name}: 2-std coverage {q["cover2"]:.2f}'
     assert 0.02 < summary['nis']['per_dof'] < 2.0
+
+
+@functools.lru_cache(maxsize=None)
+def day_run(driveline, brakes):
+    """The short stop-and-go day of test_stop_and_go (seed 4) through a bag, and its truth."""
+    import tempfile
+    from tractor_pitch_ros.bag.writer import write_bag
+    from tractor_pitch_ros.cli.analyze import bag_samples
+    from tractor_pitch_ros.config import load_params
+    from tractor_pitch_ros.core.estimator import PitchEstimator
+    from tractor_pitch_ros.sim.manoeuvres import WorkingDay
+    from tractor_pitch_ros.sim.run import run_scenario
+    params = load_params().replace(driveline=driveline, brake_location=brakes)
+    day = WorkingDay(minutes=1.0, events=4, brake_g=(-0.3, -0.5), traction_g=(0.1, 0.2),
+                     speed_m_s=(6.0, 10.0))
+    result = run_scenario(params, day, sensor_set='production', seed=4)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_bag(Path(tmp) / 'bag', result.sensors)
+        estimator = PitchEstimator(params)
+        rows = [e for e in map(estimator.process, bag_samples(Path(tmp) / 'bag'))
+                if e is not None]
+    t = np.array([r.stamp_s for r in rows])
+    truth = {k: np.interp(t, result.truth['time_s'], v) for k, v in result.truth.items()}
+    return rows, t, truth
+
+
+def phases(mask, t, skip_s):
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    return [r[t[r] >= t[r[0]] + skip_s] for r in
+            (np.arange(a, b) for a, b in zip(edges[::2], edges[1::2]))
+            if t[r[-1]] - t[r[0]] > 2.0 * skip_s]
+
+
+@pytest.mark.slow
+def test_a_4x2_front_axle_carries_no_force_while_coasting_after_a_pull_away():
+    # The 4x2's undriven front wheels carry only their braking force: no phantom
+    # circulating force after traction and standstill (it was +-700 N and -0.28 deg here).
+    rows, t, truth = day_run('4x2', 'body')
+    brake = truth['front_brake_nm'] + truth['rear_brake_nm']
+    coast = (brake == 0) & (truth['drive_nm'] == 0) & (truth['speed_m_s'] > 1.0)
+    front = np.array([r.braking_front_n for r in rows])
+    pitch = np.array([r.pitch_deg for r in rows])
+    share = np.array([r.bf_share for r in rows])
+    windows = phases(coast, t, 0.5)
+    assert len(windows) == 2
+    for w in windows:
+        assert np.abs(front[w]).mean() < 150.0
+        assert np.abs(pitch[w] - truth['pitch_deg'][w]).mean() < 0.05
+    for w in phases((brake > 0) & (truth['speed_m_s'] > 1.5), t, 0.8):
+        assert np.nanmean(share[w]) == pytest.approx(truth['bf_share'][w].mean(), abs=0.03)
+
+
+@pytest.mark.slow
+def test_a_4x4_coasting_after_a_pull_away_shows_the_circulating_force():
+    # The faster front wheels (lead 1.009) pull while the rear ones resist (Section 4.2);
+    # a pull-away's low-speed slips no longer pass for rolling radius errors.
+    rows, t, truth = day_run('4x4', 'hub')
+    brake = truth['front_brake_nm'] + truth['rear_brake_nm']
+    coast = (brake == 0) & (truth['drive_nm'] == 0) & (truth['speed_m_s'] > 1.0)
+    front = np.array([r.braking_front_n for r in rows])
+    for w in phases(coast, t, 0.5):
+        assert front[w].mean() == pytest.approx(truth['B_f_n'][w].mean(), abs=150.0)

@@ -108,10 +108,11 @@ def test_the_line_is_defined_in_every_braking_event(day):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason='estimator: after a pull-away from rest and the '
-                   'coasting before a braking event, the front share of that event is '
-                   '0.09-0.12 too high with production sensors (0.680 vs 0.559 at -0.3 g, '
-                   '0.747 vs 0.655 at -0.5 g); the paper run from 15 m/s is within 0.01')
+@pytest.mark.xfail(strict=True, reason='estimator: after a pull-away from rest the front '
+                   'share of the next braking event from 6-10 m/s is 0.055 too high with '
+                   'production sensors (0.613 vs 0.559 at -0.3 g, 0.710 vs 0.655 at -0.5 g; '
+                   'it was 0.09-0.12), within 1.5 of its std: the 4x4 split rests on the '
+                   'front/rear slip compliance ratio; the paper run from 15 m/s is within 0.01')
 def test_the_share_is_right_in_every_braking_event(day):
     est, truth = day['est'], day['truth']
     for rows in braking_windows(day):

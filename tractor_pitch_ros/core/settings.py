@@ -57,6 +57,14 @@ class EstimatorSettings:
     torque_balance_noise_nm: float = num(30.0, 'N m', 'model error of the axle torque '
                                          'balance at the hub input (wheel inertia, losses)',
                                          0.01, 1e5)
+    free_axle_balance_noise_nm: float = num(3.0, 'N m', 'model error of the torque balance '
+                                            'of a 4x2\'s undriven front axle at its brakes '
+                                            '(bearing and rolling losses): that axle carries '
+                                            'only its braking force', 0.01, 1e5)
+    standstill_speed_m_s: float = num(0.3, 'm/s', 'below this speed the brake torque is a '
+                                      'holding capacity, not the torque the wheels '
+                                      'transmit: the torque balance is not applied',
+                                      0.0, 100.0)
     pitch_model_error_rad: float = num(1.2e-3, 'rad', 'prior of the error of the pitch '
                                        'model (Eqs. 25, 39) against the body pitch',
                                        1e-7, 1.0)
@@ -140,9 +148,10 @@ class EstimatorSettings:
                                'of range', 1.0, 1e7)
     max_speed_m_s: float = num(60.0, 'm/s', 'speeds beyond this are out of range', 0.1, 1e3)
     max_slip: float = num(1.0, '1', 'slip ratios beyond this are out of range', 0.01, 100.0)
-    min_slip_speed_m_s: float = num(1.0, 'm/s', 'below this speed slip and wheel spin are '
-                                    'not used (the slip ratio is singular at rest)',
-                                    0.0, 100.0)
+    min_slip_speed_m_s: float = num(3.0, 'm/s', 'below this speed slip and wheel spin are '
+                                    'not used (the slip ratio is singular at rest; below '
+                                    'it a pull-away\'s slips would set the slip offsets of '
+                                    'the day)', 0.0, 100.0)
     stale_imu_s: float = num(0.05, 's', 'IMU silent this long: stale', 1e-3, 100.0)
     stale_brake_s: float = num(0.1, 's', 'brake torque silent this long: stale',
                                1e-3, 100.0)

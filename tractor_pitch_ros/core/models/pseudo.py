@@ -72,17 +72,28 @@ class PseudoMeasurements:
         self.settings = settings
         self._pitch_row = sparse(pitch_relation_row(vehicle))
         self._balance_rows = [sparse(row) for row in torque_balance_rows(vehicle)]
+        # A 4x2's front axle is not driven: its balance (the first row) holds up to bearing
+        # and rolling losses, not the driveline's model error.
+        noise = [settings.torque_balance_noise_nm] * len(self._balance_rows)
+        if not vehicle.four_by_four:
+            noise[0] = settings.free_axle_balance_noise_nm
+        self._balance_noise_kn = [n / KN for n in noise]
 
     def add_rows(self, x: Sequence[float], tick_dt_s: float, imu_ok: bool, brake_seen: bool,
                  rows: Rows) -> None:
-        """Add the rows that apply at the prior ``x`` (ungated, group ``''``)."""
+        """
+        Add the rows that apply at the prior ``x`` (ungated, group ``''``).
+
+        The torque balance needs rolling wheels: at a standstill the brake torque reading is
+        the brakes' holding capacity, which the wheels need not transmit (it would pass for
+        an engine torque and a brake gain error that outlive the stop).
+        """
         s = self.settings
         if imu_ok:
             _add_zero_row(rows, x, self._pitch_row, (s.pitch_noise_rad / MRAD) ** 2)
-        if not brake_seen:
+        if not brake_seen or abs(x[X.v]) < s.standstill_speed_m_s:
             return
         per_update = s.model_error_time_s / max(tick_dt_s, 1e-4)
-        var = ((s.torque_balance_noise_nm + s.transient_torque_s * abs(x[X.Fd])) / KN) ** 2 \
-            * per_update
-        for row in self._balance_rows:
-            _add_zero_row(rows, x, row, var)
+        transient = s.transient_torque_s * abs(x[X.Fd]) / KN
+        for row, noise in zip(self._balance_rows, self._balance_noise_kn):
+            _add_zero_row(rows, x, row, (noise + transient) ** 2 * per_update)
