@@ -15,15 +15,27 @@ torque reaches 90 % of its final value until the speed falls below 3 m/s; for tr
 - NIS: mean normalised innovation squared per degree of freedom of every tick.
 
 Usage: ``python bench/report_accuracy.py [SEEDS]`` (default 50; the test suite uses fewer).
+
+``python bench/report_accuracy.py --envelope [--seeds N] [--only CELL ...]`` prints the
+operating envelope of issue 13 on this simulator, one markdown row per cell (beside
+``bench/report_blind.py``, the same cells on the blind truth): median / 90th percentile over
+the seeds of the steady-phase p95 |error| of bf_share, alpha, hsf_100_m (mm) and pitch_deg,
+the 2-sigma coverage of the share and the pitch, and the share's NEES (mean over seeds).
+Rates ``bus`` are IMU 100 Hz, wheel speeds and brake torque 50 Hz, radar 20 Hz; ``iso``
+is that with 10 Hz wheel-based and radar speeds. Corner cells fix one constant error at
++-2 sigma of the standard profile (the others drawn from the seed).
 """
 
 from __future__ import annotations
 
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
+import argparse
+import dataclasses
 import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Optional
 
 import numpy as np
 from scipy.stats import chi2
@@ -32,7 +44,17 @@ from tractor_pitch_ros.bag.writer import write_bag
 from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.estimator import PitchEstimator
+from tractor_pitch_ros.sim import run as sim_run
 from tractor_pitch_ros.sim.run import run_scenario
+from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
+
+# Input rates of the envelope as profiles of their own (this script's process only).
+for _name, _rates in (('bus', dict(imu_rate_hz=100.0, brake_rate_hz=50.0, wheel_rate_hz=50.0,
+                                   hub_rate_hz=100.0, radar_rate_hz=20.0)),
+                      ('iso', dict(imu_rate_hz=100.0, brake_rate_hz=50.0, wheel_rate_hz=10.0,
+                                   hub_rate_hz=100.0, radar_rate_hz=10.0))):
+    PROFILES.setdefault(_name, dataclasses.replace(PROFILES['standard'], **_rates))
+    sim_run.SURFACES.setdefault(_name, sim_run.SURFACES['standard'])
 
 QUANTITIES = (('bf_share', 'bf_share'), ('alpha', 'alpha'), ('hsf_100_m', 'hsf_100_m'),
               ('pitch_deg', 'pitch_deg'), ('pitch_pred_deg', 'pitch_deg'))
@@ -71,11 +93,51 @@ def steady_window(truth: dict[str, np.ndarray], manoeuvre: str) -> tuple[float, 
     return t90 + 0.5, float(slow[0] if slow.size else t[-1])
 
 
+CORNERS = {
+    'radar_scale_plus': ('radar_scale', lambda p: 1.0 + 2.0 * p.radar_scale_error),
+    'radar_scale_minus': ('radar_scale', lambda p: 1.0 - 2.0 * p.radar_scale_error),
+    'accel_bias_plus': ('accel_bias_m_s2', lambda p: 2.0 * p.accel_bias_m_s2),
+    'brake_gain_front_plus': ('brake_gain', None),
+    'radius_front_plus': ('radius_scale', None),
+}
+"""Constant errors fixed at 2 sigma of the profile for the corner cells."""
+
+
+def _cornered(corner: str):
+    """draw_errors with one constant error fixed at its corner (the others from the seed)."""
+    field, value = CORNERS[corner]
+
+    def draw(profile, rng):
+        errors = draw_errors(profile, rng)
+        if corner == 'brake_gain_front_plus':
+            fixed: Any = (1.0 + 2.0 * profile.brake_gain_error, errors.brake_gain[1])
+        elif corner == 'radius_front_plus':
+            fixed = (1.0 + 2.0 * profile.radius_error, errors.radius_scale[1])
+        else:
+            fixed = value(profile)
+        return dataclasses.replace(errors, **{field: fixed})
+    return draw
+
+
 def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
-             driveline: str = '4x4') -> RunResult:
+             driveline: str = '4x4', *, profile: str = 'standard', brakes: Optional[str] = None,
+             mass_scale: float = 1.0, implement_kg: float = 0.0,
+             corner: Optional[str] = None) -> RunResult:
     """One seeded run through a real bag; errors against the truth over the steady phase."""
     params = load_params().replace(driveline=driveline)
-    result = run_scenario(params, manoeuvre, accel_g, sensor_set=sensors, seed=seed)
+    if brakes:
+        params = params.replace(brake_location=brakes)
+    if mass_scale != 1.0:
+        params = params.replace(mass_kg=params.mass_kg * mass_scale)
+    if implement_kg:
+        params = params.replace(implement_mass_kg=implement_kg)
+    if corner:
+        sim_run.draw_errors = _cornered(corner)
+    try:
+        result = run_scenario(params, manoeuvre, accel_g, sensor_set=sensors, seed=seed,
+                              profile=profile)
+    finally:
+        sim_run.draw_errors = draw_errors
     with tempfile.TemporaryDirectory() as tmp:
         write_bag(Path(tmp) / 'bag', result.sensors)
         samples = list(bag_samples(Path(tmp) / 'bag'))
@@ -139,7 +201,80 @@ CASES = (('production', 'brake', -0.5, '4x4'), ('production', 'brake', -0.3, '4x
          ('instrumented', 'brake', -0.5, '4x2'))
 
 
+ENVELOPE: dict[str, dict[str, Any]] = {
+    '-0.5g standard': dict(accel_g=-0.5),
+    '-0.3g standard': dict(accel_g=-0.3),
+    '-0.5g bus': dict(accel_g=-0.5, profile='bus'),
+    '-0.3g bus': dict(accel_g=-0.3, profile='bus'),
+    '-0.5g iso': dict(accel_g=-0.5, profile='iso'),
+    '-0.15g standard': dict(accel_g=-0.15),
+    '-0.6g standard': dict(accel_g=-0.6),
+    '-0.5g instrumented': dict(accel_g=-0.5, sensors='instrumented'),
+    '-0.3g instrumented': dict(accel_g=-0.3, sensors='instrumented'),
+    '-0.5g field soil': dict(accel_g=-0.5, profile='field-soil'),
+    '-0.3g 4x2': dict(accel_g=-0.3, driveline='4x2'),
+    '-0.5g body brakes': dict(accel_g=-0.5, brakes='body'),
+    '-0.5g mass +20%': dict(accel_g=-0.5, mass_scale=1.2),
+    '-0.5g mass -20%': dict(accel_g=-0.5, mass_scale=0.8),
+    '-0.5g implement 800 kg': dict(accel_g=-0.5, implement_kg=800.0),
+    **{f'-0.5g {corner}': dict(accel_g=-0.5, corner=corner) for corner in CORNERS},
+    '+0.3g traction': dict(accel_g=0.3, manoeuvre='traction'),
+}
+"""The cells of the operating envelope (names as in bench/report_blind.py)."""
+
+
+def envelope_cell(cell: dict[str, Any], seeds: int) -> str:
+    """One markdown row: median / 90th pct of e95 over seeds, 2-sigma coverage, share NEES."""
+    cell = dict(cell)
+    sensors = cell.pop('sensors', 'production')
+    accel = cell.pop('accel_g')
+    manoeuvre = cell.pop('manoeuvre', 'brake')
+    driveline = cell.pop('driveline', '4x4')
+    runs = [run_case(sensors, manoeuvre, accel, seed, driveline, **cell)
+            for seed in range(seeds)]
+    cells = []
+    for name, scale in (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1e3),
+                        ('pitch_deg', 1.0)):
+        e95 = np.array([np.nanpercentile(np.abs(r.errors[name]), 95)
+                        if np.isfinite(r.errors[name]).any() else np.nan for r in runs]) * scale
+        e95 = e95[np.isfinite(e95)]
+        digits = 1 if name == 'hsf_100_m' else 3
+        cells.append(f'{np.median(e95):.{digits}f} / {np.percentile(e95, 90):.{digits}f}'
+                     if e95.size else '-')
+    for name in ('bf_share', 'pitch_deg'):
+        z = np.concatenate([r.errors[name] / r.stds[name] for r in runs])
+        z = z[np.isfinite(z)]
+        cells.append(f'{np.mean(np.abs(z) <= 2.0):.2f}' if z.size else '-')
+    nees = [np.nanmean((r.errors['bf_share'] / r.stds['bf_share']) ** 2) for r in runs
+            if np.isfinite(r.errors['bf_share']).any()]
+    cells.append(f'{np.mean(nees):.2f}' if nees else '-')
+    return ' | '.join(cells)
+
+
+def envelope(seeds: int, only: Optional[list[str]]) -> int:
+    """Print the envelope table on this simulator."""
+    print(f'{seeds} seeds per cell; steady-phase p95 |error|, median / 90th percentile over '
+          'seeds; cov = 2-sigma coverage over all steady rows; NEES of the share (mean over '
+          'seeds)\n')
+    print('| cell | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov pitch | '
+          'NEES share |')
+    print('|---|---|---|---|---|---|---|---|')
+    for name, cell in ENVELOPE.items():
+        if only and name not in only:
+            continue
+        print(f'| {name} | {envelope_cell(cell, seeds)} |')
+        sys.stdout.flush()
+    return 0
+
+
 def main() -> int:
+    if '--envelope' in sys.argv:
+        parser = argparse.ArgumentParser(description='the operating envelope (issue 13)')
+        parser.add_argument('--envelope', action='store_true')
+        parser.add_argument('--seeds', type=int, default=6)
+        parser.add_argument('--only', nargs='*', default=None)
+        args = parser.parse_args()
+        return envelope(args.seeds, args.only)
     seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 50
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]

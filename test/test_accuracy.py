@@ -112,7 +112,7 @@ def test_reported_std_are_consistent_with_the_errors_over_seeded_runs():
 
 @functools.lru_cache(maxsize=None)
 def day_run(driveline, brakes):
-    """The short stop-and-go day of test_stop_and_go (seed 4) through a bag, and its truth."""
+    """Run the short stop-and-go day of test_stop_and_go (seed 4) through a bag, with truth."""
     import tempfile
     from tractor_pitch_ros.bag.writer import write_bag
     from tractor_pitch_ros.cli.analyze import bag_samples

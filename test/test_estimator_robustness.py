@@ -25,7 +25,7 @@ from tractor_pitch_ros.core.params import GRAVITY_M_S2
 PARAMS = load_params()
 
 
-def quiet_ticks(after_s, count=EstimatorSettings().covariance_ticks):
+def quiet_ticks(after_s, count=round(EstimatorSettings().covariance_period_s / 0.002)):
     """IMU samples at rest every 2 ms after ``after_s``: enough to reach a covariance update."""
     return [ImuSample(after_s + 0.002 * k, 0.0, 0.0, math.nan) for k in range(1, count + 1)]
 

@@ -17,9 +17,10 @@ inputs' health, over these parts (see ``docs/estimator.md``):
   standard deviations.
 
 Determinism: the filter is driven by the IMU tick. Other samples are buffered; an IMU sample
-with stamp t predicts the mean to t and emits the estimate for t; every
-``covariance_ticks``-th IMU tick first assimilates every buffered sample with stamp < t (stamp
-order, ties in :data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
+with stamp t predicts the mean to t and emits the estimate for t; the first IMU tick at least
+``covariance_period_s`` after the last covariance update (a time, so the same at every IMU
+rate) first assimilates every buffered sample with stamp < t (stamp order, ties in
+:data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
 Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
 transducer set without an IMU). The output depends only on the set of messages.
 
@@ -376,7 +377,8 @@ class PitchEstimator:
         else:
             self._gyro_rate = 0.0
         self._predict_mean(t)
-        if role == 'imu' and self._ticks % self.settings.covariance_ticks:
+        if role == 'imu' and self._ticks and (
+                t - self._t_cov < self.settings.covariance_period_s - 1e-6):
             # A light tick: the mean moves on; its IMU sample (and what is buffered) waits
             # for the next covariance update.
             if imu_ok:
@@ -430,8 +432,10 @@ class PitchEstimator:
         s = self.settings
         if prior.accel_rows or prior.brake_rows:
             values = result.nis
+            # A running mean over manoeuvre_nis_time_s, whatever the IMU rate.
+            weight = -math.expm1(-self._tick_period / s.manoeuvre_nis_time_s)
             for i in prior.accel_rows:
-                self._accel_nis += 0.2 * (min(values[i], 100.0) - self._accel_nis)
+                self._accel_nis += weight * (min(values[i], 100.0) - self._accel_nis)
                 if self._accel_nis > s.manoeuvre_nis:
                     self._active_until = self._t + s.manoeuvre_hold_s
             if any(values[i] > 2.25 * s.manoeuvre_nis for i in prior.brake_rows):

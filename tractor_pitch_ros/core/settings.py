@@ -89,6 +89,9 @@ class EstimatorSettings:
                                       'force at steady state', 1e-9, 1e12)
     manoeuvre_hold_s: float = num(0.3, 's', 'a detected force change keeps the manoeuvre '
                                   'noise on this long', 0.0, 100.0)
+    manoeuvre_nis_time_s: float = num(0.008963, 's', 'time constant of the running mean of '
+                                      'the accelerometer NIS (weighted by the intervals '
+                                      'between its samples)', 1e-4, 10.0)
     manoeuvre_nis: float = num(4.0, '1', 'running mean of the accelerometer NIS (or one '
                                'brake torque NIS / 2.25) above this detects a manoeuvre',
                                0.5, 1e6)
@@ -131,9 +134,10 @@ class EstimatorSettings:
     force_prior_g: float = num(0.6, 'g', 'prior of the total and front force, in units of '
                                'the weight', 1e-3, 5.0)
     # Gating, validity and staleness.
-    covariance_ticks: int = num(5, '1', 'the covariance is propagated and updated every '
-                                'this many IMU ticks (their samples together); the mean and '
-                                'the estimate at every tick', 1, 50)
+    covariance_period_s: float = num(0.01, 's', 'the covariance is propagated and updated '
+                                     'at the first tick this long after its last update '
+                                     '(with every sample since); the mean and the estimate '
+                                     'at every tick', 0.0, 1.0)
     gate_probability: float = num(0.99999, '1', 'innovation gate: a measurement whose NIS '
                                   'exceeds this chi-square quantile is rejected',
                                   0.5, 1.0 - 1e-12)

@@ -90,9 +90,33 @@ class InputModel:
         """Check ``sample``, add its rows; return ``None`` or the reason it is refused."""
         raise NotImplementedError
 
-    def per_sample(self, rate_hz: float) -> float:
-        """Correlation factor of a model error over ``model_error_time_s`` at ``rate_hz``."""
-        return self.settings.model_error_time_s * rate_hz
+
+class SampleInterval:
+    """
+    The interval a sample of one input stands for: its stamp minus its predecessor's, s.
+
+    A model error correlated over ``model_error_time_s`` enters each sample with its variance
+    times ``model_error_time_s / interval`` (:meth:`factor`), so that the information per
+    second is the error's whatever the input's rate. The first sample, one out of stamp order
+    (or after a replay's restart) and one after a gap longer than the correlation time take
+    ``nominal_s``.
+    """
+
+    __slots__ = ('correlation_s', 'nominal_s', 'last_s')
+
+    def __init__(self, correlation_s: float, nominal_rate_hz: float) -> None:
+        """Correlation time of the model error and the input's nominal rate."""
+        self.correlation_s = correlation_s
+        self.nominal_s = min(1.0 / nominal_rate_hz, correlation_s)
+        self.last_s = -math.inf
+
+    def factor(self, stamp_s: float) -> float:
+        """Correlation factor of a sample stamped ``stamp_s``: correlation / interval >= 1."""
+        interval = stamp_s - self.last_s
+        self.last_s = stamp_s           # time going backwards (a replay) starts afresh
+        if not 1e-5 <= interval <= self.correlation_s:
+            interval = self.nominal_s
+        return self.correlation_s / interval
 
 
 def four(values: Any) -> Optional[list[float]]:

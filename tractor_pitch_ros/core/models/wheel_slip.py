@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 from tractor_pitch_ros.core.ekf import Rows
 from tractor_pitch_ros.core.measurements import WheelSlipSample
 from tractor_pitch_ros.core.models.base import (
-    InputModel, Prior, SensorFacts, any_above, any_inf, both_nan, four, mean2)
+    InputModel, Prior, SampleInterval, SensorFacts, any_above, any_inf, both_nan, four, mean2)
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import KN, X
 from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n
@@ -76,9 +76,9 @@ class WheelSlipModel(InputModel):
     stale_setting = 'stale_slip_s'
 
     def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
-        """Bind the constants; the model error's correlation factor once."""
+        """Bind the constants; the model error's correlation by the samples' intervals."""
         super().__init__(vehicle, settings)
-        self._per_sample = self.per_sample(RATE_HZ)
+        self._interval = SampleInterval(settings.model_error_time_s, RATE_HZ)
 
     def row_at_prior(self, prior: Prior, front: bool
                      ) -> tuple[float, tuple[int, ...], list[float], float]:
@@ -106,6 +106,7 @@ class WheelSlipModel(InputModel):
             # wheel_slip is computed from the wheel speeds and the radar the filter already
             # has: using it too would count the same information twice.
             return 'redundant'
+        per_sample = self._interval.factor(sample.stamp_s)
         for axle, front in ((0, True), (1, False)):
             pair = slip[2 * axle:2 * axle + 2]
             if both_nan(pair):
@@ -113,5 +114,5 @@ class WheelSlipModel(InputModel):
             value, idx, jac, model = self.row_at_prior(prior, front)
             n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
             rows.add(idx, jac, mean2(pair) - value,
-                     s.slip_noise ** 2 / n + model * self._per_sample, self.role)
+                     s.slip_noise ** 2 / n + model * per_sample, self.role)
         return None

@@ -16,7 +16,8 @@ from typing import Optional, Sequence
 from tractor_pitch_ros.core.ekf import Rows
 from tractor_pitch_ros.core.measurements import WheelTorqueSample
 from tractor_pitch_ros.core.models.base import (
-    InputModel, Prior, SensorFacts, any_above, any_inf, both_nan, four, mean2, sparse)
+    InputModel, Prior, SampleInterval, SensorFacts, any_above, any_inf, both_nan, four, mean2,
+    sparse)
 from tractor_pitch_ros.core.models.wheel_slip import slip_model, slip_model_variance
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import KN, X
@@ -71,8 +72,10 @@ class WheelTorqueModel(InputModel):
         self._torque_rows = [(sparse(row), gain) for row, gain in (
             (vehicle.front_wheel_torque_row(), X.gwf),
             (vehicle.rear_wheel_torque_row(), X.gwr))]
-        self._hub_per_sample = self.per_sample(HUB_TORQUE_RATE_HZ)
-        self._speed_per_sample = self.per_sample(WHEEL_SPEED_RATE_HZ)
+        # The model errors' correlation by the samples' intervals (the standard rates first).
+        self._hub_interval = SampleInterval(settings.model_error_time_s, HUB_TORQUE_RATE_HZ)
+        self._speed_interval = SampleInterval(settings.model_error_time_s,
+                                              WHEEL_SPEED_RATE_HZ)
 
     def speed_row_at_prior(self, prior: Prior, front: bool
                            ) -> tuple[float, tuple[int, ...], list[float], float]:
@@ -101,6 +104,8 @@ class WheelTorqueModel(InputModel):
             return 'out_of_range'
         fd = abs(x[X.Fd])
         facts.hub_torque_recent = not both_nan(eff[:2]) or not both_nan(eff[2:])
+        hub_per_sample = (self._hub_interval.factor(sample.stamp_s)
+                          if facts.hub_torque_recent else 0.0)
         for axle, (torque_row, gain) in enumerate(self._torque_rows):
             pair = eff[2 * axle:2 * axle + 2]
             if both_nan(pair):
@@ -114,13 +119,14 @@ class WheelTorqueModel(InputModel):
             # build-up violates while the forces change (correlated, see model_error_time_s).
             model = (s.hub_model_error_nm + s.transient_wheel_torque_s * fd) / KN
             rows.add(idx, jac, total - value,
-                     (sd / KN) ** 2 + model * model * self._hub_per_sample, self.role)
+                     (sd / KN) ** 2 + model * model * hub_per_sample, self.role)
         facts.wheel_speed_recent = not both_nan(vel[:2]) or not both_nan(vel[2:])
         if not facts.wheel_speed_recent:
             return None if facts.hub_torque_recent else 'no_value'
         if x[_V] <= s.min_slip_speed_m_s:
             # The hub torques (if any) are used; the wheel speeds need a rolling wheel.
             return None if facts.hub_torque_recent else 'below_minimum_speed'
+        speed_per_sample = self._speed_interval.factor(sample.stamp_s)
         for axle, front in ((0, True), (1, False)):
             pair = vel[2 * axle:2 * axle + 2]
             if both_nan(pair):
@@ -134,6 +140,6 @@ class WheelTorqueModel(InputModel):
                 jac = [jac[0], jac[1] + back * jac[0]] + jac[2:]
             n = 2 - (pair[0] != pair[0]) - (pair[1] != pair[1])
             rows.add(idx, jac, mean2(pair) - value,
-                     s.wheel_speed_noise_rad_s ** 2 / n + model * self._speed_per_sample,
+                     s.wheel_speed_noise_rad_s ** 2 / n + model * speed_per_sample,
                      self.role)
         return None
