@@ -88,6 +88,9 @@ class FilterHealth:
     unobservable: tuple[str, ...]
     covariance_condition: float
     state: dict[str, tuple[float, float]]
+    weakly_observable: tuple[str, ...] = ()
+    """Outputs the inputs determine too loosely for their targets, each with its cause (the
+    std says how loosely; ``ok`` is not affected)."""
 
     @property
     def ok(self) -> bool:
@@ -183,6 +186,8 @@ class PitchEstimator:
         self._fd_sum = 0.0
         self._tick_period = 0.002
         self._gyro_rate = 0.0
+        self._last_estimate: Optional[Estimate] = None
+        self._cov_due = -math.inf
 
     def reset(self, reason: str) -> None:
         """Forget the state (back to the priors) and the buffered samples; count the reset."""
@@ -250,7 +255,7 @@ class PitchEstimator:
         state = {name: (float(self.x[i]), float(std[i])) for i, name in enumerate(STATE_NAMES)}
         return FilterHealth(inputs, self._ticks, self._resets, self._last_reset_reason, t,
                             self._sensor_set(t), self._unobservable(t), self._ekf.condition(),
-                            state)
+                            state, self._weakly_observable(std))
 
     # ----------------------------------------------------------------- bookkeeping
     def _stale(self, role: str, t: float) -> bool:
@@ -283,6 +288,22 @@ class PitchEstimator:
                 'wheel_torque' in active and self.facts.wheel_speed_recent):
             out.append('ground speed')
         return tuple(out)
+
+    def _weakly_observable(self, std: np.ndarray) -> tuple[str, ...]:
+        """
+        Name the front share when its std exceeds ``weak_share_std``, with the likely cause.
+
+        Without hub torque transducers the split rests on the slips: their common level on
+        the radar scale, their difference on the front/rear slip stiffness ratio. The cause
+        named is the radar scale while its std is above half its prior, else the ratio.
+        """
+        last = self._last_estimate
+        s = self.settings
+        if last is None or not last.bf_share_std > s.weak_share_std:
+            return ()
+        cause = ('radar scale unknown' if std[X.s] > 0.5 * s.radar_scale_prior
+                 else 'front/rear slip stiffness ratio unknown')
+        return (f'front share weakly observable (std {last.bf_share_std:.3f}): {cause}',)
 
     # ----------------------------------------------------------------- prediction
     def _predict_mean(self, t: float) -> None:
@@ -377,14 +398,18 @@ class PitchEstimator:
         else:
             self._gyro_rate = 0.0
         self._predict_mean(t)
-        if role == 'imu' and self._ticks and (
-                t - self._t_cov < self.settings.covariance_period_s - 1e-6):
+        if role == 'imu' and self._ticks and t < self._cov_due - 1e-6:
             # A light tick: the mean moves on; its IMU sample (and what is buffered) waits
             # for the next covariance update.
             if imu_ok:
                 self._pending.append(sample)  # type: ignore[arg-type]
             self._ticks += 1
             return self._estimate(t)
+        # The updates keep to a grid of covariance_period_s (the first tick at or after each
+        # grid time), so they average that period at any IMU rate.
+        period = self.settings.covariance_period_s
+        self._cov_due = (self._cov_due + period if t < self._cov_due + period
+                         else t + period)
         tick_dt = t - self._t_cov
         self._predict_cov()
         self._cov_updates += 1
@@ -447,4 +472,5 @@ class PitchEstimator:
             self._nis_count = result.dof
 
     def _estimate(self, t: float) -> Estimate:
-        return self._outputs_at(t, self._ticks, self._cov_updates)
+        self._last_estimate = self._outputs_at(t, self._ticks, self._cov_updates)
+        return self._last_estimate

@@ -171,6 +171,8 @@ class EstimatorSettings:
                             'filter', 1e-3, 1e4)
     braking_threshold_g: float = num(0.02, 'g', 'total force below this (and within 3 '
                                      'sigma of 0) counts as coasting', 0.0, 1.0)
+    weak_share_std: float = num(0.03, '1', 'a front share std above this is reported in '
+                                'the health as weakly observable, with its cause', 0.0, 1.0)
     brake_on_nm: float = num(10.0, 'N m', 'front hub brake torque from which alpha is '
                              'defined (Eq. 21 divides by it)', 0.0, 1e5)
 
