@@ -16,7 +16,7 @@ PARAMS = load_params()
 
 
 def braking_run(imu_hz, other_hz, duration_s=3.0, seed=0, jitter_s=0.0):
-    """A straight run from 15 m/s braking at 0.3 g from 1 s; samples in stamp order."""
+    """Build a straight run from 15 m/s braking at 0.3 g from 1 s, in stamp order."""
     rng = np.random.default_rng(seed)
     out = []
 
