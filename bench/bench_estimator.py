@@ -3,7 +3,7 @@ Median time of one estimator step (issue 4 target: <= 50 us).
 
 A step is everything the filter does for one IMU tick: propagating the mean, forming the
 :class:`~tractor_pitch_ros.core.estimator.Estimate` with its standard deviations and, every
-``covariance_ticks``-th tick, the covariance update with the samples since the last one
+``covariance_period_s`` (0.01 s), the covariance update with the samples since the last one
 (IMU, brake torque, wheel speeds, radar, the pseudo-measurements). CPU time per tick. The
 samples come from a simulated 4x4 -0.5 g braking bag (standard error profile, production
 and instrumented sensor sets), decoded beforehand with the contract's decoders, so only the
@@ -41,7 +41,7 @@ def step_times(samples: list, with_estimate: bool) -> tuple[list[float], list[bo
     """
     CPU time of each tick group (the samples up to and including an IMU sample), s.
 
-    Also whether the tick updated the covariance (every ``covariance_ticks``-th tick does;
+    Also whether the tick updated the covariance (one per ``covariance_period_s`` does;
     the others propagate the mean and form the estimate).
     """
     estimator = PitchEstimator(load_params())
