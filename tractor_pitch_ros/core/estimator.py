@@ -17,9 +17,10 @@ inputs' health, over these parts (see ``docs/estimator.md``):
   standard deviations.
 
 Determinism: the filter is driven by the IMU tick. Other samples are buffered; an IMU sample
-with stamp t predicts the mean to t and emits the estimate for t; every
-``covariance_ticks``-th IMU tick first assimilates every buffered sample with stamp < t (stamp
-order, ties in :data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
+with stamp t predicts the mean to t and emits the estimate for t; the first IMU tick at least
+``covariance_period_s`` after the last covariance update (a time, so the same at every IMU
+rate) first assimilates every buffered sample with stamp < t (stamp order, ties in
+:data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
 Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
 transducer set without an IMU). The output depends only on the set of messages.
 
@@ -93,6 +94,9 @@ class FilterHealth:
     pitch_model: str = PASSIVE_PITCH_MODEL
     """What the pitch path assumes of the front suspension: passive, or the actuator's
     force (``front_suspension_force``) in Eq. (25)."""
+    weakly_observable: tuple[str, ...] = ()
+    """Outputs the inputs determine too loosely for their targets, each with its cause (the
+    std says how loosely; ``ok`` is not affected)."""
 
     @property
     def ok(self) -> bool:
@@ -192,6 +196,8 @@ class PitchEstimator:
         self._tick_period = 0.002
         self._gyro_rate = 0.0
         self._suspension_live = False
+        self._last_estimate: Optional[Estimate] = None
+        self._cov_due = -math.inf
 
     def reset(self, reason: str) -> None:
         """Forget the state (back to the priors) and the buffered samples; count the reset."""
@@ -265,7 +271,7 @@ class PitchEstimator:
             pitch_model = 'passive suspension assumed (front_suspension_force stale)'
         return FilterHealth(inputs, self._ticks, self._resets, self._last_reset_reason, t,
                             self._sensor_set(t), self._unobservable(t), self._ekf.condition(),
-                            state, pitch_model)
+                            state, pitch_model, self._weakly_observable(std))
 
     # ----------------------------------------------------------------- bookkeeping
     def _stale(self, role: str, t: float) -> bool:
@@ -298,6 +304,22 @@ class PitchEstimator:
                 'wheel_torque' in active and self.facts.wheel_speed_recent):
             out.append('ground speed')
         return tuple(out)
+
+    def _weakly_observable(self, std: np.ndarray) -> tuple[str, ...]:
+        """
+        Name the front share when its std exceeds ``weak_share_std``, with the likely cause.
+
+        Without hub torque transducers the split rests on the slips: their common level on
+        the radar scale, their difference on the front/rear slip stiffness ratio. The cause
+        named is the radar scale while its std is above half its prior, else the ratio.
+        """
+        last = self._last_estimate
+        s = self.settings
+        if last is None or not last.bf_share_std > s.weak_share_std:
+            return ()
+        cause = ('radar scale unknown' if std[X.s] > 0.5 * s.radar_scale_prior
+                 else 'front/rear slip stiffness ratio unknown')
+        return (f'front share weakly observable (std {last.bf_share_std:.3f}): {cause}',)
 
     # ----------------------------------------------------------------- prediction
     def _predict_mean(self, t: float) -> None:
@@ -418,13 +440,18 @@ class PitchEstimator:
         else:
             self._gyro_rate = 0.0
         self._predict_mean(t)
-        if role == 'imu' and self._ticks % self.settings.covariance_ticks:
+        if role == 'imu' and self._ticks and t < self._cov_due - 1e-6:
             # A light tick: the mean moves on; its IMU sample (and what is buffered) waits
             # for the next covariance update.
             if imu_ok:
                 self._pending.append(sample)  # type: ignore[arg-type]
             self._ticks += 1
             return self._estimate(t)
+        # The updates keep to a grid of covariance_period_s (the first tick at or after each
+        # grid time), so they average that period at any IMU rate.
+        period = self.settings.covariance_period_s
+        self._cov_due = (self._cov_due + period if t < self._cov_due + period
+                         else t + period)
         tick_dt = t - self._t_cov
         self._predict_cov()
         self._cov_updates += 1
@@ -472,8 +499,10 @@ class PitchEstimator:
         s = self.settings
         if prior.accel_rows or prior.brake_rows:
             values = result.nis
+            # A running mean over manoeuvre_nis_time_s, whatever the IMU rate.
+            weight = -math.expm1(-self._tick_period / s.manoeuvre_nis_time_s)
             for i in prior.accel_rows:
-                self._accel_nis += 0.2 * (min(values[i], 100.0) - self._accel_nis)
+                self._accel_nis += weight * (min(values[i], 100.0) - self._accel_nis)
                 if self._accel_nis > s.manoeuvre_nis:
                     self._active_until = self._t + s.manoeuvre_hold_s
             if any(values[i] > 2.25 * s.manoeuvre_nis for i in prior.brake_rows):
@@ -487,4 +516,5 @@ class PitchEstimator:
     def _estimate(self, t: float) -> Estimate:
         if self._suspension is not None:
             self._hold_suspension_force(t)
-        return self._outputs_at(t, self._ticks, self._cov_updates)
+        self._last_estimate = self._outputs_at(t, self._ticks, self._cov_updates)
+        return self._last_estimate

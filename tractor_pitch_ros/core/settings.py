@@ -57,6 +57,14 @@ class EstimatorSettings:
     torque_balance_noise_nm: float = num(30.0, 'N m', 'model error of the axle torque '
                                          'balance at the hub input (wheel inertia, losses)',
                                          0.01, 1e5)
+    free_axle_balance_noise_nm: float = num(3.0, 'N m', 'model error of the torque balance '
+                                            'of a 4x2\'s undriven front axle at its brakes '
+                                            '(bearing and rolling losses): that axle carries '
+                                            'only its braking force', 0.01, 1e5)
+    standstill_speed_m_s: float = num(0.3, 'm/s', 'below this speed the brake torque is a '
+                                      'holding capacity, not the torque the wheels '
+                                      'transmit: the torque balance is not applied',
+                                      0.0, 100.0)
     pitch_model_error_rad: float = num(1.2e-3, 'rad', 'prior of the error of the pitch '
                                        'model (Eqs. 25, 39) against the body pitch',
                                        1e-7, 1.0)
@@ -81,6 +89,9 @@ class EstimatorSettings:
                                       'force at steady state', 1e-9, 1e12)
     manoeuvre_hold_s: float = num(0.3, 's', 'a detected force change keeps the manoeuvre '
                                   'noise on this long', 0.0, 100.0)
+    manoeuvre_nis_time_s: float = num(0.008963, 's', 'time constant of the running mean of '
+                                      'the accelerometer NIS (weighted by the intervals '
+                                      'between its samples)', 1e-4, 10.0)
     manoeuvre_nis: float = num(4.0, '1', 'running mean of the accelerometer NIS (or one '
                                'brake torque NIS / 2.25) above this detects a manoeuvre',
                                0.5, 1e6)
@@ -123,9 +134,10 @@ class EstimatorSettings:
     force_prior_g: float = num(0.6, 'g', 'prior of the total and front force, in units of '
                                'the weight', 1e-3, 5.0)
     # Gating, validity and staleness.
-    covariance_ticks: int = num(5, '1', 'the covariance is propagated and updated every '
-                                'this many IMU ticks (their samples together); the mean and '
-                                'the estimate at every tick', 1, 50)
+    covariance_period_s: float = num(0.01, 's', 'the covariance is propagated and updated '
+                                     'at the first tick this long after its last update '
+                                     '(with every sample since); the mean and the estimate '
+                                     'at every tick', 0.0, 1.0)
     gate_probability: float = num(0.99999, '1', 'innovation gate: a measurement whose NIS '
                                   'exceeds this chi-square quantile is rejected',
                                   0.5, 1.0 - 1e-12)
@@ -140,9 +152,10 @@ class EstimatorSettings:
                                'of range', 1.0, 1e7)
     max_speed_m_s: float = num(60.0, 'm/s', 'speeds beyond this are out of range', 0.1, 1e3)
     max_slip: float = num(1.0, '1', 'slip ratios beyond this are out of range', 0.01, 100.0)
-    min_slip_speed_m_s: float = num(1.0, 'm/s', 'below this speed slip and wheel spin are '
-                                    'not used (the slip ratio is singular at rest)',
-                                    0.0, 100.0)
+    min_slip_speed_m_s: float = num(3.0, 'm/s', 'below this speed slip and wheel spin are '
+                                    'not used (the slip ratio is singular at rest; below '
+                                    'it a pull-away\'s slips would set the slip offsets of '
+                                    'the day)', 0.0, 100.0)
     stale_imu_s: float = num(0.05, 's', 'IMU silent this long: stale', 1e-3, 100.0)
     stale_brake_s: float = num(0.1, 's', 'brake torque silent this long: stale',
                                1e-3, 100.0)
@@ -158,6 +171,8 @@ class EstimatorSettings:
                             'filter', 1e-3, 1e4)
     braking_threshold_g: float = num(0.02, 'g', 'total force below this (and within 3 '
                                      'sigma of 0) counts as coasting', 0.0, 1.0)
+    weak_share_std: float = num(0.03, '1', 'a front share std above this is reported in '
+                                'the health as weakly observable, with its cause', 0.0, 1.0)
     brake_on_nm: float = num(10.0, 'N m', 'front hub brake torque from which alpha is '
                              'defined (Eq. 21 divides by it)', 0.0, 1e5)
 
