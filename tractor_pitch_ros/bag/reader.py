@@ -264,6 +264,10 @@ class _Irregular(Exception):
     """Not regular little-endian CDR of the type: let rosbags decode it or say why."""
 
 
+class _Malformed(_Irregular):
+    """Little-endian CDR whose lengths do not fit the bytes: no message of any encoding."""
+
+
 _new = tuple.__new__  # builds a named tuple at a third of the cost of calling its class
 _START = struct.Struct('<BBxxiII')  # encapsulation, sec, nanosec, frame_id length
 _UINT32 = struct.Struct('<I')
@@ -276,8 +280,12 @@ def _floats(count: int) -> struct.Struct:
 
 def _header(raw: bytes) -> tuple[Header, int]:
     """Parse the header at the start of the payload; return it and the offset after it."""
+    if len(raw) < 17:  # encapsulation, stamp, a frame_id of one byte at least
+        raise _Malformed(f'{len(raw)} bytes are too short for a header')
     zero, little, sec, nanosec, size = _START.unpack_from(raw)
     end = 16 + size
+    if not zero and little == 1 and end > len(raw):
+        raise _Malformed(f'frame_id length {size} exceeds the {len(raw)} bytes')
     if zero or little != 1 or size < 1 or end > len(raw) or raw[end - 1] != 0:
         raise _Irregular  # big-endian, not CDR, or a broken string: rosbags' business
     return _new(Header, (_new(Time, (sec, nanosec)), raw[16:end - 1].decode())), end
@@ -290,10 +298,12 @@ def _float_sequence(raw: bytes, pos: int) -> tuple[tuple[float, ...], int, int]:
     Return the values, the offset of the first one (after the count when there is none)
     and the end.
     """
+    if pos + 4 > len(raw):
+        raise _Malformed(f'the message ends at byte {len(raw)} before a sequence count')
     (count,) = _UINT32.unpack_from(raw, pos)
     pos += 4
     if pos + 8 * count > len(raw):
-        raise _Irregular
+        raise _Malformed(f'sequence of {count} float64 exceeds the {len(raw)} bytes')
     if not count:
         return (), pos, pos
     pos += (4 - pos) & 7  # 8-aligned relative to the payload, which starts at byte 4
@@ -307,16 +317,22 @@ def _end(raw: bytes, pos: int) -> None:
 
 def _names(raw: bytes, pos: int) -> tuple[tuple[str, ...], int]:
     """Parse the string sequence whose count is at ``pos`` (4-aligned); return it, the end."""
+    if pos + 4 > len(raw):
+        raise _Malformed(f'the message ends at byte {len(raw)} before the names')
     (count,) = _UINT32.unpack_from(raw, pos)
     pos += 4
     if pos + 5 * count > len(raw):
-        raise _Irregular
+        raise _Malformed(f'sequence of {count} names exceeds the {len(raw)} bytes')
     names = []
     for _ in range(count):
         pos = (pos + 3) & -4
+        if pos + 4 > len(raw):
+            raise _Malformed(f'the message ends at byte {len(raw)} inside the names')
         (size,) = _UINT32.unpack_from(raw, pos)
         end = pos + 4 + size
-        if size < 1 or end > len(raw) or raw[end - 1] != 0:
+        if end > len(raw):
+            raise _Malformed(f'name length {size} exceeds the {len(raw)} bytes')
+        if size < 1 or raw[end - 1] != 0:
             raise _Irregular
         names.append(raw[pos + 4:end - 1].decode())
         pos = end
@@ -361,6 +377,8 @@ def _floats_after_header(raw: bytes, count: int) -> tuple[Header, tuple[float, .
     """Parse the header and the ``count`` float64 that follow it (8-aligned), and the end."""
     header, pos = _header(raw)
     pos += (4 - pos) & 7
+    if pos + 8 * count > len(raw):
+        raise _Malformed(f'{len(raw)} bytes are too short for the {count} float64 of the type')
     values = _floats(count).unpack_from(raw, pos)
     _end(raw, pos + 8 * count)
     return header, values, pos
@@ -394,13 +412,16 @@ _MAX_LAYOUTS = 8
 
 
 def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
-            fallback: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+            fallback: Callable[[bytes], Any],
+            malformed: Callable[[bytes, str], Any] | None = None) -> Callable[[bytes], Any]:
     """
     Return a parser of one stream of messages that reuses the layouts it has seen.
 
     A topic may alternate between a few layouts (wheel speeds in every other hub torque
     message), so they are kept by message length, a few at most. What ``parse`` does not
-    take as regular little-endian CDR goes to ``fallback``.
+    take as regular little-endian CDR goes to ``fallback``; with ``malformed``, bytes whose
+    lengths cannot be a message (shorter than a header, a sequence or a string longer than
+    the bytes left, in little-endian CDR) go there with the problem instead.
     """
     layouts: dict[int, list[_Layout]] = {}
 
@@ -414,6 +435,8 @@ def _stream(parse: Callable[[bytes], tuple[Any, _Layout]],
                         return message
         try:
             message, layout = parse(raw)
+        except _Malformed as err:
+            return fallback(raw) if malformed is None else malformed(raw, str(err))
         except Exception:  # _Irregular, struct.error, UnicodeDecodeError
             return fallback(raw)
         if len(layouts) >= _MAX_LAYOUTS:
@@ -433,15 +456,19 @@ VIEWS: dict[str, Callable[[bytes], tuple[Any, _Layout]]] = {
 """The types :meth:`BagReader.decoder` parses into the named tuples above."""
 
 
-def stream_decoder(msgtype: str, fallback: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+def stream_decoder(msgtype: str, fallback: Callable[[bytes], Any],
+                   malformed: Callable[[bytes, str], Any] | None = None
+                   ) -> Callable[[bytes], Any]:
     """
     Return the parser of one stream of ``msgtype`` CDR messages (a type of :data:`VIEWS`).
 
     The messages become the named tuples above; what the views do not parse as regular
-    CDR goes to ``fallback``. For readers of CDR from elsewhere than a bag (the estimator
-    node's raw subscriptions); :meth:`BagReader.decoder` is the same with rosbags behind.
+    CDR goes to ``fallback``, or, when its lengths cannot be a message, to ``malformed``
+    with the problem (if given). For readers of CDR from elsewhere than a bag (the
+    estimator node's raw subscriptions, whose middleware deserialiser prints on bad bytes);
+    :meth:`BagReader.decoder` is the same with rosbags behind.
     """
-    return _stream(VIEWS[msgtype], fallback)
+    return _stream(VIEWS[msgtype], fallback, malformed)
 
 
 class BagReader:

@@ -52,6 +52,12 @@ from tractor_pitch_ros.core.vehicle import VehicleModel
 
 _FD, _TH, _MBR = X.Fd, X.th, X.Mbr
 
+BACKLOG_LIMIT = 64
+"""
+Most samples buffered for one tick (the standard profile buffers about 20 between covariance
+updates); beyond, :meth:`PitchEstimator._thin_backlog` drops the oldest of the fullest input.
+"""
+
 __all__ = ['CSV_COLUMNS', 'EXTRA_COLUMNS', 'JACOBIAN_TICKS', 'ROLE_ORDER', 'SETTING_NAMES',
            'Estimate', 'EstimatorSettings', 'FilterHealth', 'InputHealth', 'PitchEstimator']
 
@@ -210,6 +216,8 @@ class PitchEstimator:
             if self._t is not None and stamp < self._t:
                 inp.late += 1
             self._buffer.append((stamp, self._order[role], sample))
+            if len(self._buffer) > BACKLOG_LIMIT:
+                self._thin_backlog()
             return None
         if self._t is not None:
             if stamp < self._t:
@@ -223,6 +231,23 @@ class PitchEstimator:
                 self.reset(f'gap of {stamp - self._t:.3f} s on {role}')
                 self._imu_seen = role == 'imu'
         return self._tick(role, sample)
+
+    def _thin_backlog(self) -> None:
+        """
+        Bound the work of the next tick: drop the oldest buffered sample of the fullest role.
+
+        Called when more than :data:`BACKLOG_LIMIT` samples wait for a tick (a burst, an
+        overload, an IMU silent while the other inputs go on); the newest samples of each
+        input are kept, and each dropped one is counted as ``thinned``.
+        """
+        counts: dict[int, int] = {}
+        for _, order, _ in self._buffer:
+            counts[order] = counts.get(order, 0) + 1
+        fullest = max(counts, key=counts.__getitem__)
+        oldest = min((i for i, b in enumerate(self._buffer) if b[1] == fullest),
+                     key=lambda i: self._buffer[i][0])
+        self._inputs[self._roles[fullest]].reject('thinned')
+        del self._buffer[oldest]
 
     @property
     def last_nis(self) -> tuple[float, int]:

@@ -86,6 +86,19 @@ STARTUP_HOLD_S = 0.1
 NODE_PARAMETER_NAMES = tuple(p[0] for p in ESTIMATOR_NODE_PARAMETERS)
 
 
+RECENT_STAMPS = 64
+"""Stamps of each input remembered for the duplicate check at the door (a replayed queue)."""
+
+PARTIAL_REJECTION_SHARE = 0.1
+"""Share of a window's messages rejected above which an input that is accepted is WARN."""
+
+ROW_REASONS = frozenset({'innovation_gate', 'numerical'})
+"""Rejections of rows of accepted samples (the update's gate): no fault of the input."""
+
+MALFORMED_QUIET_NS = 5_000_000_000
+"""After bytes the middleware could not deserialise, skip it (and its print) for this long."""
+
+
 @dataclass
 class InputStats:
     """Node-side bookkeeping of one input topic (the filter keeps its own in its health)."""
@@ -95,12 +108,50 @@ class InputStats:
     rejected: collections.Counter = field(default_factory=collections.Counter)
     last_rejection: str = ''
     last_receipt_ns: Optional[int] = None
-    last_stamp_s: float = math.nan
+    last_stamp_ns: Optional[int] = None
     window_count: int = 0
+    window_rejected: collections.Counter = field(default_factory=collections.Counter)
+    recent: set = field(default_factory=set)
+    recent_order: collections.deque = field(default_factory=collections.deque)
+    period_ns: float = 0.0
+    lost: int = 0
+    longest_ns: int = 0
+    core_accepted: int = 0
+    core_rejected: dict = field(default_factory=dict)
+    bad_since_ns: Optional[int] = None
 
     def reject(self, reason: str, text: str) -> None:
         self.rejected[reason] += 1
+        self.window_rejected[reason] += 1
         self.last_rejection = text
+
+    def seen(self, stamp_ns: int) -> bool:
+        """Tell whether ``stamp_ns`` is one of the recent stamps of this input; remember it."""
+        if stamp_ns in self.recent:
+            return True
+        self.recent.add(stamp_ns)
+        self.recent_order.append(stamp_ns)
+        if len(self.recent_order) > RECENT_STAMPS:
+            self.recent.discard(self.recent_order.popleft())
+        return False
+
+    def count_losses(self, stamp_ns: int) -> None:
+        """
+        Estimate the messages lost before ``stamp_ns`` from its gap to the last stamp.
+
+        The input's own period is the running mean of its regular gaps (those under 1.5
+        periods); a longer gap of k periods (up to 100: longer is silence, not loss) counts
+        k - 1 lost messages.
+        """
+        last, self.last_stamp_ns = self.last_stamp_ns, stamp_ns
+        if last is None or stamp_ns <= last:
+            return
+        gap = stamp_ns - last
+        period = self.period_ns
+        if period <= 0.0 or gap < 1.5 * period:
+            self.period_ns = gap if period <= 0.0 else period + 0.05 * (gap - period)
+        elif gap < 100.0 * period:
+            self.lost += round(gap / period) - 1
 
 
 @dataclass(frozen=True)
@@ -129,7 +180,9 @@ class EstimatorNode(Node):
         self._held: Optional[list] = []
         self._clock_read_ns = -(1 << 62)
         self._clock_ns = 0
-        self._future_limit_s = math.inf
+        self._future_limit_ns = 1 << 80
+        self._window_estimates = 0
+        self._longest_ns = 0
         self._pending: Optional[_Config] = None
         self._pending_error = ''
         self._estimates = 0
@@ -284,11 +337,14 @@ class EstimatorNode(Node):
 
     def _on_message(self, role: str, raw: bytes) -> None:
         """
-        Handle one input message: parse and decode it, check its stamp, feed the filter.
+        Handle one input message: parse it, drop duplicates, decode it, feed the filter.
 
         This runs for every input message (2500 a second at the target load), so it keeps to
         plain attribute arithmetic; the clock is read at most every
-        :data:`CLOCK_READ_PERIOD_NS` (:meth:`_read_clock`).
+        :data:`CLOCK_READ_PERIOD_NS` (:meth:`_read_clock`). A message whose stamp is one of
+        the input's recent stamps (:data:`RECENT_STAMPS`: a replayed queue, a re-sent
+        message) is dropped and counted before it is decoded; so is one the views take for
+        malformed CDR. The stamps are compared as integer nanoseconds.
         """
         stats = self._stats[role]
         stats.received += 1
@@ -296,19 +352,28 @@ class EstimatorNode(Node):
         receipt_ns = stats.last_receipt_ns = time.monotonic_ns()
         try:
             msg = self._parsers[role](raw)
+            stamp = msg.header.stamp
+            stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+            if stats.seen(stamp_ns):
+                stats.reject('duplicate', f'{role}: stamp {stamp_ns} ns received again')
+                return
             sample = self._decoders[role](msg)
         except InputError as err:
             self._reject(role, err.reason, str(err))
             return
+        finally:
+            spent = time.monotonic_ns() - receipt_ns
+            if spent > stats.longest_ns:
+                stats.longest_ns = spent
         stamp_s = sample.stamp_s
         if receipt_ns - self._clock_read_ns > CLOCK_READ_PERIOD_NS:
             self._read_clock(receipt_ns)
-        if stamp_s > self._future_limit_s:
+        if stamp_ns > self._future_limit_ns:
             self._reject(role, 'future_stamp',
-                         f'{role}: stamped {stamp_s - self._clock_ns * 1e-9:.3f} s ahead of '
-                         f'the node clock')
+                         f'{role}: stamped {(stamp_ns - self._clock_ns) * 1e-9:.3f} s ahead '
+                         f'of the node clock')
             return
-        stats.last_stamp_s = stamp_s
+        stats.count_losses(stamp_ns)
         with self._lock:
             if self._held is None:  # the steady state: no start-up hold (see _feed)
                 estimate = self._estimator.process(sample)
@@ -318,9 +383,12 @@ class EstimatorNode(Node):
             else:
                 estimates = self._feed(role, sample)
         for estimate in estimates:
-            stamp = (msg.header.stamp if estimate.stamp_s == stamp_s
-                     else outputs.stamp_from_seconds(estimate.stamp_s))
-            self._publish(estimate, stamp)
+            out_stamp = (msg.header.stamp if estimate.stamp_s == stamp_s
+                         else outputs.stamp_from_seconds(estimate.stamp_s))
+            self._publish(estimate, out_stamp)
+        spent = time.monotonic_ns() - receipt_ns
+        if spent > stats.longest_ns:
+            stats.longest_ns = spent
 
     def _feed(self, role: str, sample: Any) -> list[Any]:
         """
@@ -363,9 +431,9 @@ class EstimatorNode(Node):
         """
         self._clock_read_ns = monotonic_ns
         self._clock_ns = self.get_clock().now().nanoseconds
-        self._future_limit_s = (
-            self._clock_ns * 1e-9 + self._config.node['future_stamp_tolerance_s']
-            if self._clock_ns > 0 else math.inf)
+        self._future_limit_ns = (
+            self._clock_ns + int(self._config.node['future_stamp_tolerance_s'] * 1e9)
+            if self._clock_ns > 0 else 1 << 80)
 
     def _reject(self, role: str, reason: str, text: str) -> None:
         self._stats[role].reject(reason, text)
@@ -407,40 +475,96 @@ class EstimatorNode(Node):
         window_s = max((now_ns - self._window_start_ns) * 1e-9, 1e-9)
         self._window_start_ns = now_ns
         timeout_s = self._config.node['input_timeout_s']
+        with self._lock:
+            health = self._estimator.health()
+            estimate = self._last_estimate
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         for role, stats in self._stats.items():
-            msg.status.append(self._input_status(role, stats, now_ns, window_s, timeout_s))
+            msg.status.append(self._input_status(role, stats, health.inputs.get(role), now_ns,
+                                                 window_s, timeout_s))
+        imu = next(st for st in msg.status if st.name.endswith(' imu'))
+        msg.status.append(self._filter_status(health, estimate, imu))
+        for stats in self._stats.values():
             stats.window_count = 0
-        msg.status.append(self._filter_status())
+            stats.window_rejected.clear()
+            self._longest_ns = max(self._longest_ns, stats.longest_ns)
+            stats.longest_ns = 0
+        self._window_estimates = self._estimates
         self._diagnostics.publish(msg)
 
-    def _input_status(self, role: str, stats: InputStats, now_ns: int, window_s: float,
-                      timeout_s: float) -> DiagnosticStatus:
+    def _input_status(self, role: str, stats: InputStats, core: Any, now_ns: int,
+                      window_s: float, timeout_s: float) -> DiagnosticStatus:
+        """
+        Judge one input by what the window accepted, not by what arrived.
+
+        Accepted: the samples the filter took in the window (its counters' change);
+        rejected: the node's refusals at the door and the filter's, by reason (the gate's
+        refusals of rows of accepted samples aside). An input all of whose messages were
+        rejected is WARN, and ERROR once that has lasted ``input_timeout_s``; one with more
+        than :data:`PARTIAL_REJECTION_SHARE` of its messages rejected is WARN.
+        """
         status = DiagnosticStatus(name=f'{self.get_name()}: input {role}',
                                   hardware_id=stats.topic)
         missing_level = DiagnosticStatus.ERROR if role == 'imu' else DiagnosticStatus.WARN
+        rejected = collections.Counter(stats.window_rejected)
+        accepted = 0
+        if core is not None:
+            accepted = core.accepted - stats.core_accepted
+            stats.core_accepted = core.accepted
+            for reason, count in core.rejected.items():
+                if reason not in ROW_REASONS:
+                    rejected[reason] += count - stats.core_rejected.get(reason, 0)
+            stats.core_rejected = dict(core.rejected)
+        rejected = +rejected  # a reset of the filter's counters leaves no negative count
+        n_rejected = sum(rejected.values())
+        dominant = rejected.most_common(1)[0][0] if rejected else ''
+        msgtype = contract.INPUT_TOPICS[role].msgtype
+        others = sorted({info.topic_type for info in self.get_publishers_info_by_topic(
+            stats.topic) if info.topic_type != msgtype})
         if stats.last_receipt_ns is None:
             age_s = math.inf
             status.level, status.message = missing_level, 'no message received yet'
         else:
             age_s = (now_ns - stats.last_receipt_ns) * 1e-9
+            all_rejected = n_rejected and accepted <= 0
+            if not all_rejected:
+                stats.bad_since_ns = None
+            elif stats.bad_since_ns is None:
+                stats.bad_since_ns = now_ns - int(window_s * 1e9)
             if age_s > timeout_s:
                 status.level = missing_level
                 status.message = f'silent for {age_s:.1f} s'
-            elif stats.rejected and stats.window_count == 0:
-                status.level, status.message = DiagnosticStatus.WARN, 'only rejected messages'
+            elif all_rejected:
+                bad_s = (now_ns - stats.bad_since_ns) * 1e-9
+                status.level = (DiagnosticStatus.ERROR if bad_s >= timeout_s
+                                else DiagnosticStatus.WARN)
+                status.message = (f'all {n_rejected} messages rejected for {bad_s:.1f} s '
+                                  f'({dominant})')
+            elif others:
+                status.level = DiagnosticStatus.WARN
+                status.message = f'a publisher of {others[0]} on this topic (not received)'
+            elif n_rejected > PARTIAL_REJECTION_SHARE * max(stats.window_count, 1):
+                status.level = DiagnosticStatus.WARN
+                status.message = (f'{n_rejected} of {stats.window_count} messages rejected '
+                                  f'({dominant})')
             else:
                 status.level, status.message = DiagnosticStatus.OK, 'receiving'
-        if role == 'imu' and status.level != DiagnosticStatus.OK:
+        if role == 'imu' and status.level == DiagnosticStatus.ERROR:
             status.message += ': no estimates without the IMU tick'
+        period_s = stats.period_ns * 1e-9
         values = {
             'topic': stats.topic,
-            'type': contract.INPUT_TOPICS[role].msgtype,
+            'type': msgtype,
             'received': str(stats.received),
             'rate_hz': f'{stats.window_count / window_s:.1f}',
+            'accepted_in_window': str(max(accepted, 0)),
+            'rejected_in_window': str(n_rejected),
+            'stamp_rate_hz': f'{1.0 / period_s:.1f}' if period_s > 0.0 else 'nan',
+            'lost_estimated': str(stats.lost),
             'staleness_s': f'{age_s:.3f}',
-            'last_stamp_s': f'{stats.last_stamp_s:.9f}',
+            'last_stamp_ns': str(stats.last_stamp_ns or 0),
+            'longest_callback_ms': f'{stats.longest_ns * 1e-6:.3f}',
             'rejected': str(sum(stats.rejected.values())),
         }
         values.update({f'rejected.{k}': str(v) for k, v in sorted(stats.rejected.items())})
@@ -449,13 +573,21 @@ class EstimatorNode(Node):
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         return status
 
-    def _filter_status(self) -> DiagnosticStatus:
-        with self._lock:
-            health = self._estimator.health()
-            estimate = self._last_estimate
+    def _filter_status(self, health: Any, estimate: Any, imu: DiagnosticStatus
+                       ) -> DiagnosticStatus:
+        """
+        Judge the filter by what it published in the window.
+
+        ERROR when its IMU tick is gone (the IMU input is ERROR: silent, or all rejected for
+        ``input_timeout_s``); WARN when it published nothing in the window, or only priors
+        (nothing of the state measured), or something rests on the priors.
+        """
         status = DiagnosticStatus(name=f'{self.get_name()}: filter', hardware_id='estimator')
+        published = self._estimates - self._window_estimates
         values = {
             'estimates_published': str(self._estimates),
+            'estimates_in_window': str(published),
+            'longest_callback_ms': f'{self._longest_ns * 1e-6:.3f}',
             'parameter_changes_accepted': str(self._param_changes['accepted']),
             'parameter_changes_rejected': str(self._param_changes['rejected']),
         }
@@ -466,12 +598,19 @@ class EstimatorNode(Node):
             values['regime'] = str(estimate.regime)
         values.update(dict(outputs.flatten('health', health)))
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        if self._estimates == 0:
+        unobservable = getattr(health, 'unobservable', ())
+        if imu.level == DiagnosticStatus.ERROR:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'no IMU tick, no estimates (imu: {imu.message.split(":")[0]})'
+        elif self._estimates == 0:
             status.level, status.message = DiagnosticStatus.WARN, 'no estimate yet'
-        elif getattr(health, 'unobservable', None):
+        elif published == 0:
+            status.level, status.message = DiagnosticStatus.WARN, 'no estimate in the window'
+        elif unobservable:
             status.level = DiagnosticStatus.WARN
-            status.message = ('degraded, falling back to priors for: '
-                              + ', '.join(sorted(health.unobservable)))
+            only = ' (only priors)' if 'total force' in unobservable else ''
+            status.message = (f'degraded{only}, falling back to priors for: '
+                              + ', '.join(sorted(unobservable)))
         else:
             status.level, status.message = DiagnosticStatus.OK, 'estimating'
         return status
@@ -487,18 +626,31 @@ def _cdr_parser(role: str) -> Callable[[bytes], Any]:
     """
     Return the parser of one input's CDR bytes into a message view (what ``analyze`` reads).
 
-    Bytes the reader's views do not take as regular CDR (big-endian, say) are deserialised
-    by rclpy; bytes that are no message of the type are rejected as ``malformed``.
+    Bytes whose lengths the reader's views can tell are no message (a sequence longer than
+    the bytes left) are rejected as ``malformed`` at once; other bytes the views do not take
+    as regular CDR (big-endian, say) are deserialised by rclpy, whose middleware prints a
+    line for each message it cannot read; after such a failure, the bytes the views do not
+    take are rejected without it for :data:`MALFORMED_QUIET_NS` (the print throttled).
     """
-    msg_class = message_class(contract.INPUT_TOPICS[role].msgtype)
+    msgtype = contract.INPUT_TOPICS[role].msgtype
+    msg_class = message_class(msgtype)
+    quiet_until = [0]
+
+    def malformed(raw: bytes, problem: str) -> Any:
+        raise InputError(f'{role}: the message is no {msgtype} ({problem})', reason='malformed')
 
     def fallback(raw: bytes) -> Any:
+        now = time.monotonic_ns()
+        if now < quiet_until[0]:
+            malformed(raw, 'not regular CDR; the deserialiser failed on this topic less than '
+                           f'{MALFORMED_QUIET_NS * 1e-9:.0f} s ago')
         try:
             return deserialize_message(raw, msg_class)
         except Exception as err:  # rclpy raises RuntimeError, TypeError, ... for bad bytes
-            raise InputError(f'{role}: the message is no {contract.INPUT_TOPICS[role].msgtype} '
-                             f'({err})', reason='malformed') from err
-    return stream_decoder(contract.INPUT_TOPICS[role].msgtype, fallback)
+            quiet_until[0] = now + MALFORMED_QUIET_NS
+            raise InputError(f'{role}: the message is no {msgtype} ({err})',
+                             reason='malformed') from err
+    return stream_decoder(msgtype, fallback, malformed)
 
 
 def apply_realtime_priority(node: EstimatorNode) -> None:

@@ -1,0 +1,493 @@
+"""
+Fault injection against a running ``pitch_estimator`` (``test/faults``, ``bench/faults.py``).
+
+An :class:`Injector` in this process publishes the five inputs of a simulated bag at their
+recorded rates over loopback DDS (the bag looped, its stamps shifted to the wall clock), and
+applies scripted :class:`Fault`s in their time windows; a recorder notes each estimate and
+``/diagnostics`` array with its arrival time. :func:`judge` then checks, for each fault: the
+node alive, its output going on (or resuming within the fault's stated time once the fault
+ends), ``/diagnostics`` naming the fault at the expected level, the front share back within
+the steady band (the same bag phase one loop earlier, padded) and the longest callback the
+node reported for the windows of the fault.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from tractor_pitch_ros.bag.contract import INPUT_TOPICS
+from tractor_pitch_ros.bag.reader import open_bag
+from tractor_pitch_ros.nodes import processes
+from tractor_pitch_ros.nodes.estimator_node import NODE_NAME, message_class
+from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES, OUTPUT_TOPIC
+
+NS = 1_000_000_000
+OK, WARN, ERROR = (int.from_bytes(level, 'little') for level in (
+    DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR))
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+_SHARE = OUTPUT_NAMES.index('bf_share')
+_STAMP = struct.Struct('<iI')
+
+Message = tuple[str, bytes]
+"""(role, CDR bytes) of one message to publish."""
+
+
+def bag_messages(bag: Path) -> list[tuple[int, str, bytes]]:
+    """Every input message of ``bag``: (stamp ns from its header, role, CDR bytes), sorted."""
+    by_topic = {name: role for role, spec in INPUT_TOPICS.items()
+                for name in (spec.name, '/' + spec.name)}
+    out = []
+    with open_bag(bag) as reader:
+        for topic, _, _, raw in reader.messages(list(by_topic)):
+            sec, nanosec = _STAMP.unpack_from(raw, 4)
+            out.append((sec * NS + nanosec, by_topic[topic], bytes(raw)))
+    out.sort(key=lambda m: m[0])
+    return out
+
+
+def restamped(raw: bytes, stamp_ns: int) -> bytes:
+    """Return CDR bytes of a stamped message with ``header.stamp`` set to ``stamp_ns``."""
+    sec, nanosec = divmod(stamp_ns, NS)
+    return raw[:4] + _STAMP.pack(sec, nanosec) + raw[12:]
+
+
+def edited(role: str, raw: bytes, change: Callable[[Any], None]) -> bytes:
+    """Return ``raw`` deserialised, changed by ``change`` (in place) and serialised again."""
+    msg = deserialize_message(raw, message_class(INPUT_TOPICS[role].msgtype))
+    change(msg)
+    return serialize_message(msg)
+
+
+@dataclass
+class Fault:
+    """
+    One scripted fault: what it does to the stream in its window, what the node must show.
+
+    ``transform(injector, role, raw)`` returns the messages to publish instead of one
+    message during the window (``[]`` drops it); ``at_start(injector)`` runs once when the
+    window opens. ``status`` is the suffix of the ``/diagnostics`` status that must name
+    the fault (``input imu``, ``filter``) at ``level`` with ``keyword`` in its message or
+    values; ``resume_s`` is the longest the output may stop after the window closes (or
+    during it, when ``stops_output`` is false).
+    """
+
+    name: str
+    duration_s: float
+    status: str
+    level: int
+    keyword: str
+    transform: Optional[Callable[[Any, str, bytes], list[Message]]] = None
+    at_start: Optional[Callable[[Any], None]] = None
+    stops_output: bool = False
+    resume_s: float = 0.2
+    settle_s: float = 1.0
+    start_s: float = 0.0  # set by the schedule
+
+
+def _nan_imu(_inj: Any, role: str, raw: bytes) -> list[Message]:
+    if role != 'imu':
+        return [(role, raw)]
+    return [(role, edited(role, raw, lambda m: setattr(m.linear_acceleration, 'x', math.nan)))]
+
+
+def _values(target: str, value: float) -> Callable[[Any, str, bytes], list[Message]]:
+    def transform(_inj: Any, role: str, raw: bytes) -> list[Message]:
+        if role != target:
+            return [(role, raw)]
+        return [(role, edited(role, raw, lambda m: setattr(m, 'effort', [value] * 4)))]
+    return transform
+
+
+def _joint_change(target: str, change: Callable[[Any], None]
+                  ) -> Callable[[Any, str, bytes], list[Message]]:
+    def transform(_inj: Any, role: str, raw: bytes) -> list[Message]:
+        return [(role, edited(role, raw, change) if role == target else raw)]
+    return transform
+
+
+def _drop(target: str) -> Callable[[Any, str, bytes], list[Message]]:
+    return lambda _inj, role, raw: [] if role == target else [(role, raw)]
+
+
+def _shift(offset_s: float, once: bool = False) -> Callable[[Any, str, bytes], list[Message]]:
+    done: set[str] = set()
+
+    def transform(_inj: Any, role: str, raw: bytes) -> list[Message]:
+        if once and role in done:
+            return [(role, raw)]
+        done.add(role)
+        sec, nanosec = _STAMP.unpack_from(raw, 4)
+        return [(role, restamped(raw, sec * NS + nanosec + int(offset_s * NS)))]
+    return transform
+
+
+def _copies(count: int) -> Callable[[Any, str, bytes], list[Message]]:
+    return lambda _inj, role, raw: [(role, raw)] * count
+
+
+def _burst(inj: Any) -> None:
+    """1,000 re-sent copies of the latest message of each input (a replayed queue)."""
+    for _ in range(1000):
+        for role, raw in inj.latest.items():
+            inj.publish(role, raw)
+
+
+def _malformed(_inj: Any, role: str, raw: bytes) -> list[Message]:
+    if role == 'brake_torque':  # names count of 2^24: lengths the views can tell
+        return [(role, raw[:24] + struct.pack('<I', 1 << 24) + raw[28:])]
+    if role == 'ground_speed':  # big-endian flag on little-endian bytes: the deserialiser's
+        return [(role, raw[:1] + b'\x00' + raw[2:])]
+    return [(role, raw)]
+
+
+def _wrong_type(inj: Any) -> None:
+    for _ in range(50):
+        inj.wrong_type.publish(String(data='not a TwistStamped'))
+
+
+def _bad_parameters(inj: Any) -> None:
+    inj.rejected_replies = [inj.set_parameter(name, value) for name, value in (
+        ('mass_kg', -1.0), ('input_timeout_s', math.nan), ('mas_kg', 4000.0))]
+
+
+def standard_faults(long: bool = False) -> list[Fault]:
+    """
+    The scripted faults, in the order they run (``long``: the longer cases of the script).
+
+    Levels: a fault the node drops at the door or the filter rejects is WARN on its input
+    (ERROR once it lasts ``input_timeout_s``: 0.5 s); a fault that stops the IMU tick is
+    ERROR on the IMU and the filter.
+    """
+    faults = [
+        Fault('NaN IMU acceleration', 0.6, 'input imu', WARN, 'non_finite', _nan_imu),
+        Fault('huge brake torque', 0.6, 'input brake_torque', WARN, 'out_of_range',
+              _values('brake_torque', 1e12)),
+        Fault('Inf hub torque', 0.6, 'input wheel_torque', WARN, '', _values(
+            'wheel_torque', math.inf)),
+        Fault('unknown joint names', 0.6, 'input wheel_slip', WARN, 'joint',
+              _joint_change('wheel_slip', lambda m: setattr(m, 'name', list('abcd')))),
+        Fault('3 efforts for 4 joints', 0.6, 'input brake_torque', WARN, 'length',
+              _joint_change('brake_torque', lambda m: setattr(m, 'effort', m.effort[:3]))),
+        Fault('1,000 re-sent copies of each input', 0.5, 'input imu', WARN, 'duplicate',
+              at_start=_burst),
+        Fault('IMU stamp 10 s back (glitch)', 0.3, 'filter', OK, '',
+              _shift(-10.0, once=True)),
+        Fault('stamps 100 s ahead (glitch)', 0.3, 'input imu', WARN, 'future_stamp',
+              _shift(100.0, once=True)),
+        Fault('IMU silent 2 s', 2.0, 'filter', ERROR, 'silent', _drop('imu'),
+              stops_output=True),
+        Fault('brake torque silent 2 s', 2.0, 'input brake_torque', WARN, 'silent',
+              _drop('brake_torque')),
+        Fault('malformed CDR', 0.6, 'input brake_torque', WARN, 'malformed', _malformed),
+        Fault('wrong type on ground_speed', 0.6, 'input ground_speed', WARN, 'String',
+              at_start=_wrong_type),
+        Fault('invalid parameter changes', 0.6, 'filter', OK, 'mas_kg',
+              at_start=_bad_parameters),
+    ]
+    if long:
+        faults += [
+            Fault('every stamp 100 s ahead for 3 s', 3.0, 'filter', ERROR, 'future_stamp',
+                  _shift(100.0), stops_output=True),
+            Fault('every stamp 10 s back for 3 s', 3.0, 'filter', OK, '', _shift(-10.0),
+                  settle_s=2.0),
+            Fault('10x overload of every input for 3 s', 3.0, 'input imu', WARN,
+                  'duplicate', _copies(10)),
+        ]
+    return faults
+
+
+@dataclass
+class Outcome:
+    """What :func:`judge` found for one fault."""
+
+    fault: Fault
+    alive: bool
+    longest_gap_s: float
+    diagnosis: str
+    named: bool
+    share_error: float
+    in_band: bool
+    longest_callback_ms: float
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        """Tell whether every check held."""
+        f = self.fault
+        allowed = (f.duration_s if f.stops_output else 0.0) + f.resume_s
+        return self.alive and self.longest_gap_s <= allowed and self.named and self.in_band
+
+    @property
+    def expected(self) -> str:
+        """The expectation in words (output, diagnosis)."""
+        f = self.fault
+        output = (f'resumes <= {f.resume_s:.1f} s after' if f.stops_output
+                  else f'gaps <= {f.resume_s:.1f} s')
+        return f'{output}; {f.status} {LEVEL_NAMES[f.level]} {f.keyword}'.rstrip()
+
+
+class Injector:
+    """The publisher of the inputs and the recorder of the node's outputs, in one node."""
+
+    def __init__(self, messages: list[tuple[int, str, bytes]], context: Any) -> None:
+        self.messages = messages
+        self.span_ns = messages[-1][0] - messages[0][0] + 2_000_000
+        self.node = rclpy.create_node('fault_injector', context=context)
+        qos = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.pubs = {role: self.node.create_publisher(message_class(spec.msgtype), spec.name,
+                                                      qos)
+                     for role, spec in INPUT_TOPICS.items()}
+        self.wrong_type = self.node.create_publisher(String, INPUT_TOPICS['ground_speed'].name,
+                                                     10)
+        self.params = self.node.create_client(SetParameters, f'/{NODE_NAME}/set_parameters')
+        self.latest: dict[str, bytes] = {}
+        self.rejected_replies: list[str] = []
+        self.estimates: list[tuple[float, float]] = []  # (receive time, front share)
+        self.diagnostics: list[tuple[float, DiagnosticArray]] = []
+        self.node.create_subscription(JointState, OUTPUT_TOPIC, self._on_estimate, QoSProfile(
+            depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
+
+    def _on_estimate(self, msg: JointState) -> None:
+        self.estimates.append((time.monotonic(), msg.position[_SHARE]))
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        self.diagnostics.append((time.monotonic(), msg))
+
+    def publish(self, role: str, raw: bytes) -> None:
+        """Publish CDR bytes on the input topic of ``role``."""
+        self.pubs[role].publish(raw)
+
+    def set_parameter(self, name: str, value: Any) -> str:
+        """Ask the node to set one parameter; return its reply's reason ('' when accepted)."""
+        request = SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()])
+        future = self.params.call_async(request)
+        deadline = time.monotonic() + 5.0
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return future.result().results[0].reason if future.done() else 'no reply'
+
+    def wait_ready(self, timeout_s: float = 30.0) -> bool:
+        """Wait until the node subscribes to every input and publishes its output."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if (self.node.count_publishers(OUTPUT_TOPIC) > 0
+                    and all(p.get_subscription_count() > 0 for p in self.pubs.values())
+                    and self.params.service_is_ready()):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def run(self, faults: list[Fault], lead_s: float, gap_s: float) -> float:
+        """
+        Publish the looped bag in real time with ``faults`` one after another; return t0.
+
+        The first ``lead_s`` (at least one loop of the bag: the reference of the steady
+        band) is undisturbed; each fault then takes its window followed by ``gap_s``.
+        """
+        start = lead_s
+        for fault in faults:
+            fault.start_s = start
+            start += fault.duration_s + gap_s
+        total_s = start
+        t0 = time.monotonic()
+        wall0_ns = time.time_ns()
+        first = self.messages[0][0]
+        loop, index, active = 0, 0, None
+        begun: set[int] = set()
+        while True:
+            if index == len(self.messages):
+                loop, index = loop + 1, 0
+            stamp_ns, role, raw = self.messages[index]
+            rel_ns = stamp_ns - first + loop * self.span_ns
+            if rel_ns > total_s * NS:
+                return t0
+            due = t0 + rel_ns * 1e-9
+            wait = due - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            raw = restamped(raw, wall0_ns + rel_ns)
+            now_s = rel_ns * 1e-9
+            active = next((i for i, f in enumerate(faults)
+                           if f.start_s <= now_s < f.start_s + f.duration_s), None)
+            out = [(role, raw)]
+            if active is not None:
+                fault = faults[active]
+                if active not in begun:
+                    begun.add(active)
+                    if fault.at_start is not None:
+                        fault.at_start(self)
+                if fault.transform is not None:
+                    out = fault.transform(self, role, raw)
+            for item in out:
+                self.publish(*item)
+            self.latest[role] = raw
+            index += 1
+
+    def close(self) -> None:
+        """Destroy the node (its publishers and subscriptions go with it)."""
+        self.node.destroy_node()
+
+
+def _level(status: Any) -> int:
+    level = status.level
+    return int.from_bytes(level, 'little') if isinstance(level, bytes) else int(level)
+
+
+def _named(status: Any, fault: Fault) -> bool:
+    if _level(status) != fault.level:
+        return False
+    text = status.message + ' ' + ' '.join(f'{kv.key}={kv.value}' for kv in status.values)
+    return fault.keyword.lower() in text.lower()
+
+
+def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_s: float,
+          band: float = 0.05) -> list[Outcome]:
+    """Check each fault against what the injector recorded (module docstring)."""
+    times = np.array([t for t, _ in injector.estimates]) - t0
+    share = np.array([s for _, s in injector.estimates])
+    outcomes = []
+    for fault in faults:
+        start, end = fault.start_s, fault.start_s + fault.duration_s
+        inside = (times >= start - 0.05) & (times <= end + fault.resume_s + 1.0)
+        gaps = np.diff(np.concatenate([[start], times[inside]]))
+        longest_gap = float(gaps.max()) if gaps.size else math.inf
+        named, diagnosis, longest_cb = False, '', 0.0
+        for received, array in injector.diagnostics:
+            if not start <= received - t0 <= end + 1.0:
+                continue
+            for status in array.status:
+                values = {kv.key: kv.value for kv in status.values}
+                longest_cb = max(longest_cb, float(values.get('longest_callback_ms', 0.0)))
+                if status.name.endswith(fault.status) and not named:
+                    diagnosis = f'{LEVEL_NAMES.get(_level(status), "?")} {status.message}'
+                    named = _named(status, fault)
+        after = (times >= end + fault.settle_s) & (times <= end + fault.settle_s + 0.5)
+        error = math.nan
+        if after.any():
+            phase = (times[after] % loop_s)
+            ref_mask = (times < loop_s) & (times >= phase.min() - 0.25) & (
+                times <= phase.max() + 0.25)
+            if ref_mask.any():
+                low, high = share[ref_mask].min() - band, share[ref_mask].max() + band
+                observed = share[after]
+                error = float(max(low - observed.min(), observed.max() - high, 0.0))
+        outcomes.append(Outcome(fault, alive, longest_gap, diagnosis, named, error,
+                                error == 0.0, longest_cb))
+    return outcomes
+
+
+def table(outcomes: list[Outcome]) -> str:
+    """The fault table: scenario, expected, observed, longest callback."""
+    rows = [('scenario', 'expected', 'observed', 'longest cb ms', 'pass')]
+    for o in outcomes:
+        observed = (f'{"alive" if o.alive else "DEAD"}; longest gap {o.longest_gap_s:.2f} s; '
+                    f'{o.fault.status}: {o.diagnosis}; band error {o.share_error:.3f}')
+        rows.append((o.fault.name, o.expected, observed, f'{o.longest_callback_ms:.2f}',
+                     'yes' if o.passed else 'NO'))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    return '\n'.join('  '.join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+
+
+@dataclass
+class Run:
+    """One run of the suite: the outcomes, the node's log and its exit status."""
+
+    outcomes: list[Outcome]
+    log: str
+    exit_status: int
+    replies: list[str]
+
+
+def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5) -> Run:
+    """
+    Start ``pitch_estimator`` (a process, loopback DDS), inject ``faults``, judge them.
+
+    The node runs with ``diagnostics_period_s`` 0.2 s (so a fault of 0.6 s spans windows)
+    and the shipped parameters otherwise.
+    """
+    messages = bag_messages(bag)
+    loop_s = (messages[-1][0] - messages[0][0]) * 1e-9 + 0.002
+    env = processes.ros_env()
+    log = out / 'estimator.log'
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    injector = Injector(messages, context)
+    executor.add_node(injector.node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    node = processes.start_estimator(env, parameters=['diagnostics_period_s:=0.2'], log=log)
+    try:
+        if not injector.wait_ready():
+            raise RuntimeError(f'pitch_estimator did not come up; see {log}')
+        time.sleep(0.5)
+        t0 = injector.run(faults, lead_s=loop_s + 0.5, gap_s=gap_s)
+        time.sleep(0.5)
+        alive = node.poll() is None
+        outcomes = judge(injector, faults, t0, alive, loop_s)
+    finally:
+        status = processes.stop(node)
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=2.0)
+        injector.close()
+        rclpy.try_shutdown(context=context)
+    return Run(outcomes, log.read_text(encoding='utf-8', errors='replace'), status,
+               injector.rejected_replies)
+
+
+def bad_parameter_files(out: Path) -> list[tuple[str, str, str, bool]]:
+    """
+    Start the node on bad parameter files: (case, expected, observed, as expected).
+
+    A misspelt key (``mas_kg``) starts the node on its defaults with a warning naming the
+    key; an invalid value (``mass_kg: -5``) stops it with exit status 2 and one line.
+    """
+    env = processes.ros_env()
+    rows = []
+    for case, body, expect_exit in (
+            ('misspelt key mas_kg', 'mas_kg: 4000.0', None),
+            ('mass_kg: -5.0', 'mass_kg: -5.0', 2)):
+        path = out / f'bad_{len(rows)}.yaml'
+        path.write_text(f'{NODE_NAME}:\n  ros__parameters:\n    {body}\n', encoding='utf-8')
+        log = out / f'bad_{len(rows)}.log'
+        proc = processes.start_estimator(env, params_file=path, log=log)
+        try:
+            proc.wait(timeout=8.0)
+        except subprocess.TimeoutExpired:
+            pass
+        running = proc.poll() is None
+        status = processes.stop(proc)
+        text = log.read_text(encoding='utf-8', errors='replace')
+        lines = [line for line in text.splitlines() if 'mas' in line or 'error' in line]
+        traceback = 'Traceback' in text
+        if expect_exit is None:
+            ok = running and 'mas_kg' in text and not traceback
+            expected = 'runs; a warning names mas_kg'
+            state = 'runs' if running else f'exit {status}'
+            observed = f'{state}; ' + (lines[0] if lines else 'no warning')
+        else:
+            ok = not running and status == expect_exit and not traceback
+            expected = f'exit {expect_exit}, one line, no traceback'
+            observed = f'exit {status}; ' + (lines[0] if lines else text.strip()[:80])
+        rows.append((case, expected, observed.strip(), ok))
+    return rows
