@@ -92,6 +92,9 @@ class Harness:
     def close(self) -> None:
         self.stop.set()
         self.thread.join(timeout=2.0)
+        self.executor.shutdown(timeout_sec=2.0)
+        for pub in self.pubs.values():
+            self.peer.destroy_publisher(pub)
         self.node.destroy_node()
         self.peer.destroy_node()
         rclpy.shutdown(context=self.context)

@@ -92,8 +92,11 @@ RECENT_STAMPS = 64
 PARTIAL_REJECTION_SHARE = 0.1
 """Share of a window's messages rejected above which an input that is accepted is WARN."""
 
-ROW_REASONS = frozenset({'innovation_gate', 'numerical'})
-"""Rejections of rows of accepted samples (the update's gate): no fault of the input."""
+ROW_REASONS = frozenset({'innovation_gate', 'numerical', 'redundant'})
+"""
+Refusals that are no fault of the input: rows of accepted samples the update's gate drops,
+and slips left out because the wheel speeds and the ground speed say as much.
+"""
 
 MALFORMED_QUIET_NS = 5_000_000_000
 """After bytes the middleware could not deserialise, skip it (and its print) for this long."""

@@ -37,10 +37,15 @@ def ros_env(domain_id: Optional[int] = None) -> dict[str, str]:
     """
     Environment for a child that touches DDS: loopback only, its own domain.
 
-    Also applied to this process (before rclpy is initialised here) so that an in-process
-    recorder sits in the same domain as the children.
+    The domain is ``domain_id``, else the ``ROS_DOMAIN_ID`` this process was given (a test
+    run's own), else one derived from the pid. Also applied to this process (before rclpy
+    is initialised here) so that an in-process recorder sits in the same domain as the
+    children.
     """
-    domain = str(own_domain_id() if domain_id is None else domain_id)
+    if domain_id is None:
+        given = os.environ.get('ROS_DOMAIN_ID', '')
+        domain_id = int(given) if given.isdigit() else own_domain_id()
+    domain = str(domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = domain
     env = dict(os.environ)
