@@ -69,12 +69,13 @@ def stamp_ns(msg: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _check_stamp(role: str, msg: Any) -> float:
+def _check_stamp(role: str, msg: Any) -> int:
+    """Return the message's stamp in integer nanoseconds, refusing a zero or negative one."""
     ns = stamp_ns(msg)
     if ns <= 0:
         raise InputError(f'{role}: header.stamp is zero or negative ({ns} ns); the contract '
                          f'needs stamped messages', reason='bad_stamp')
-    return ns * 1e-9
+    return ns
 
 
 @functools.lru_cache(maxsize=256)
@@ -131,42 +132,46 @@ def _joint_field(role: str, msg: Any, field: str, joint_names: Sequence[str],
 def wheel_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
                         role: str = 'wheel_torque') -> WheelTorqueSample:
     """Decode a ``wheel_torque`` JointState (effort and/or velocity may be empty)."""
-    stamp = _check_stamp(role, msg)
+    ns = _check_stamp(role, msg)
+    stamp = ns * 1e-9
     effort = _joint_field(role, msg, 'effort', joint_names, required=False)
     velocity = _joint_field(role, msg, 'velocity', joint_names, required=False)
     # On Python floats (tolist): iterating a small array costs more than the whole check.
     if all(map(math.isnan, effort.tolist())) and all(map(math.isnan, velocity.tolist())):
         raise InputError(f'{role}: neither effort nor velocity carries a value',
                          reason='no_value')
-    return WheelTorqueSample(stamp, effort, velocity)
+    return WheelTorqueSample(stamp, effort, velocity, ns)
 
 
 def brake_torque_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
                         role: str = 'brake_torque') -> BrakeTorqueSample:
     """Decode a ``brake_torque`` JointState; a negative brake torque is rejected."""
-    stamp = _check_stamp(role, msg)
+    ns = _check_stamp(role, msg)
+    stamp = ns * 1e-9
     torque = _joint_field(role, msg, 'effort', joint_names, required=True)
     if any(map((0.0).__gt__, torque.tolist())):  # any torque < 0 (nan is not)
         raise InputError(f'{role}: brake torque must be >= 0 N m, got {torque.tolist()}',
                          reason='negative_brake_torque')
-    return BrakeTorqueSample(stamp, torque)
+    return BrakeTorqueSample(stamp, torque, ns)
 
 
 def wheel_slip_sample(msg: Any, joint_names: Sequence[str] = DEFAULT_JOINT_NAMES,
                       role: str = 'wheel_slip') -> WheelSlipSample:
     """Decode a ``wheel_slip`` JointState (slip ratio in ``position``)."""
-    stamp = _check_stamp(role, msg)
+    ns = _check_stamp(role, msg)
+    stamp = ns * 1e-9
     return WheelSlipSample(stamp, _joint_field(role, msg, 'position', joint_names,
-                                               required=True))
+                                               required=True), ns)
 
 
 def ground_speed_sample(msg: Any, role: str = 'ground_speed') -> GroundSpeedSample:
     """Decode a ``ground_speed`` TwistStamped."""
-    stamp = _check_stamp(role, msg)
+    ns = _check_stamp(role, msg)
+    stamp = ns * 1e-9
     speed = float(msg.twist.linear.x)
     if math.isinf(speed):
         raise InputError(f'{role}: twist.linear.x is infinite', reason='infinite_value')
-    return GroundSpeedSample(stamp, speed)
+    return GroundSpeedSample(stamp, speed, ns)
 
 
 def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -177,7 +182,8 @@ def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
 
 def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
     """Decode an ``imu`` message; orientation counts only when its covariance says it exists."""
-    stamp = _check_stamp(role, msg)
+    ns = _check_stamp(role, msg)
+    stamp = ns * 1e-9
     accel = float(msg.linear_acceleration.x)
     gyro = float(msg.angular_velocity.y)
     if math.isinf(accel) or math.isinf(gyro):
@@ -187,7 +193,7 @@ def imu_sample(msg: Any, role: str = 'imu') -> ImuSample:
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     has_orientation = msg.orientation_covariance[0] != -1.0 and abs(norm - 1.0) < 1e-3
     pitch = pitch_from_quaternion(q.x, q.y, q.z, q.w) if has_orientation else math.nan
-    return ImuSample(stamp, accel, gyro, pitch)
+    return ImuSample(stamp, accel, gyro, pitch, ns)
 
 
 INPUT_TOPICS: dict[str, TopicSpec] = {

@@ -140,6 +140,8 @@ class PitchEstimator:
         self._order = {role: i for i, role in enumerate(self._roles)}
         self._role_of = {m.sample_type: m.role for m in inputs}
         self._stale_limit = {m.role: m.stale_limit_s for m in self._models.values()}
+        self._late_limit_ns = round(s.late_limit_s * 1e9)
+        self._max_step_ns = round(s.max_step_s * 1e9)
         self._imu: ImuModel = self._models[ImuModel.sample_type]  # type: ignore[assignment]
         self._pseudo = PseudoMeasurements(self.model, s)
         self.facts = SensorFacts()
@@ -172,6 +174,7 @@ class PitchEstimator:
         s = self.settings
         self._ekf.restart(prior_mean(s, self.model), prior_covariance(s, self.model))
         self._t: Optional[float] = None
+        self._t_ns: Optional[int] = None  # the last tick's stamp, integer ns
         self._buffer: list[tuple[float, int, Sample]] = []
         self._imu_seen = False
         self._ticks = 0
@@ -206,30 +209,37 @@ class PitchEstimator:
         if not isinstance(stamp, float) or not math.isfinite(stamp):
             inp.reject('bad_stamp')
             return None
+        # Order, duplicates and staleness in integer nanoseconds: float seconds resolve only
+        # about 240 ns at Unix-epoch times. A sample made without them: from its seconds.
+        ns = getattr(sample, 'stamp_ns', -1)
+        if ns < 0:
+            ns = round(stamp * 1e9)
+        last_ns = self._t_ns
         is_tick = role == 'imu' or (role == 'wheel_torque' and not self._imu_seen)
         if role == 'imu':
             self._imu_seen = True
         if not is_tick:
-            if self._t is not None and stamp < self._t - self.settings.late_limit_s:
+            if last_ns is not None and ns < last_ns - self._late_limit_ns:
                 inp.reject('stale')
                 return None
-            if self._t is not None and stamp < self._t:
+            if last_ns is not None and ns < last_ns:
                 inp.late += 1
             self._buffer.append((stamp, self._order[role], sample))
             if len(self._buffer) > BACKLOG_LIMIT:
                 self._thin_backlog()
             return None
-        if self._t is not None:
-            if stamp < self._t:
+        if last_ns is not None:
+            if ns < last_ns:
                 self.reset(f'time went backwards on {role}: {stamp:.6f} s after '
                            f'{self._t:.6f} s')
                 self._imu_seen = role == 'imu'
-            elif stamp == self._t:
+            elif ns == last_ns:
                 inp.reject('duplicate_stamp')
                 return None
-            elif stamp - self._t > self.settings.max_step_s:
-                self.reset(f'gap of {stamp - self._t:.3f} s on {role}')
+            elif ns - last_ns > self._max_step_ns:
+                self.reset(f'gap of {(ns - last_ns) * 1e-9:.3f} s on {role}')
                 self._imu_seen = role == 'imu'
+        self._t_ns = ns
         return self._tick(role, sample)
 
     def _thin_backlog(self) -> None:

@@ -1,6 +1,10 @@
 """
 Measurement samples as the core sees them: float seconds, SI units, no ROS types.
 
+Each also carries its stamp as integer nanoseconds (``stamp_ns``, from the message's
+``header.stamp``; -1 when made without one), which the estimator's duplicate, order and
+staleness checks compare: float seconds resolve only about 240 ns at Unix-epoch times.
+
 One sample type per input topic of the contract (README, "Input topics"). Per-wheel arrays
 are in :data:`WHEEL_ORDER`; ``nan`` means "not measured" for that wheel. Torques keep the
 ROS sign convention (positive drives the wheel forward); the estimator converts to the
@@ -25,6 +29,7 @@ class WheelTorqueSample:
     stamp_s: float
     effort_nm: np.ndarray
     velocity_rad_s: np.ndarray
+    stamp_ns: int = -1
 
 
 @dataclass(frozen=True)
@@ -33,6 +38,7 @@ class BrakeTorqueSample:
 
     stamp_s: float
     torque_nm: np.ndarray
+    stamp_ns: int = -1
 
 
 @dataclass(frozen=True)
@@ -41,6 +47,7 @@ class WheelSlipSample:
 
     stamp_s: float
     slip: np.ndarray
+    stamp_ns: int = -1
 
 
 @dataclass(frozen=True)
@@ -49,6 +56,7 @@ class GroundSpeedSample:
 
     stamp_s: float
     speed_m_s: float
+    stamp_ns: int = -1
 
 
 @dataclass(frozen=True)
@@ -63,6 +71,7 @@ class ImuSample:
     accel_x_m_s2: float
     gyro_y_rad_s: float
     pitch_rad: float
+    stamp_ns: int = -1
 
 
 Sample = Union[WheelTorqueSample, BrakeTorqueSample, WheelSlipSample, GroundSpeedSample,

@@ -86,9 +86,6 @@ STARTUP_HOLD_S = 0.1
 NODE_PARAMETER_NAMES = tuple(p[0] for p in ESTIMATOR_NODE_PARAMETERS)
 
 
-RECENT_STAMPS = 64
-"""Stamps of each input remembered for the duplicate check at the door (a replayed queue)."""
-
 PARTIAL_REJECTION_SHARE = 0.1
 """Share of a window's messages rejected above which an input that is accepted is WARN."""
 
@@ -114,8 +111,6 @@ class InputStats:
     last_stamp_ns: Optional[int] = None
     window_count: int = 0
     window_rejected: collections.Counter = field(default_factory=collections.Counter)
-    recent: set = field(default_factory=set)
-    recent_order: collections.deque = field(default_factory=collections.deque)
     period_ns: float = 0.0
     lost: int = 0
     longest_ns: int = 0
@@ -128,19 +123,10 @@ class InputStats:
         self.window_rejected[reason] += 1
         self.last_rejection = text
 
-    def seen(self, stamp_ns: int) -> bool:
-        """Tell whether ``stamp_ns`` is one of the recent stamps of this input; remember it."""
-        if stamp_ns in self.recent:
-            return True
-        self.recent.add(stamp_ns)
-        self.recent_order.append(stamp_ns)
-        if len(self.recent_order) > RECENT_STAMPS:
-            self.recent.discard(self.recent_order.popleft())
-        return False
-
     def count_losses(self, stamp_ns: int) -> None:
         """
-        Estimate the messages lost before ``stamp_ns`` from its gap to the last stamp.
+        Note ``stamp_ns`` as the last stamp passed to the filter; estimate the messages lost
+        before it from its gap to the one before.
 
         The input's own period is the running mean of its regular gaps (those under 1.5
         periods); a longer gap of k periods (up to 100: longer is silence, not loss) counts
@@ -344,10 +330,12 @@ class EstimatorNode(Node):
 
         This runs for every input message (2500 a second at the target load), so it keeps to
         plain attribute arithmetic; the clock is read at most every
-        :data:`CLOCK_READ_PERIOD_NS` (:meth:`_read_clock`). A message whose stamp is one of
-        the input's recent stamps (:data:`RECENT_STAMPS`: a replayed queue, a re-sent
-        message) is dropped and counted before it is decoded; so is one the views take for
-        malformed CDR. The stamps are compared as integer nanoseconds.
+        :data:`CLOCK_READ_PERIOD_NS` (:meth:`_read_clock`). A message with the stamp of the
+        last one passed to the filter for that input (a re-sent message: a bridge replaying
+        its queue of the latest sample) is dropped and counted as ``duplicate`` before it is
+        decoded (older stamps go on to the filter, which takes time going back for a
+        restart); so is one the views take for malformed CDR (``malformed``). The stamps are
+        compared as integer nanoseconds.
         """
         stats = self._stats[role]
         stats.received += 1
@@ -357,7 +345,7 @@ class EstimatorNode(Node):
             msg = self._parsers[role](raw)
             stamp = msg.header.stamp
             stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-            if stats.seen(stamp_ns):
+            if stamp_ns == stats.last_stamp_ns:
                 stats.reject('duplicate', f'{role}: stamp {stamp_ns} ns received again')
                 return
             sample = self._decoders[role](msg)
