@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         bag = simulate(out / 'sim')
         run = fault_injection.run_faults(bag, out, fault_injection.standard_faults(
-            long=not args.short))
+            long=not args.short), gap_s=0.5, spaced=True)
         print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')
         print(fault_injection.table(run.outcomes))
         print(f'node exit status {run.exit_status}; traceback in its log: '

@@ -335,6 +335,50 @@ def test_a_silent_imu_is_an_error_because_no_estimate_is_due(harness):
     status = harness.fresh_status('input imu')
     assert status['_level'] == 2
     assert 'no estimates' in status['_message']
+    filter_status = harness.fresh_status('filter')
+    assert filter_status['_level'] == 2
+    assert 'no IMU tick' in filter_status['_message']
+
+
+def test_re_sent_copies_of_the_latest_messages_are_dropped_as_duplicates(harness):
+    harness.publish_ticks(10)
+    latest = {role: harness.good(role, harness.tick - 1) for role in harness.pubs}
+    for _ in range(50):
+        for role, msg in latest.items():
+            harness.pubs[role].publish(msg)
+    harness.publish_ticks(10)
+    wait_for(lambda: harness.estimate_count() >= 20)
+    status = harness.fresh_status('input imu')
+    assert status['rejected.duplicate'] == '50'
+    assert harness.fresh_status('filter')['estimates_published'] == '20'
+
+
+def test_inputs_all_rejected_are_warn_then_error_and_the_filter_error(harness):
+    harness.publish_ticks(10)
+    harness.t0 += 100.0  # a clock that jumped: every stamp 100 s in the future
+    started = time.monotonic()
+    statuses, filters = [], []
+    while time.monotonic() - started < 1.5 and not (statuses and statuses[-1]['_level'] == 2):
+        harness.publish_ticks(5)
+        with harness.lock:
+            after = len(harness.diagnostics)
+        harness.publish_ticks(5)
+        statuses.append(harness.latest_status('input imu', after))
+        filters.append(harness.latest_status('filter', after))
+    levels = [status['_level'] for status in statuses]
+    assert 1 in levels and levels[-1] == 2, levels
+    assert 'all' in statuses[-1]['_message'], statuses[-1]['_message']
+    assert 'future_stamp' in statuses[-1]['_message']
+    assert statuses[-1]['accepted_in_window'] == '0'
+    assert filters[-1]['_level'] == 2, filters[-1]['_message']
+
+
+def test_losses_are_estimated_from_the_gaps_of_the_stamps(harness):
+    harness.publish_ticks(20)
+    harness.tick += 7  # seven ticks of every input lost on the way
+    harness.publish_ticks(20)
+    wait_for(lambda: harness.estimate_count() >= 40)
+    assert harness.fresh_status('input ground_speed')['lost_estimated'] == '7'
 
 
 @pytest.mark.parametrize('name, value, why', [

@@ -114,6 +114,7 @@ class InputStats:
     period_ns: float = 0.0
     lost: int = 0
     longest_ns: int = 0
+    longest_cpu_ns: int = 0
     core_accepted: int = 0
     core_rejected: dict = field(default_factory=dict)
     bad_since_ns: Optional[int] = None
@@ -171,7 +172,7 @@ class EstimatorNode(Node):
         self._clock_ns = 0
         self._future_limit_ns = 1 << 80
         self._window_estimates = 0
-        self._longest_ns = 0
+        self._longest_ns = self._longest_cpu_ns = 0
         self._pending: Optional[_Config] = None
         self._pending_error = ''
         self._estimates = 0
@@ -335,12 +336,22 @@ class EstimatorNode(Node):
         its queue of the latest sample) is dropped and counted as ``duplicate`` before it is
         decoded (older stamps go on to the filter, which takes time going back for a
         restart); so is one the views take for malformed CDR (``malformed``). The stamps are
-        compared as integer nanoseconds.
+        compared as integer nanoseconds. Its wall and CPU durations are noted (the longest
+        of each window on ``/diagnostics``).
         """
         stats = self._stats[role]
         stats.received += 1
         stats.window_count += 1
         receipt_ns = stats.last_receipt_ns = time.monotonic_ns()
+        cpu_ns = time.thread_time_ns()
+        try:
+            self._handle(role, raw, stats, receipt_ns)
+        finally:
+            stats.longest_ns = max(stats.longest_ns, time.monotonic_ns() - receipt_ns)
+            stats.longest_cpu_ns = max(stats.longest_cpu_ns, time.thread_time_ns() - cpu_ns)
+
+    def _handle(self, role: str, raw: bytes, stats: InputStats, receipt_ns: int) -> None:
+        """Do the work of :meth:`_on_message`."""
         try:
             msg = self._parsers[role](raw)
             stamp = msg.header.stamp
@@ -352,10 +363,6 @@ class EstimatorNode(Node):
         except InputError as err:
             self._reject(role, err.reason, str(err))
             return
-        finally:
-            spent = time.monotonic_ns() - receipt_ns
-            if spent > stats.longest_ns:
-                stats.longest_ns = spent
         stamp_s = sample.stamp_s
         if receipt_ns - self._clock_read_ns > CLOCK_READ_PERIOD_NS:
             self._read_clock(receipt_ns)
@@ -377,9 +384,6 @@ class EstimatorNode(Node):
             out_stamp = (msg.header.stamp if estimate.stamp_s == stamp_s
                          else outputs.stamp_from_seconds(estimate.stamp_s))
             self._publish(estimate, out_stamp)
-        spent = time.monotonic_ns() - receipt_ns
-        if spent > stats.longest_ns:
-            stats.longest_ns = spent
 
     def _feed(self, role: str, sample: Any) -> list[Any]:
         """
@@ -480,7 +484,8 @@ class EstimatorNode(Node):
             stats.window_count = 0
             stats.window_rejected.clear()
             self._longest_ns = max(self._longest_ns, stats.longest_ns)
-            stats.longest_ns = 0
+            self._longest_cpu_ns = max(self._longest_cpu_ns, stats.longest_cpu_ns)
+            stats.longest_ns = stats.longest_cpu_ns = 0
         self._window_estimates = self._estimates
         self._diagnostics.publish(msg)
 
@@ -556,6 +561,7 @@ class EstimatorNode(Node):
             'staleness_s': f'{age_s:.3f}',
             'last_stamp_ns': str(stats.last_stamp_ns or 0),
             'longest_callback_ms': f'{stats.longest_ns * 1e-6:.3f}',
+            'longest_callback_cpu_ms': f'{stats.longest_cpu_ns * 1e-6:.3f}',
             'rejected': str(sum(stats.rejected.values())),
         }
         values.update({f'rejected.{k}': str(v) for k, v in sorted(stats.rejected.items())})
@@ -579,6 +585,7 @@ class EstimatorNode(Node):
             'estimates_published': str(self._estimates),
             'estimates_in_window': str(published),
             'longest_callback_ms': f'{self._longest_ns * 1e-6:.3f}',
+            'longest_callback_cpu_ms': f'{self._longest_cpu_ns * 1e-6:.3f}',
             'parameter_changes_accepted': str(self._param_changes['accepted']),
             'parameter_changes_rejected': str(self._param_changes['rejected']),
         }

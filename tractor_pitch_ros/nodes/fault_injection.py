@@ -7,8 +7,8 @@ applies scripted :class:`Fault`s in their time windows; a recorder notes each es
 ``/diagnostics`` array with its arrival time. :func:`judge` then checks, for each fault: the
 node alive, its output going on (or resuming within the fault's stated time once the fault
 ends), ``/diagnostics`` naming the fault at the expected level, the front share back within
-the steady band (the same bag phase one loop earlier, padded) and the longest callback the
-node reported for the windows of the fault.
+its band (0.05 of the undisturbed share at the same bag phase, in the next braking phase
+after the fault) and the longest callback the node reported for the windows of the fault.
 """
 
 from __future__ import annotations
@@ -44,8 +44,6 @@ OK, WARN, ERROR = (int.from_bytes(level, 'little') for level in (
     DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR))
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 _SHARE = OUTPUT_NAMES.index('bf_share')
-STEADY_SPREAD = 0.2
-"""Spread of the reference front share beyond which a phase has no steady band to judge."""
 _STAMP = struct.Struct('<iI')
 
 Message = tuple[str, bytes]
@@ -129,7 +127,9 @@ def _drop(target: str) -> Callable[[Any, str, bytes], list[Message]]:
     return lambda _inj, role, raw: [] if role == target else [(role, raw)]
 
 
-def _shift(offset_s: float, once: bool = False) -> Callable[[Any, str, bytes], list[Message]]:
+def _shift(offset_s: float, once: bool = False, from_wall: bool = False
+           ) -> Callable[[Any, str, bytes], list[Message]]:
+    """Shift the stamps by ``offset_s`` (``from_wall``: to the wall clock plus it)."""
     done: set[str] = set()
 
     def transform(_inj: Any, role: str, raw: bytes) -> list[Message]:
@@ -137,7 +137,8 @@ def _shift(offset_s: float, once: bool = False) -> Callable[[Any, str, bytes], l
             return [(role, raw)]
         done.add(role)
         sec, nanosec = _STAMP.unpack_from(raw, 4)
-        return [(role, restamped(raw, sec * NS + nanosec + int(offset_s * NS)))]
+        base = time.time_ns() if from_wall else sec * NS + nanosec
+        return [(role, restamped(raw, base + int(offset_s * NS)))]
     return transform
 
 
@@ -194,7 +195,7 @@ def standard_faults(long: bool = False) -> list[Fault]:
         Fault('IMU stamp 10 s back (glitch)', 0.3, 'filter', OK, '',
               _shift(-10.0, once=True)),
         Fault('stamps 100 s ahead (glitch)', 0.3, 'input imu', OK, 'future_stamp',
-              _shift(100.0, once=True)),
+              _shift(100.0, once=True, from_wall=True)),
         Fault('IMU silent 2 s', 2.0, 'filter', ERROR, 'silent', _drop('imu'),
               stops_output=True),
         Fault('brake torque silent 2 s', 2.0, 'input brake_torque', WARN, 'silent',
@@ -208,7 +209,7 @@ def standard_faults(long: bool = False) -> list[Fault]:
     if long:
         faults += [
             Fault('every stamp 100 s ahead for 3 s', 3.0, 'filter', ERROR, 'future_stamp',
-                  _shift(100.0), stops_output=True),
+                  _shift(100.0, from_wall=True), stops_output=True),
             Fault('every stamp 10 s back for 3 s', 3.0, 'filter', OK, '', _shift(-10.0),
                   settle_s=2.0),
             Fault('10x overload of every input for 3 s', 3.0, 'input imu', WARN,
@@ -227,7 +228,6 @@ class Outcome:
     diagnosis: str
     named: bool
     share_error: float
-    in_band: bool
     longest_callback_ms: float
     notes: list[str] = field(default_factory=list)
 
@@ -236,13 +236,13 @@ class Outcome:
         """
         Tell whether the node lived, its output went on (or resumed) and it named the fault.
 
-        The band check is reported beside, not part of this: its reference (the same phase
-        of the first loop) is not yet a fair one (the looped bag's later loops differ from
-        the first even without a fault).
+        And whether the front share came back in its band, where that was judged (not when
+        another fault overlaps its window, in a packed schedule: ``n/a``).
         """
         f = self.fault
         allowed = (f.duration_s if f.stops_output else 0.0) + f.resume_s
-        return self.alive and self.longest_gap_s <= allowed and self.named
+        return (self.alive and self.longest_gap_s <= allowed and self.named
+                and not self.share_error > 0.0)
 
     @property
     def expected(self) -> str:
@@ -310,17 +310,22 @@ class Injector:
             time.sleep(0.05)
         return False
 
-    def run(self, faults: list[Fault], lead_s: float, gap_s: float) -> float:
+    def run(self, faults: list[Fault], lead_s: float, gap_s: float,
+            window: Optional[Callable[[Fault], tuple[float, float]]] = None) -> float:
         """
         Publish the looped bag in real time with ``faults`` one after another; return t0.
 
-        The first ``lead_s`` (at least one loop of the bag: the reference of the steady
-        band) is undisturbed; each fault then takes its window followed by ``gap_s``.
+        The first ``lead_s`` (a loop of the bag: the reference of the band) is undisturbed;
+        each fault then takes its window followed by ``gap_s``,
+        or, with ``window`` (the fault's judged window of the front share), the next fault
+        starts ``gap_s`` after that window closes.
         """
         start = lead_s
         for fault in faults:
             fault.start_s = start
             start += fault.duration_s + gap_s
+            if window is not None:
+                start = window(fault)[1] + gap_s
         total_s = start
         t0 = time.monotonic()
         wall0_ns = time.time_ns()
@@ -338,7 +343,11 @@ class Injector:
             wait = due - time.monotonic()
             if wait > 0:
                 time.sleep(wait)
-            raw = restamped(raw, wall0_ns + rel_ns)
+            # Each loop replays the bag's stamps one span earlier than the loop before: time
+            # goes back, the filter restarts from its priors as at the first loop (a looped
+            # bag's stamps continued forward would join the end of a braking run at low
+            # speed to the coasting start at speed, which no filter should follow).
+            raw = restamped(raw, wall0_ns + stamp_ns - first - loop * self.span_ns)
             now_s = rel_ns * 1e-9
             active = next((i for i, f in enumerate(faults)
                            if f.start_s <= now_s < f.start_s + f.duration_s), None)
@@ -375,8 +384,55 @@ def _named(status: Any, fault: Fault) -> bool:
     return fault.keyword.lower() in text.lower()
 
 
+def braking_phase(messages: list[tuple[int, str, bytes]]) -> tuple[float, float]:
+    """Phase of the bag (s from its first message) while the brake torque is above 10 %."""
+    first = messages[0][0]
+    msgtype = message_class(INPUT_TOPICS['brake_torque'].msgtype)
+    brake = [((stamp - first) * 1e-9, sum(deserialize_message(raw, msgtype).effort))
+             for stamp, role, raw in messages if role == 'brake_torque']
+    peak = max(abs(torque) for _, torque in brake)
+    on = [t for t, torque in brake if abs(torque) > 0.1 * peak]
+    return (on[0], on[-1]) if on else (0.0, 0.0)
+
+
+def share_window(fault: Fault, loop_s: float, braking: tuple[float, float]
+                 ) -> tuple[float, float]:
+    """
+    The window in which the front share is judged after ``fault``: 0.5 s of braking.
+
+    The share is defined while braking only: the window opens 0.5 s (past the onset) into
+    the first braking phase of the looped bag that starts ``settle_s`` or more after the
+    fault ends.
+    """
+    ready = fault.start_s + fault.duration_s + fault.settle_s
+    start = math.ceil((ready - braking[0]) / loop_s) * loop_s + braking[0]
+    return start + 0.5, start + min(1.0, braking[1] - braking[0])
+
+
+def _band_error(times: np.ndarray, share: np.ndarray, window: tuple[float, float],
+                loop_s: float, band: float) -> float:
+    """
+    How far the front share in ``window`` strays beyond ``band`` from the undisturbed one.
+
+    The reference is the same bag phase in the first loop (each loop starts from the
+    priors: :meth:`Injector.run`), interpolated; compared where both shares are finite:
+    the median absolute difference less ``band``, at least 0. Nan when fewer than 10
+    estimates compare.
+    """
+    loop = times < loop_s
+    after = (times >= window[0]) & (times <= window[1])
+    if not after.any() or loop.sum() < 2:
+        return math.nan
+    reference = np.interp(times[after] % loop_s, times[loop], share[loop])
+    observed = share[after]
+    both = np.isfinite(observed) & np.isfinite(reference)
+    if both.sum() < 10:
+        return math.nan
+    return float(max(np.median(np.abs(observed[both] - reference[both])) - band, 0.0))
+
+
 def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_s: float,
-          band: float = 0.05) -> list[Outcome]:
+          braking: tuple[float, float], band: float = 0.05) -> list[Outcome]:
     """Check each fault against what the injector recorded (module docstring)."""
     times = np.array([t for t, _ in injector.estimates]) - t0
     share = np.array([s for _, s in injector.estimates])
@@ -396,27 +452,13 @@ def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_
                 if status.name.endswith(fault.status) and not named:
                     diagnosis = f'{LEVEL_NAMES.get(_level(status), "?")} {status.message}'
                     named = _named(status, fault)
-        after = (times >= end + fault.settle_s) & (times <= end + fault.settle_s + 0.5)
-        error = 0.0
-        if after.any():
-            # The same bag phase in the undisturbed first loop, where the share is defined.
-            phase = times[after] % loop_s
-            ref = (times < loop_s) & (times >= phase.min() - 0.25) & (
-                times <= phase.max() + 0.25)
-            reference, observed = share[ref], share[after]
-            observed = observed[np.isfinite(observed)]
-            steady = (reference.size and np.isfinite(reference).all()
-                      and reference.min() >= 0.0 and reference.max() <= 1.0
-                      and np.ptp(reference) <= STEADY_SPREAD)
-            if not steady:
-                error = math.nan  # no steady share at that phase: not judged
-            elif observed.size:
-                low, high = reference.min() - band, reference.max() + band
-                error = float(max(low - np.median(observed), np.median(observed) - high, 0.0))
-        else:
-            error = math.inf
+        window = share_window(fault, loop_s, braking)
+        clean = all(other is fault or other.start_s > window[1]
+                    or other.start_s + other.duration_s + other.settle_s < window[0]
+                    for other in faults)
+        error = _band_error(times, share, window, loop_s, band) if clean else math.nan
         outcomes.append(Outcome(fault, alive, longest_gap, diagnosis, named, error,
-                                not error > 0.0, longest_cb))
+                                longest_cb))
     return outcomes
 
 
@@ -443,15 +485,19 @@ class Run:
     replies: list[str]
 
 
-def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5) -> Run:
+def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
+               spaced: bool = False) -> Run:
     """
     Start ``pitch_estimator`` (a process, loopback DDS), inject ``faults``, judge them.
 
     The node runs with ``diagnostics_period_s`` 0.2 s (so a fault of 0.6 s spans windows)
-    and the shipped parameters otherwise.
+    and the shipped parameters otherwise. ``spaced``: each fault starts after the previous
+    one's front share was judged (its band judged clean; a loop of the bag per fault), else
+    ``gap_s`` after the previous one ends (the band judged where no other fault overlaps).
     """
     messages = bag_messages(bag)
     loop_s = (messages[-1][0] - messages[0][0]) * 1e-9 + 0.002
+    braking = braking_phase(messages)
     env = processes.ros_env()
     log = out / 'estimator.log'
     context = rclpy.Context()
@@ -466,10 +512,12 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5) ->
         if not injector.wait_ready():
             raise RuntimeError(f'pitch_estimator did not come up; see {log}')
         time.sleep(0.5)
-        t0 = injector.run(faults, lead_s=loop_s + 0.5, gap_s=gap_s)
+        window = (lambda f: share_window(f, loop_s, braking)) if spaced else None
+        t0 = injector.run(faults, lead_s=loop_s + 0.5, gap_s=gap_s, window=window)
         time.sleep(0.5)
         alive = node.poll() is None
-        outcomes = judge(injector, faults, t0, alive, loop_s)
+        outcomes = judge(injector, faults, t0, alive, loop_s, braking)
+        np.save(out / 'front_share.npy', np.array(injector.estimates) - [t0, 0.0])
     finally:
         status = processes.stop(node)
         executor.shutdown(timeout_sec=2.0)
