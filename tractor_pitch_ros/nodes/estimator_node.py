@@ -126,8 +126,9 @@ class InputStats:
 
     def count_losses(self, stamp_ns: int) -> None:
         """
-        Note ``stamp_ns`` as the last stamp passed to the filter; estimate the messages lost
-        before it from its gap to the one before.
+        Note the last stamp passed to the filter; estimate the messages lost before it.
+
+        The estimate is from the gap of ``stamp_ns`` to the stamp before.
 
         The input's own period is the running mean of its regular gaps (those under 1.5
         periods); a longer gap of k periods (up to 100: longer is silence, not loss) counts

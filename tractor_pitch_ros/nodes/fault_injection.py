@@ -167,13 +167,16 @@ def _wrong_type(inj: Any) -> None:
 
 
 def _bad_parameters(inj: Any) -> None:
-    inj.rejected_replies = [inj.set_parameter(name, value) for name, value in (
-        ('mass_kg', -1.0), ('input_timeout_s', math.nan), ('mas_kg', 4000.0))]
+    """Ask for three invalid changes from a thread: the injector publishes on meanwhile."""
+    def ask() -> None:
+        inj.rejected_replies = [inj.set_parameter(name, value) for name, value in (
+            ('mass_kg', -1.0), ('input_timeout_s', math.nan), ('mas_kg', 4000.0))]
+    threading.Thread(target=ask, daemon=True).start()
 
 
 def standard_faults(long: bool = False) -> list[Fault]:
     """
-    The scripted faults, in the order they run (``long``: the longer cases of the script).
+    Return the scripted faults, in the order they run (``long``: the script's long cases).
 
     Levels: a fault the node drops at the door or the filter rejects is WARN on its input
     (ERROR once it lasts ``input_timeout_s``: 0.5 s); a fault that stops the IMU tick is
@@ -246,7 +249,7 @@ class Outcome:
 
     @property
     def expected(self) -> str:
-        """The expectation in words (output, diagnosis)."""
+        """Return the expectation in words (output, diagnosis)."""
         f = self.fault
         output = (f'resumes <= {f.resume_s:.1f} s after' if f.stops_output
                   else f'gaps <= {f.resume_s:.1f} s')
@@ -398,7 +401,7 @@ def braking_phase(messages: list[tuple[int, str, bytes]]) -> tuple[float, float]
 def share_window(fault: Fault, loop_s: float, braking: tuple[float, float]
                  ) -> tuple[float, float]:
     """
-    The window in which the front share is judged after ``fault``: 0.5 s of braking.
+    Return the window in which the front share is judged after ``fault``: 0.5 s of braking.
 
     The share is defined while braking only: the window opens 0.5 s (past the onset) into
     the first braking phase of the looped bag that starts ``settle_s`` or more after the
@@ -463,7 +466,7 @@ def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_
 
 
 def table(outcomes: list[Outcome]) -> str:
-    """The fault table: scenario, expected, observed, longest callback."""
+    """Return the fault table: scenario, expected, observed, longest callback."""
     rows = [('scenario', 'expected', 'observed', 'longest cb ms', 'pass')]
     for o in outcomes:
         band = 'n/a' if math.isnan(o.share_error) else f'{o.share_error:.3f}'
