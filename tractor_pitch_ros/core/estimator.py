@@ -20,6 +20,9 @@ Determinism: the filter is driven by the IMU tick. Other samples are buffered; a
 with stamp t predicts the mean to t and emits the estimate for t; every
 ``covariance_ticks``-th IMU tick first assimilates every buffered sample with stamp < t (stamp
 order, ties in :data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
+At most :data:`BACKLOG_LIMIT` samples wait for a tick (beyond, the oldest of the input with
+most waiting is dropped as ``thinned``). Order, duplicates and staleness compare the stamps
+as integer nanoseconds (``stamp_ns`` of the samples).
 Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
 transducer set without an IMU). The output depends only on the set of messages.
 

@@ -128,11 +128,9 @@ class InputStats:
         """
         Note the last stamp passed to the filter; estimate the messages lost before it.
 
-        The estimate is from the gap of ``stamp_ns`` to the stamp before.
-
-        The input's own period is the running mean of its regular gaps (those under 1.5
-        periods); a longer gap of k periods (up to 100: longer is silence, not loss) counts
-        k - 1 lost messages.
+        From the gap of ``stamp_ns`` to the stamp before: the input's own period is the
+        running mean of its regular gaps (those under 1.5 periods); a longer gap of k periods
+        (up to 100: longer is silence, not loss) counts k - 1 lost messages.
         """
         last, self.last_stamp_ns = self.last_stamp_ns, stamp_ns
         if last is None or stamp_ns <= last:

@@ -18,7 +18,7 @@ import struct
 import subprocess
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -232,7 +232,7 @@ class Outcome:
     named: bool
     share_error: float
     longest_callback_ms: float
-    notes: list[str] = field(default_factory=list)
+    longest_callback_cpu_ms: float
 
     @property
     def passed(self) -> bool:
@@ -445,13 +445,15 @@ def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_
         inside = (times >= start - 0.05) & (times <= end + fault.resume_s + 1.0)
         gaps = np.diff(np.concatenate([[start], times[inside]]))
         longest_gap = float(gaps.max()) if gaps.size else math.inf
-        named, diagnosis, longest_cb = False, '', 0.0
+        named, diagnosis, longest_cb, longest_cpu = False, '', 0.0, 0.0
         for received, array in injector.diagnostics:
             if not start <= received - t0 <= end + 1.0:
                 continue
             for status in array.status:
                 values = {kv.key: kv.value for kv in status.values}
-                longest_cb = max(longest_cb, float(values.get('longest_callback_ms', 0.0)))
+                if ': input ' in status.name:
+                    longest_cb = max(longest_cb, float(values['longest_callback_ms']))
+                    longest_cpu = max(longest_cpu, float(values['longest_callback_cpu_ms']))
                 if status.name.endswith(fault.status) and not named:
                     diagnosis = f'{LEVEL_NAMES.get(_level(status), "?")} {status.message}'
                     named = _named(status, fault)
@@ -461,18 +463,19 @@ def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_
                     for other in faults)
         error = _band_error(times, share, window, loop_s, band) if clean else math.nan
         outcomes.append(Outcome(fault, alive, longest_gap, diagnosis, named, error,
-                                longest_cb))
+                                longest_cb, longest_cpu))
     return outcomes
 
 
 def table(outcomes: list[Outcome]) -> str:
-    """Return the fault table: scenario, expected, observed, longest callback."""
-    rows = [('scenario', 'expected', 'observed', 'longest cb ms', 'pass')]
+    """Return the fault table: scenario, expected, observed, longest callback (wall, CPU)."""
+    rows = [('scenario', 'expected', 'observed', 'longest cb ms (cpu)', 'pass')]
     for o in outcomes:
         band = 'n/a' if math.isnan(o.share_error) else f'{o.share_error:.3f}'
         observed = (f'{"alive" if o.alive else "DEAD"}; longest gap {o.longest_gap_s:.2f} s; '
                     f'{o.fault.status}: {o.diagnosis}; band error {band}')
-        rows.append((o.fault.name, o.expected, observed, f'{o.longest_callback_ms:.2f}',
+        rows.append((o.fault.name, o.expected, observed,
+                     f'{o.longest_callback_ms:.2f} ({o.longest_callback_cpu_ms:.2f})',
                      'yes' if o.passed else 'NO'))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     return '\n'.join('  '.join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
