@@ -3,9 +3,10 @@ Fault injection against a real ``pitch_estimator`` process over loopback DDS (is
 
 One run of the node: the injector publishes a simulated braking bag at its recorded rates,
 looped, with the fast scripted faults one after another; each test checks one fault (the
-node alive, its output going on or resuming in the stated time, ``/diagnostics`` naming the
-fault at its level, the front share back in its band). The long cases, and the figures, are
-``bench/faults.py``.
+node alive, its output back after the fault, ``/diagnostics`` naming the fault at its level,
+the front share back in its band where no other fault overlaps). The long cases and the
+timed figures (the output's longest gap against the stated time, the callback durations)
+are ``bench/faults.py``'s: no timed assertions in tests.
 """
 
 import struct
@@ -30,8 +31,8 @@ def run(tmp_path_factory):
 
 @pytest.mark.parametrize('index', range(len(FAULTS)), ids=[f.name for f in FAULTS])
 def test_each_fault_is_survived_named_and_recovered(run, index):
-    outcome = run.outcomes[index]
-    assert outcome.passed, fault_injection.table([outcome])
+    outcome = run.outcomes[index]  # the time limits are bench/faults.py's figures
+    assert outcome.survived, fault_injection.table([outcome])
 
 
 def test_the_node_logs_no_traceback_and_exits_cleanly(run):

@@ -228,6 +228,7 @@ class Outcome:
     fault: Fault
     alive: bool
     longest_gap_s: float
+    resumed: bool
     diagnosis: str
     named: bool
     share_error: float
@@ -235,17 +236,23 @@ class Outcome:
     longest_callback_cpu_ms: float
 
     @property
-    def passed(self) -> bool:
+    def survived(self) -> bool:
         """
-        Tell whether the node lived, its output went on (or resumed) and it named the fault.
+        Tell whether the node lived, its output came back after the fault and it named it.
 
         And whether the front share came back in its band, where that was judged (not when
-        another fault overlaps its window, in a packed schedule: ``n/a``).
+        another fault overlaps its window, in a packed schedule: ``n/a``). No time limit
+        (the test suite's check): see :attr:`passed`.
         """
+        return (self.alive and self.resumed and self.named
+                and not self.share_error > 0.0)
+
+    @property
+    def passed(self) -> bool:
+        """Tell whether it :attr:`survived` and its output went on or resumed in time."""
         f = self.fault
         allowed = (f.duration_s if f.stops_output else 0.0) + f.resume_s
-        return (self.alive and self.longest_gap_s <= allowed and self.named
-                and not self.share_error > 0.0)
+        return self.survived and self.longest_gap_s <= allowed
 
     @property
     def expected(self) -> str:
@@ -442,8 +449,13 @@ def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_
     outcomes = []
     for fault in faults:
         start, end = fault.start_s, fault.start_s + fault.duration_s
-        inside = (times >= start - 0.05) & (times <= end + fault.resume_s + 1.0)
-        gaps = np.diff(np.concatenate([[start], times[inside]]))
+        close = end + fault.resume_s + 1.0
+        inside = (times >= start - 0.05) & (times <= close)
+        # From the fault's start to its window's close (an output that never resumes counts).
+        last_s = injector.diagnostics[-1][0] - t0 if injector.diagnostics else close
+        tail = min(close, last_s)
+        resumed = bool(((times > end) & (times <= close)).any())
+        gaps = np.diff(np.concatenate([[start], times[inside], [tail]]))
         longest_gap = float(gaps.max()) if gaps.size else math.inf
         named, diagnosis, longest_cb, longest_cpu = False, '', 0.0, 0.0
         for received, array in injector.diagnostics:
@@ -462,7 +474,7 @@ def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_
                     or other.start_s + other.duration_s + other.settle_s < window[0]
                     for other in faults)
         error = _band_error(times, share, window, loop_s, band) if clean else math.nan
-        outcomes.append(Outcome(fault, alive, longest_gap, diagnosis, named, error,
+        outcomes.append(Outcome(fault, alive, longest_gap, resumed, diagnosis, named, error,
                                 longest_cb, longest_cpu))
     return outcomes
 
