@@ -33,30 +33,37 @@ setting ``origin.ns`` (see :func:`tractor_pitch_ros.cli.analyze.bag_samples`).""
 
 
 def _pack(sample: Sample) -> tuple:
-    """One sample as a flat tuple: kind code, stamp, values."""
+    """One sample as a flat tuple: kind code, stamps, values (any other type: itself)."""
     if isinstance(sample, ImuSample):
-        return (4, sample.stamp_s, sample.accel_x_m_s2, sample.gyro_y_rad_s, sample.pitch_rad)
+        return (4, sample.stamp_s, sample.stamp_ns, sample.accel_x_m_s2, sample.gyro_y_rad_s,
+                sample.pitch_rad)
     if isinstance(sample, BrakeTorqueSample):
-        return (1, sample.stamp_s, *sample.torque_nm.tolist())
+        return (1, sample.stamp_s, sample.stamp_ns, *sample.torque_nm.tolist())
     if isinstance(sample, WheelTorqueSample):
-        return (0, sample.stamp_s, *sample.effort_nm.tolist(), *sample.velocity_rad_s.tolist())
+        return (0, sample.stamp_s, sample.stamp_ns, *sample.effort_nm.tolist(),
+                *sample.velocity_rad_s.tolist())
     if isinstance(sample, WheelSlipSample):
-        return (2, sample.stamp_s, *sample.slip.tolist())
-    return (3, sample.stamp_s, sample.speed_m_s)
+        return (2, sample.stamp_s, sample.stamp_ns, *sample.slip.tolist())
+    if isinstance(sample, GroundSpeedSample):
+        return (3, sample.stamp_s, sample.stamp_ns, sample.speed_m_s)
+    return (5, sample)  # an input without a packed form (pickled whole)
 
 
 def _unpack(item: tuple) -> Sample:
-    kind, stamp = item[0], item[1]
+    kind = item[0]
+    if kind == 5:
+        return item[1]
+    stamp, ns = item[1], item[2]
     if kind == 4:
-        return ImuSample(stamp, item[2], item[3], item[4])
+        return ImuSample(stamp, item[3], item[4], item[5], ns)
     if kind == 1:
-        return BrakeTorqueSample(stamp, np.array(item[2:]))
+        return BrakeTorqueSample(stamp, np.array(item[3:]), ns)
     if kind == 0:
-        half = 2 + (len(item) - 2) // 2
-        return WheelTorqueSample(stamp, np.array(item[2:half]), np.array(item[half:]))
+        half = 3 + (len(item) - 3) // 2
+        return WheelTorqueSample(stamp, np.array(item[3:half]), np.array(item[half:]), ns)
     if kind == 2:
-        return WheelSlipSample(stamp, np.array(item[2:]))
-    return GroundSpeedSample(stamp, item[2])
+        return WheelSlipSample(stamp, np.array(item[3:]), ns)
+    return GroundSpeedSample(stamp, item[3], ns)
 
 
 def _child(send: Any, produce: Producer) -> None:

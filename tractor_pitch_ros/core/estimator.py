@@ -21,6 +21,9 @@ with stamp t predicts the mean to t and emits the estimate for t; the first IMU 
 ``covariance_period_s`` after the last covariance update (a time, so the same at every IMU
 rate) first assimilates every buffered sample with stamp < t (stamp order, ties in
 :data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
+At most :data:`BACKLOG_LIMIT` samples wait for a tick (beyond, the oldest of the input with
+most waiting is dropped as ``thinned``). Order, duplicates and staleness compare the stamps
+as integer nanoseconds (``stamp_ns`` of the samples).
 Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
 transducer set without an IMU). The output depends only on the set of messages.
 
@@ -55,6 +58,12 @@ from tractor_pitch_ros.core.vehicle import VehicleModel
 _FD, _TH, _MBR, _PHI, _DPHI = X.Fd, X.th, X.Mbr, X.phi, X.dphi
 PASSIVE_PITCH_MODEL = 'passive suspension assumed (no front_suspension_force)'
 """``FilterHealth.pitch_model`` while no actuator force drives the pitch model."""
+
+BACKLOG_LIMIT = 64
+"""
+Most samples buffered for one tick (the standard profile buffers about 20 between covariance
+updates); beyond, :meth:`PitchEstimator._thin_backlog` drops the oldest of the fullest input.
+"""
 
 __all__ = ['CSV_COLUMNS', 'EXTRA_COLUMNS', 'JACOBIAN_TICKS', 'ROLE_ORDER', 'SETTING_NAMES',
            'Estimate', 'EstimatorSettings', 'FilterHealth', 'InputHealth', 'PitchEstimator']
@@ -144,6 +153,8 @@ class PitchEstimator:
         self._order = {role: i for i, role in enumerate(self._roles)}
         self._role_of = {m.sample_type: m.role for m in inputs}
         self._stale_limit = {m.role: m.stale_limit_s for m in self._models.values()}
+        self._late_limit_ns = round(s.late_limit_s * 1e9)
+        self._max_step_ns = round(s.max_step_s * 1e9)
         self._imu: ImuModel = self._models[ImuModel.sample_type]  # type: ignore[assignment]
         self._pseudo = PseudoMeasurements(self.model, s)
         self._suspension: Optional[SuspensionForceModel] = self._models.get(  # type: ignore
@@ -179,6 +190,7 @@ class PitchEstimator:
         s = self.settings
         self._ekf.restart(prior_mean(s, self.model), prior_covariance(s, self.model))
         self._t: Optional[float] = None
+        self._t_ns: Optional[int] = None  # the last tick's stamp, integer ns
         self._buffer: list[tuple[float, int, Sample]] = []
         self._imu_seen = False
         self._ticks = 0
@@ -216,29 +228,55 @@ class PitchEstimator:
         if not isinstance(stamp, float) or not math.isfinite(stamp):
             inp.reject('bad_stamp')
             return None
+        # Order, duplicates and staleness in integer nanoseconds: float seconds resolve only
+        # about 240 ns at Unix-epoch times. A sample made without them: from its seconds.
+        ns = getattr(sample, 'stamp_ns', -1)
+        if ns < 0:
+            ns = round(stamp * 1e9)
+        last_ns = self._t_ns
         is_tick = role == 'imu' or (role == 'wheel_torque' and not self._imu_seen)
         if role == 'imu':
             self._imu_seen = True
         if not is_tick:
-            if self._t is not None and stamp < self._t - self.settings.late_limit_s:
+            if last_ns is not None and ns < last_ns - self._late_limit_ns:
                 inp.reject('stale')
                 return None
-            if self._t is not None and stamp < self._t:
+            if last_ns is not None and ns < last_ns:
                 inp.late += 1
             self._buffer.append((stamp, self._order[role], sample))
+            if len(self._buffer) > BACKLOG_LIMIT:
+                self._thin_backlog()
             return None
-        if self._t is not None:
-            if stamp < self._t:
+        if last_ns is not None:
+            if ns < last_ns:
                 self.reset(f'time went backwards on {role}: {stamp:.6f} s after '
                            f'{self._t:.6f} s')
                 self._imu_seen = role == 'imu'
-            elif stamp == self._t:
+            elif ns == last_ns:
                 inp.reject('duplicate_stamp')
                 return None
-            elif stamp - self._t > self.settings.max_step_s:
-                self.reset(f'gap of {stamp - self._t:.3f} s on {role}')
+            elif ns - last_ns > self._max_step_ns:
+                self.reset(f'gap of {(ns - last_ns) * 1e-9:.3f} s on {role}')
                 self._imu_seen = role == 'imu'
+        self._t_ns = ns
         return self._tick(role, sample)
+
+    def _thin_backlog(self) -> None:
+        """
+        Bound the work of the next tick: drop the oldest buffered sample of the fullest role.
+
+        Called when more than :data:`BACKLOG_LIMIT` samples wait for a tick (a burst, an
+        overload, an IMU silent while the other inputs go on); the newest samples of each
+        input are kept, and each dropped one is counted as ``thinned``.
+        """
+        counts: dict[int, int] = {}
+        for _, order, _ in self._buffer:
+            counts[order] = counts.get(order, 0) + 1
+        fullest = max(counts, key=counts.__getitem__)
+        oldest = min((i for i, b in enumerate(self._buffer) if b[1] == fullest),
+                     key=lambda i: self._buffer[i][0])
+        self._inputs[self._roles[fullest]].reject('thinned')
+        del self._buffer[oldest]
 
     @property
     def last_nis(self) -> tuple[float, int]:

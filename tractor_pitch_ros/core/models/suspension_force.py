@@ -38,6 +38,7 @@ class SuspensionForceSample:
 
     stamp_s: float
     force_n: float
+    stamp_ns: int = -1
 
 
 class SuspensionForceModel(InputModel):
