@@ -129,7 +129,7 @@ def _wrench(force_z: float):
 
 def test_the_contract_decodes_force_z_and_refuses_an_infinite_one():
     sample = contract.decoder('front_suspension_force')(_wrench(-1234.5))
-    assert sample == SuspensionForceSample(3.25, -1234.5)
+    assert sample == SuspensionForceSample(3.25, -1234.5, 3_250_000_000)
     with pytest.raises(InputError, match='front_suspension_force: wrench.force.z is infinite'):
         contract.decoder('front_suspension_force')(_wrench(math.inf))
 
