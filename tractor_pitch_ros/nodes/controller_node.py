@@ -32,6 +32,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
+from tractor_pitch_ros.console import EXIT_USAGE
 from tractor_pitch_ros.core.control import ControllerSettings, SuspensionController
 from tractor_pitch_ros.core.errors import TractorPitchError
 from tractor_pitch_ros.node_parameters import CONTROLLER_NODE, SUITE_NODES, declared_names
@@ -118,7 +119,7 @@ def main(args: Optional[list[str]] = None) -> int:
         rclpy.init(args=args)
     except RuntimeError as err:
         print(f'{CONTROLLER_NODE}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     node = None
     try:
         node = ControllerNode()
@@ -131,7 +132,7 @@ def main(args: Optional[list[str]] = None) -> int:
         pass
     except TractorPitchError as err:
         print(f'{CONTROLLER_NODE}: error: {err}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         if node is not None:
             node.destroy_node()

@@ -42,6 +42,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
 from tractor_pitch_ros.bag.writer import FRAME_ID, write_bag, write_truth_csv
+from tractor_pitch_ros.console import EXIT_USAGE
 from tractor_pitch_ros.core.errors import ParameterError, TractorPitchError
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.node_parameters import SIM_NODE, SIM_NODE_PARAMETERS
@@ -273,7 +274,7 @@ def main(args: Optional[list[str]] = None) -> int:
         rclpy.init(args=args)
     except RuntimeError as err:
         print(f'{SIM_NODE}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     # The stepping thread and the executor's share the GIL: hand it over within 0.5 ms, so
     # that a command waits for the next step, not for Python's 5 ms switch interval.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -291,7 +292,7 @@ def main(args: Optional[list[str]] = None) -> int:
         pass
     except TractorPitchError as err:
         print(f'{SIM_NODE}: error: {err}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         rclpy.try_shutdown()
         if spinner.is_alive():
