@@ -173,3 +173,38 @@ def test_a_reader_process_gives_the_same_csv_as_one_process(bags, tmp_path):
     assert main(['analyze', str(bags / 'unix'), '--out', str(two), '--jobs', '2']) == 0
     assert one.read_text() == two.read_text()
     assert (tmp_path / 'one.events.csv').read_text() == (tmp_path / 'two.events.csv').read_text()
+
+
+def _with_early_wheel_message(source, target, lead_ns: int) -> int:
+    """Copy a bag with one more wheel_torque message, ``lead_ns`` before every other one."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    stamp = struct.Struct('<iI')
+    with Reader(source) as reader, Writer(target, version=9) as writer:
+        out = {conn.id: writer.add_connection(conn.topic, conn.msgtype, typestore=store)
+               for conn in reader.connections}
+        messages = list(reader.messages())
+        first_ns = min(t for _, t, _ in messages)
+        wheel = next((c, r) for c, _, r in messages if c.topic.endswith('wheel_torque'))
+        data = bytearray(wheel[1])
+        early = first_ns - lead_ns
+        stamp.pack_into(data, 4, early // 1_000_000_000, early % 1_000_000_000)
+        writer.write(out[wheel[0].id], early, bytes(data))
+        imu = 0
+        for conn, timestamp, raw in messages:
+            writer.write(out[conn.id], timestamp, raw)
+            imu += conn.topic.endswith('imu')
+    return imu
+
+
+@pytest.mark.parametrize('jobs', ['1', '2'])
+def test_a_wheel_message_first_does_not_tick_a_recording_with_an_imu(bags, tmp_path, jobs):
+    imu_count = _with_early_wheel_message(bags / 'unix', tmp_path / 'early', 1_000_000)
+    early, plain = tmp_path / 'early.csv', tmp_path / 'plain.csv'
+    assert main(['analyze', str(tmp_path / 'early'), '--out', str(early), '--jobs', jobs]) == 0
+    assert main(['analyze', str(bags / 'unix'), '--out', str(plain), '--jobs', jobs]) == 0
+    rows, reference = _csv_rows(early), _csv_rows(plain)
+    # One estimate per IMU tick, the first at the first IMU stamp: the early wheel_torque
+    # message is assimilated, not ticked on.
+    assert len(rows) - 1 == imu_count == len(reference) - 1
+    stamp = rows[0].index('stamp_ns')
+    assert [r[stamp] for r in rows[1:]] == [r[stamp] for r in reference[1:]]

@@ -196,6 +196,8 @@ class Origin:
 
     def __init__(self) -> None:
         self.ns: Optional[int] = None
+        self.roles: frozenset[str] = frozenset()
+        """The input roles the recording carries (its topics chosen for the filter)."""
 
 
 def filter_origin_ns(first_ns: int) -> int:
@@ -246,6 +248,7 @@ def bag_samples(bag_path: Path, remaps: Sequence[tuple[str, str]] = (),
         if first is None:
             return
         origin.ns = _first_stamp_ns(parsers[first[0]], first[3], first[2])
+        origin.roles = frozenset(chosen.values())
         # Per topic, resolved once: its role, the CDR parser and the contract decoder.
         routes: dict[str, tuple[str, Callable[[bytes], Any], Callable[[Any], Sample]]] = {
             topic: (role, parsers[topic],
@@ -343,6 +346,9 @@ def analyze_bag(bag_path: Path, make_estimator: Callable[[], PitchEstimator], si
         for sample in samples:
             if stop.requested:
                 break
+            if not count and 'imu' in origin.roles:
+                # The recording has an IMU: only it ticks, whichever topic comes first.
+                estimator.wheel_torque_ticks = False
             estimate = process(sample)
             if estimate is not None:
                 if not count:

@@ -67,18 +67,18 @@ def _unpack(item: tuple) -> Sample:
 
 
 def _child(send: Any, produce: Producer) -> None:
-    """Run ``produce`` and send ``('samples', origin, batch)``, then ``('end', bad)``."""
+    """Run ``produce``; send ``('samples', (ns, roles), batch)``, then ``('end', bad)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     bad: dict[str, int] = {}
-    origin = types.SimpleNamespace(ns=None)
+    origin = types.SimpleNamespace(ns=None, roles=frozenset())
     try:
         batch: list[tuple] = []
         for sample in produce(bad, origin):
             batch.append(_pack(sample))
             if len(batch) >= BATCH:
-                send.send(('samples', origin.ns, batch))
+                send.send(('samples', (origin.ns, origin.roles), batch))
                 batch = []
-        send.send(('samples', origin.ns, batch))
+        send.send(('samples', (origin.ns, origin.roles), batch))
         send.send(('end', bad))
     except TractorPitchError as err:
         send.send(('error', str(err)))
@@ -94,10 +94,10 @@ class ForkedSamples:
     """
     ``produce``'s samples, produced in a forked child process that starts at once.
 
-    Iterate over it once; ``bad`` and ``origin.ns`` are filled in as ``produce`` fills its
-    own. The child reads ahead while the parent is busy (imports, the filter), as far as
-    the pipe holds (enlarged to :data:`PIPE_BYTES` where the system allows); :meth:`close`
-    stops it.
+    Iterate over it once; ``bad``, ``origin.ns`` and ``origin.roles`` are filled in as
+    ``produce`` fills its own. The child reads ahead while the parent is busy (imports, the
+    filter), as far as the pipe holds (enlarged to :data:`PIPE_BYTES` where the system
+    allows); :meth:`close` stops it.
     """
 
     def __init__(self, produce: Producer, bad: dict[str, int], origin: Any) -> None:
@@ -119,7 +119,7 @@ class ForkedSamples:
                 except EOFError:
                     raise BagError('the reader process ended without a word (killed?)') from None
                 if message[0] == 'samples':
-                    self._origin.ns = message[1]
+                    self._origin.ns, self._origin.roles = message[1]
                     for item in message[2]:
                         yield unpack(item)
                 elif message[0] == 'end':

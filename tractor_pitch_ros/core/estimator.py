@@ -144,6 +144,14 @@ class PitchEstimator:
                  inputs: Optional[Sequence[type[InputModel]]] = None) -> None:
         """Set up the models of ``params`` with ``settings`` (defaults: standard profile)."""
         inputs = models.INPUT_MODELS if inputs is None else inputs
+        self.wheel_torque_ticks = True
+        """
+        Whether ``wheel_torque`` samples tick while no IMU has been seen since the last reset
+        (a hub transducer set without an IMU). A caller that knows the recording carries an
+        IMU sets it False before the first sample, so that a ``wheel_torque`` message that
+        happens to come first does not tick (and the output does not depend on which topic
+        arrives first).
+        """
         self.params = params
         self.settings = settings or EstimatorSettings()
         s = self.settings
@@ -234,7 +242,8 @@ class PitchEstimator:
         if ns < 0:
             ns = round(stamp * 1e9)
         last_ns = self._t_ns
-        is_tick = role == 'imu' or (role == 'wheel_torque' and not self._imu_seen)
+        is_tick = role == 'imu' or (role == 'wheel_torque' and self.wheel_torque_ticks
+                                    and not self._imu_seen)
         if role == 'imu':
             self._imu_seen = True
         if not is_tick:
