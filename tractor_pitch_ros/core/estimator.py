@@ -25,7 +25,9 @@ At most :data:`BACKLOG_LIMIT` samples wait for a tick (beyond, the oldest of the
 most waiting is dropped as ``thinned``). Order, duplicates and staleness compare the stamps
 as integer nanoseconds (``stamp_ns`` of the samples).
 Without any IMU since the last reset, the ``wheel_torque`` samples tick instead (hub
-transducer set without an IMU). The output depends only on the set of messages.
+transducer set without an IMU), unless :attr:`PitchEstimator.wheel_torque_ticks` is False
+(``analyze`` sets it for a recording that carries an IMU). The output depends only on the
+set of messages.
 
 Rejection reasons are snake_case, as ``/diagnostics`` shows them beside the contract's.
 """
