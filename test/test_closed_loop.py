@@ -39,6 +39,11 @@ def test_the_loop_closes_commands_reach_the_actuator(loop):
     # One command per IMU sample answered (500 Hz); best effort on a busy machine may lose a
     # few, never most.
     assert latency.size > 0.5 * 500 * duration
+    # The hops: publish -> command received, -> applied; how far the step ran behind.
+    assert {'wall_received_ms', 'wall_latency_ms', 'step_behind_ms'} <= set(latency.dtype.names)
+    received = latency['wall_received_ms'][np.isfinite(latency['wall_received_ms'])]
+    applied = latency['wall_latency_ms'][np.isfinite(latency['wall_latency_ms'])]
+    assert np.median(applied) >= np.median(received)
     force = truth['actuator_force_n']
     assert np.max(np.abs(force)) > 100.0
     assert np.max(np.abs(force)) <= 15000.0
@@ -111,3 +116,37 @@ def test_controller_refuses_a_gain_out_of_range(context):
     with pytest.raises(ParameterError, match='pitch_rate_gain_n_s_rad'):
         ControllerNode(context=context,
                        parameter_overrides=[Parameter('pitch_rate_gain_n_s_rad', value=-5.0)])
+
+
+def _sim_node(**kwargs):
+    from tractor_pitch_ros.nodes.sim_node import SimNode
+    return SimNode(**kwargs)
+
+
+def _controller_node(**kwargs):
+    from tractor_pitch_ros.nodes.controller_node import ControllerNode
+    return ControllerNode(**kwargs)
+
+
+@pytest.mark.parametrize('make', [_sim_node, _controller_node], ids=['sim', 'controller'])
+def test_realtime_priority_is_a_read_only_parameter_in_0_99(context, make):
+    node = make(context=context, parameter_overrides=[Parameter('realtime_priority', value=7)])
+    try:
+        assert node.get_parameter('realtime_priority').value == 7
+        desc = node.describe_parameter('realtime_priority')
+        assert desc.read_only
+        assert (desc.integer_range[0].from_value, desc.integer_range[0].to_value) == (0, 99)
+    finally:
+        node.destroy_node()
+    assert 'realtime_priority' in declared_names(SIM_NODE) & declared_names(CONTROLLER_NODE)
+
+
+@pytest.mark.parametrize('make', [_sim_node, _controller_node], ids=['sim', 'controller'])
+def test_realtime_priority_out_of_range_is_refused(context, make):
+    with pytest.raises(ParameterError, match='realtime_priority'):
+        make(context=context, parameter_overrides=[Parameter('realtime_priority', value=100)])
+
+
+def test_closed_loop_refuses_a_priority_out_of_range(tmp_path):
+    with pytest.raises(ParameterError, match='--realtime-priority 100'):
+        run_closed_loop(tmp_path, realtime_priority=100)

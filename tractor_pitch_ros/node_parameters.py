@@ -27,6 +27,12 @@ CONTROLLER_NODE = 'suspension_controller'
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 """What every rclpy node of this ROS distribution (Jazzy) declares by itself."""
 
+REALTIME_PRIORITY = (
+    'realtime_priority', 0, 'run every thread of the node (executor, DDS) under SCHED_FIFO at '
+    'this priority, 1-99 (needs CAP_SYS_NICE): keeps the latency when other processes share '
+    'its core; 0: normal scheduling', True, (0, 99))
+"""The one parameter the estimator, the simulator and the controller declare alike."""
+
 ESTIMATOR_NODE_PARAMETERS: tuple[
         tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (
     ('joint_names', list(DEFAULT_JOINT_NAMES),
@@ -55,9 +61,7 @@ ESTIMATOR_NODE_PARAMETERS: tuple[
     ('executor', 'events', 'rclpy executor that serves the node: events (rclpy.experimental.'
      'EventsExecutor, C++ event queue, the lower latency) or single_threaded '
      '(SingleThreadedExecutor)', True, None),
-    ('realtime_priority', 0, 'run every thread of the node (executor, DDS) under SCHED_FIFO '
-     'at this priority, 1-99 (needs CAP_SYS_NICE): keeps the latency when other processes '
-     'share its core; 0: normal scheduling', True, (0, 99)),
+    REALTIME_PRIORITY,
 )
 """
 ``pitch_estimator``'s own parameters beside the vehicle's and the filter's: (name, default,
@@ -82,11 +86,16 @@ SIM_NODE_PARAMETERS: tuple[tuple[str, Any, str, bool, Optional[tuple[float, floa
      'bag of the published inputs at the end of the run; empty: nothing written', True, None),
     ('exit_when_done', True, 'leave after the run (a test or the CLI); false: stay up', True,
      None),
+    REALTIME_PRIORITY,
 )
 """
 ``tractor_sim``'s own parameters beside the vehicle's: (name, default, description,
 read_only, range).
 """
+
+CONTROLLER_NODE_PARAMETERS: tuple[
+        tuple[str, Any, str, bool, Optional[tuple[float, float]]], ...] = (REALTIME_PRIORITY,)
+"""``suspension_controller``'s own parameters beside its gains (same layout)."""
 
 
 @dataclass(frozen=True)
@@ -154,7 +163,8 @@ SUITE_NODES = {
     ESTIMATOR_NODE: _estimator_names,
     REPLAY_NODE: lambda *, settings: tuple(o.name for o in REPLAY_OPTIONS),
     SIM_NODE: lambda *, settings: FIELD_NAMES + tuple(p[0] for p in SIM_NODE_PARAMETERS),
-    CONTROLLER_NODE: lambda *, settings: CONTROLLER_FIELD_NAMES,
+    CONTROLLER_NODE: lambda *, settings: (CONTROLLER_FIELD_NAMES
+                                          + tuple(p[0] for p in CONTROLLER_NODE_PARAMETERS)),
 }
 """Each node of the suite and the function that lists the names it declares."""
 

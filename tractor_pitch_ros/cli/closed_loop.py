@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--brakes', choices=BRAKES, default=None,
                         help="override the config's front brake location")
     parser.add_argument('--controller', choices=CONTROLLER_MODES, default='both')
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='PRIO',
+                        help='run the three nodes under SCHED_FIFO at this priority, 1-99 '
+                        '(needs CAP_SYS_NICE; default 0: normal scheduling)')
     parser.add_argument('--out', type=Path, required=True, help='output folder')
     parser.add_argument('--json', action='store_true', help='print the figures as one line')
     parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
@@ -79,7 +82,8 @@ def handler(args: argparse.Namespace) -> int:
     if args.brakes is not None:
         overrides['brake_location'] = args.brakes
     run = run_closed_loop(args.out, controller=args.controller, manoeuvre=args.manoeuvre,
-                          accel_g=args.accel_g, config=args.config, overrides=overrides)
+                          accel_g=args.accel_g, config=args.config, overrides=overrides,
+                          realtime_priority=args.realtime_priority)
     if args.plot is not None:
         plot_runs([run], args.plot)
     if args.json:
@@ -96,18 +100,22 @@ def handler(args: argparse.Namespace) -> int:
 def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'brake',
                     accel_g: Optional[float] = None, config: Optional[Path] = None,
                     overrides: Optional[Mapping[str, object]] = None, seed: int = 0,
-                    controller_parameters: Sequence[str] = ()) -> ClosedLoopRun:
+                    controller_parameters: Sequence[str] = (),
+                    realtime_priority: int = 0) -> ClosedLoopRun:
     """
     Run the three nodes over loopback DDS once; return the figures and the columns.
 
     ``overrides``: vehicle parameters (typed values) over the config, for all three nodes;
-    ``controller_parameters``: ``name:=value`` pairs for the controller (gains).
+    ``controller_parameters``: ``name:=value`` pairs for the controller (gains);
+    ``realtime_priority``: each node's parameter of that name (0: normal scheduling).
     """
     from tractor_pitch_ros.nodes import processes   # rclpy: only when a run is made
 
     params = load_params(config).replace(**dict(overrides or {}))
     if controller not in CONTROLLER_MODES:
         raise ParameterError(f'controller {controller!r}: choose {", ".join(CONTROLLER_MODES)}')
+    if not 0 <= realtime_priority <= 99:
+        raise ParameterError(f'--realtime-priority {realtime_priority}: must be in 0-99')
     if accel_g is not None and (accel_g >= 0.0 if manoeuvre == 'brake' else accel_g <= 0.0):
         raise ManoeuvreError(f'--accel-g = {accel_g}: a {manoeuvre} run needs a '
                              f'{"negative" if manoeuvre == "brake" else "positive"} '
@@ -117,15 +125,16 @@ def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'br
         (out / stale).unlink(missing_ok=True)
     params_file = str(config or shipped_config_path())
     vehicle = [f'{k}:={v}' for k, v in (overrides or {}).items()]
+    scheduling = [f'realtime_priority:={realtime_priority}']
     env = processes.ros_env()
     recorder = processes.Recorder(name='closed_loop_recorder', keep=_keep)
     children = []
     try:
         children.append(processes.start_estimator(
-            env, params_file=Path(params_file), parameters=vehicle,
+            env, params_file=Path(params_file), parameters=vehicle + scheduling,
             log=out / 'estimator.log'))
         ctl_args = ['-p', f'mode:={controller}']
-        for item in controller_parameters:
+        for item in [*scheduling, *controller_parameters]:
             ctl_args += ['-p', item]
         children.append(processes.start_node('controller_node', env, ctl_args,
                                              log=out / 'controller.log'))
@@ -135,7 +144,7 @@ def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'br
         sim_args = ['--params-file', params_file]
         for item in vehicle + [f'manoeuvre:={manoeuvre}', f'accel_g:={float(accel_g or 0.0)}',
                                f'seed:={seed}', f'out_dir:={out.resolve()}',
-                               'wait_for_subscribers:=3']:
+                               'wait_for_subscribers:=3', *scheduling]:
             sim_args += ['-p', item]
         sim = processes.start_node('sim_node', env, sim_args, log=out / 'sim.log')
         children.append(sim)

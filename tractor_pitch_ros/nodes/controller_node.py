@@ -14,7 +14,8 @@ names of the numeric output are in :data:`BODY_PITCH_FIELDS` and
 stalled estimator fades the feedforward out in the sensors' time.
 
 Gains and limits are the fields of :class:`~tractor_pitch_ros.core.control.ControllerSettings`,
-declared as parameters with their ranges (read at start-up).
+declared as parameters with their ranges (read at start-up); ``realtime_priority`` puts the
+node's threads under ``SCHED_FIFO``.
 """
 
 from __future__ import annotations
@@ -35,8 +36,10 @@ from sensor_msgs.msg import Imu, JointState
 from tractor_pitch_ros.console import EXIT_USAGE
 from tractor_pitch_ros.core.control import ControllerSettings, SuspensionController
 from tractor_pitch_ros.core.errors import TractorPitchError
-from tractor_pitch_ros.node_parameters import CONTROLLER_NODE, SUITE_NODES, declared_names
-from tractor_pitch_ros.nodes.ros_params import current_values, declare_fields
+from tractor_pitch_ros.node_parameters import (
+    CONTROLLER_NODE, CONTROLLER_NODE_PARAMETERS, SUITE_NODES, declared_names)
+from tractor_pitch_ros.nodes.ros_params import (
+    apply_realtime_priority, current_values, declare_fields, declare_table)
 
 COMMAND_TOPIC = 'front_suspension_force_command'
 FEEDFORWARD_TOPIC = 'pitch_feedforward'
@@ -62,6 +65,7 @@ class ControllerNode(Node):
         """Declare the gains, then subscribe and advertise (``kwargs``: rclpy's Node's)."""
         super().__init__(CONTROLLER_NODE, **kwargs)
         names = declare_fields(self, ControllerSettings)
+        declare_table(self, CONTROLLER_NODE_PARAMETERS)
         self._warn_foreign_keys()
         self.settings = ControllerSettings(**current_values(self, names))
         self.controller = SuspensionController(self.settings)
@@ -125,6 +129,7 @@ def main(args: Optional[list[str]] = None) -> int:
         node = ControllerNode()
         executor = EventsExecutor(context=node.context)
         executor.add_node(node)
+        apply_realtime_priority(node)
         while node.context.ok():
             # A timeout on each call: this rclpy's EventsExecutor busy-waits without one.
             executor.spin_until_future_complete(Future(), timeout_sec=1.0)

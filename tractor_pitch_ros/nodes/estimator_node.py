@@ -37,8 +37,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -51,7 +50,6 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from tractor_pitch_ros.bag import contract
-from tractor_pitch_ros.bag.player import set_realtime_priority
 from tractor_pitch_ros.bag.reader import VIEWS, stream_decoder
 from tractor_pitch_ros.console import EXIT_USAGE
 from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
@@ -63,8 +61,8 @@ from tractor_pitch_ros.node_parameters import (
 from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
 from tractor_pitch_ros.nodes.ros_params import (
-    changed_values, current_values, declare_fields, descriptor_violation, parameter_error_text,
-    warn_undeclared_overrides)
+    apply_realtime_priority, changed_values, current_values, declare_fields, declare_table,
+    descriptor_violation, warn_undeclared_overrides)
 
 NODE_NAME = ESTIMATOR_NODE
 
@@ -219,24 +217,7 @@ class EstimatorNode(Node):
     # --- parameters -----------------------------------------------------------------------
 
     def _declare_node_parameters(self) -> None:
-        for name, default, doc, read_only, bounds in ESTIMATOR_NODE_PARAMETERS:
-            desc = ParameterDescriptor(name=name, description=doc, read_only=read_only)
-            if isinstance(default, list):
-                desc.type = ParameterType.PARAMETER_STRING_ARRAY
-            elif isinstance(default, str):
-                desc.type = ParameterType.PARAMETER_STRING
-            elif isinstance(default, int):
-                desc.type = ParameterType.PARAMETER_INTEGER
-                desc.integer_range = [IntegerRange(from_value=int(bounds[0]),
-                                                   to_value=int(bounds[1]), step=1)]
-            else:
-                desc.type = ParameterType.PARAMETER_DOUBLE
-                desc.floating_point_range = [FloatingPointRange(
-                    from_value=bounds[0], to_value=bounds[1], step=0.0)]
-            try:
-                self.declare_parameter(name, default, desc)
-            except rclpy.exceptions.ParameterException as err:
-                raise ParameterError(parameter_error_text(name, err)) from err
+        declare_table(self, ESTIMATOR_NODE_PARAMETERS)
 
     def _validated(self, changes: dict) -> _Config:
         """Return the configuration after ``changes``, or raise ParameterError saying why."""
@@ -657,26 +638,6 @@ def _cdr_parser(role: str) -> Callable[[bytes], Any]:
                              reason='malformed') from err
     # A type without a view (WrenchStamped: one message every few ticks) goes to rclpy.
     return stream_decoder(msgtype, fallback, malformed) if msgtype in VIEWS else fallback
-
-
-def apply_realtime_priority(node: EstimatorNode) -> None:
-    """
-    Put every thread of this process under ``SCHED_FIFO`` if ``realtime_priority`` says so.
-
-    On a core other processes share, a normal thread woken by a message may wait for the
-    core for a scheduler slice (milliseconds: the 99th percentile of the latency); a
-    real-time one preempts at once (:func:`~tractor_pitch_ros.bag.player.
-    set_realtime_priority`). Without ``CAP_SYS_NICE`` the node runs on under normal
-    scheduling and logs why.
-    """
-    priority = node.get_parameter('realtime_priority').value
-    if not priority:
-        return
-    problem = set_realtime_priority(priority, all_threads=True)
-    if problem:
-        node.get_logger().warning(problem)
-        return
-    node.get_logger().info(f'threads under SCHED_FIFO, priority {priority}')
 
 
 def make_executor(node: EstimatorNode) -> Executor:

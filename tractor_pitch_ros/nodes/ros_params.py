@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence
 
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType)
@@ -21,6 +21,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from tractor_pitch_ros.bag.player import set_realtime_priority
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.fields import range_text
 from tractor_pitch_ros.node_parameters import unknown_hint
@@ -147,3 +148,55 @@ def descriptor_violation(node: Node, parameter: Parameter) -> Optional[str]:
         if not low <= value <= high:
             return f'{name} = {value} is out of range: allowed [{low:g}, {high:g}]'
     return None
+
+
+def apply_realtime_priority(node: Node) -> None:
+    """
+    Put every thread of this process under ``SCHED_FIFO`` if ``realtime_priority`` says so.
+
+    On a core other processes share, a normal thread woken by a message may wait for the
+    core for a scheduler slice (milliseconds: the 99th percentile of the latency); a
+    real-time one preempts at once (:func:`~tractor_pitch_ros.bag.player.
+    set_realtime_priority`). Call it after the node and its executor exist (their DDS
+    threads do not inherit a policy set later). Without ``CAP_SYS_NICE`` the node runs on
+    under normal scheduling and logs why.
+    """
+    priority = node.get_parameter('realtime_priority').value
+    if not priority:
+        return
+    problem = set_realtime_priority(priority, all_threads=True)
+    if problem:
+        node.get_logger().warning(problem)
+        return
+    node.get_logger().info(f'threads under SCHED_FIFO, priority {priority}')
+
+
+def declare_table(node: Node, table: Sequence[tuple[str, Any, str, bool, Any]]) -> None:
+    """
+    Declare a node's own parameters from its table of :mod:`tractor_pitch_ros.node_parameters`.
+
+    Each row is (name, default, description, read_only, range or None); the type follows the
+    default, and a range becomes the descriptor's integer or floating-point range.
+    """
+    for name, default, doc, read_only, bounds in table:
+        desc = ParameterDescriptor(name=name, description=doc, read_only=read_only)
+        if isinstance(default, list):
+            desc.type = ParameterType.PARAMETER_STRING_ARRAY
+        elif isinstance(default, str):
+            desc.type = ParameterType.PARAMETER_STRING
+        elif isinstance(default, bool):
+            desc.type = ParameterType.PARAMETER_BOOL
+        elif isinstance(default, int):
+            desc.type = ParameterType.PARAMETER_INTEGER
+            if bounds is not None:
+                desc.integer_range = [IntegerRange(from_value=int(bounds[0]),
+                                                   to_value=int(bounds[1]), step=1)]
+        else:
+            desc.type = ParameterType.PARAMETER_DOUBLE
+            if bounds is not None:
+                desc.floating_point_range = [FloatingPointRange(
+                    from_value=bounds[0], to_value=bounds[1], step=0.0)]
+        try:
+            node.declare_parameter(name, default, desc)
+        except ParameterException as err:
+            raise ParameterError(parameter_error_text(name, err)) from err

@@ -33,7 +33,6 @@ from typing import Any, Optional
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import ParameterDescriptor
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -47,7 +46,8 @@ from tractor_pitch_ros.core.errors import ParameterError, TractorPitchError
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.node_parameters import SIM_NODE, SIM_NODE_PARAMETERS
 from tractor_pitch_ros.nodes.ros_params import (
-    current_values, declare_fields, warn_undeclared_overrides)
+    apply_realtime_priority, current_values, declare_fields, declare_table,
+    warn_undeclared_overrides)
 from tractor_pitch_ros.sim.manoeuvres import paper_braking, traction
 from tractor_pitch_ros.sim.run import Trajectory, build_model, truth_table
 from tractor_pitch_ros.sim.sensors import (
@@ -66,13 +66,11 @@ SWITCH_INTERVAL_S = 0.0005
 class SimNode(Node):
     """The simulator node; :meth:`run` steps the manoeuvre in real time."""
 
-    def __init__(self) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         """Declare the vehicle and run parameters, build the model, run and sensors."""
-        super().__init__(SIM_NODE)
+        super().__init__(SIM_NODE, **kwargs)
         vehicle = declare_fields(self, TractorParams)
-        for name, default, doc, read_only, _ in SIM_NODE_PARAMETERS:
-            self.declare_parameter(name, default, ParameterDescriptor(
-                name=name, description=doc, read_only=read_only))
+        declare_table(self, SIM_NODE_PARAMETERS)
         warn_undeclared_overrides(self, SIM_NODE)
         self.params = TractorParams.from_mapping(current_values(self, vehicle))
         cfg = current_values(self, tuple(p[0] for p in SIM_NODE_PARAMETERS))
@@ -108,7 +106,7 @@ class SimNode(Node):
         self._force_pub = self.create_publisher(WrenchStamped, FORCE_TOPIC,
                                                 qos_profile_sensor_data)
         self._lock = threading.Lock()
-        self._inbox: list[tuple[int, float]] = []
+        self._inbox: list[tuple[int, float, int]] = []
         self.create_subscription(WrenchStamped, COMMAND_TOPIC, self._on_command,
                                  qos_profile_sensor_data)
         self.epoch_ns = 0
@@ -120,7 +118,7 @@ class SimNode(Node):
             self.get_logger().warning(f'{COMMAND_TOPIC}: force.z = {force} refused')
             return
         with self._lock:
-            self._inbox.append((stamp, force))
+            self._inbox.append((stamp, force, time.perf_counter_ns()))
 
     def _wait_for_peers(self) -> None:
         want = int(self.cfg['wait_for_subscribers'])
@@ -140,10 +138,11 @@ class SimNode(Node):
         st = self.stepper
         rows: list[tuple[list[float], tuple[float, ...], list[float], float, float]] = []
         samples: list[LiveSample] = []
-        latency: list[tuple[int, int, float, float]] = []
+        latency: list[tuple[int, int, float, float, float, float]] = []
         published: dict[int, int] = {}
         command = 0.0
-        start = time.perf_counter()
+        start_ns = time.perf_counter_ns()
+        start = start_ns * 1e-9
         self.epoch_ns = time.time_ns()
         while True:
             k = st.index
@@ -152,12 +151,15 @@ class SimNode(Node):
                 inbox, self._inbox = self._inbox, []
             now_ns = self.epoch_ns + int(round(st.t_s * 1e9))
             wall = time.perf_counter_ns()
-            for stamp, force in inbox:
+            behind_ms = (wall - start_ns) * 1e-6 - st.t_s * 1e3
+            for stamp, force, received in inbox:
                 st.command(force)
                 command = force
                 sent = published.get(stamp)
                 latency.append((stamp - self.epoch_ns, now_ns - stamp, force,
-                                math.nan if sent is None else (wall - sent) * 1e-6))
+                                math.nan if sent is None else (wall - sent) * 1e-6,
+                                math.nan if sent is None else (received - sent) * 1e-6,
+                                behind_ms))
             rows.append((st.y, st.aux, st.torques, st.actuator.force_n, command))
             if st.finished:
                 break
@@ -209,7 +211,7 @@ class SimNode(Node):
             self._pubs[role].publish(msg)
 
     def _write(self, out: Path, rows: list[Any], samples: list[LiveSample],
-               latency: list[tuple[int, int, float, float]]) -> None:
+               latency: list[tuple[int, int, float, float, float, float]]) -> None:
         out.mkdir(parents=True, exist_ok=True)
         st = self.stepper
         traj = Trajectory(t_s=np.arange(len(rows)) * st.step_s,
@@ -220,10 +222,11 @@ class SimNode(Node):
         table['actuator_force_n'] = np.array([r[3] for r in rows])
         table['actuator_command_n'] = np.array([r[4] for r in rows])
         write_truth_csv(out / 'truth.csv', table)
-        lat = np.array(latency, dtype=float).reshape(-1, 4)
+        lat = np.array(latency, dtype=float).reshape(-1, 6)
         write_truth_csv(out / 'latency.csv', {
             'stamp_s': lat[:, 0] * 1e-9, 'loop_latency_ms': lat[:, 1] * 1e-6,
-            'command_n': lat[:, 2], 'wall_latency_ms': lat[:, 3]})
+            'command_n': lat[:, 2], 'wall_latency_ms': lat[:, 3],
+            'wall_received_ms': lat[:, 4], 'step_behind_ms': lat[:, 5]})
         (out / 'run.json').write_text(json.dumps({
             'manoeuvre': self.run_name, 'epoch_ns': self.epoch_ns, 'step_s': st.step_s,
             'driveline': self.params.driveline, 'brake_location': self.params.brake_location,
@@ -285,6 +288,7 @@ def main(args: Optional[list[str]] = None) -> int:
         node = SimNode()
         executor.add_node(node)
         spinner.start()
+        apply_realtime_priority(node)
         node.run()
         while not node.cfg['exit_when_done'] and rclpy.ok():
             time.sleep(0.1)
