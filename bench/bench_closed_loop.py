@@ -14,15 +14,23 @@ peak actuator force; loop latency p50/p99 from sensor stamp to command applied, 
 simulated time, and p99 in wall time; the estimator's p95 front share error) and the
 targets: both/passive steady <= 10 %, peak <= 40 %; both/feedback peak <= 70 %; latency
 p99 <= 3 ms; share error with the actuator <= 1.2x passive. The machine's load average is
-printed with them. Usage: ``python bench/bench_closed_loop.py [OUT_DIR]``.
+printed with them. Each row also gives the p99 of the wall-time hops from ``latency.csv``:
+``recv`` (the IMU sample published to its command received back at the simulator: DDS, the
+controller) and ``behind`` (how far the simulator's step ran behind the wall clock).
+
+Usage: ``python bench/bench_closed_loop.py [OUT_DIR] [--realtime-priority PRIO]
+[--cases brake]`` (``--cases``: only the runs whose name or manoeuvre contains the text).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from tractor_pitch_ros.cli.closed_loop import plot_runs, run_closed_loop
 
@@ -41,24 +49,41 @@ def _ratio(a: float, b: float) -> str:
     return f'{100.0 * a / b:6.1f} %' if b else '   n/a'
 
 
+def _p99(values: np.ndarray) -> float:
+    return float(np.nanpercentile(values, 99)) if np.isfinite(values).any() else float('nan')
+
+
 def main() -> int:
     """Run every case and print the table and the targets."""
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix='loop_'))
-    print(f'load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)')
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('out', type=Path, nargs='?', default=None)
+    parser.add_argument('--realtime-priority', type=int, default=0)
+    parser.add_argument('--cases', default='', help='only runs whose name/manoeuvre has this')
+    args = parser.parse_args()
+    out = args.out or Path(tempfile.mkdtemp(prefix='loop_'))
+    print(f'load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); '
+          f'realtime priority {args.realtime_priority}')
     print(f'{"run":30s} {"controller":11s} {"steady":>8s} {"peak":>8s} {"force":>7s} '
-          f'{"lat p50":>7s} {"lat p99":>7s} {"wall p99":>8s} {"share e95":>9s}')
+          f'{"lat p50":>7s} {"lat p99":>7s} {"wall p99":>8s} {"recv p99":>8s} '
+          f'{"behind p99":>10s} {"share e95":>9s}')
     for name, manoeuvre, accel, overrides, controllers in CASES:
+        if args.cases not in name and args.cases not in manoeuvre:
+            continue
         runs = {}
         for controller in controllers:
             folder = out / f'{name.split(",")[0].replace(" ", "_")}_{controller}'
             run = run_closed_loop(folder, controller=controller, manoeuvre=manoeuvre,
-                                  accel_g=accel, overrides=overrides)
+                                  accel_g=accel, overrides=overrides,
+                                  realtime_priority=args.realtime_priority)
             runs[controller] = run
             s = run.summary
+            hops = np.genfromtxt(folder / 'latency.csv', delimiter=',', names=True)
             print(f'{name:30s} {controller:11s} {s["steady_pitch_deg"]:+8.3f} '
                   f'{s["peak_pitch_deg"]:+8.3f} {s["peak_force_n"]:7.0f} '
                   f'{s["loop_latency_p50_ms"]:7.2f} {s["loop_latency_p99_ms"]:7.2f} '
-                  f'{s["wall_latency_p99_ms"]:8.2f} {s["share_p95_error"]:9.4f}', flush=True)
+                  f'{s["wall_latency_p99_ms"]:8.2f} {_p99(hops["wall_received_ms"]):8.2f} '
+                  f'{_p99(hops["step_behind_ms"]):10.2f} {s["share_p95_error"]:9.4f}',
+                  flush=True)
         plot_runs(list(runs.values()), out / f'{name.split(",")[0].replace(" ", "_")}.png',
                   title=f'Closed loop: {name}')
         p, b = runs['passive'].summary, runs['both'].summary
