@@ -34,9 +34,11 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
@@ -282,7 +284,9 @@ def main(args: Optional[list[str]] = None) -> int:
     # that a command waits for the next step, not for Python's 5 ms switch interval.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     node = None
-    executor = SingleThreadedExecutor()
+    # The events executor's queue is C++: a command costs the stepping thread less of the GIL
+    # than the SingleThreadedExecutor's Python wait loop (the step falls behind less).
+    executor = EventsExecutor()
     spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
     try:
         node = SimNode()
@@ -307,10 +311,12 @@ def main(args: Optional[list[str]] = None) -> int:
     return 0
 
 
-def _spin(executor: SingleThreadedExecutor) -> None:
+def _spin(executor: EventsExecutor) -> None:
     """Serve the command subscription until the context shuts down."""
     try:
-        executor.spin()
+        while executor.context.ok():
+            # A timeout on each call: this rclpy's EventsExecutor busy-waits without one.
+            executor.spin_until_future_complete(Future(), timeout_sec=1.0)
     except ExternalShutdownException:
         pass
 
