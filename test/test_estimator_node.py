@@ -27,7 +27,8 @@ from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.nodes import outputs
-from tractor_pitch_ros.nodes.estimator_node import EstimatorNode, make_executor, spin
+from tractor_pitch_ros.nodes.estimator_node import (EstimatorNode, InputStats,
+                                                    RATE_CHANGE_GAPS, make_executor, spin)
 
 pytestmark = pytest.mark.ros
 
@@ -379,6 +380,19 @@ def test_losses_are_estimated_from_the_gaps_of_the_stamps(harness):
     harness.publish_ticks(20)
     wait_for(lambda: harness.estimate_count() >= 40)
     assert harness.fresh_status('input ground_speed')['lost_estimated'] == '7'
+
+
+@pytest.mark.parametrize('lost_per_gap', [1, 9])
+def test_a_rate_that_drops_after_an_overload_is_not_counted_as_losses(lost_per_gap):
+    stats = InputStats('imu')
+    fast, slow = 200_000, 200_000 * (lost_per_gap + 1)  # ns: 5 kHz, then slower
+    stamps = list(range(0, 100 * fast, fast))
+    stamps += [stamps[-1] + slow * (k + 1) for k in range(RATE_CHANGE_GAPS + 50)]
+    stamps.append(stamps[-1] + 3 * slow)  # then two messages lost at the new rate
+    for stamp in stamps:
+        stats.count_losses(stamp)
+    assert stats.lost == 2
+    np.testing.assert_allclose(stats.period_ns, slow, rtol=1e-6)
 
 
 @pytest.mark.parametrize('name, value, why', [

@@ -82,6 +82,9 @@ SPIN_TIMEOUT_S = 1.0
 CLOCK_READ_PERIOD_NS = 10_000_000
 """Wall time for which a node clock reading serves the future-stamp check (10 ms)."""
 
+RATE_CHANGE_GAPS = 10
+"""Long stamp gaps in a row that an input's rate has dropped rather than lost messages."""
+
 STARTUP_HOLD_S = 0.1
 """Sample time for which non-IMU samples wait for the first IMU sample after a (re)start."""
 
@@ -115,6 +118,8 @@ class InputStats:
     window_rejected: collections.Counter = field(default_factory=collections.Counter)
     period_ns: float = 0.0
     lost: int = 0
+    long_gaps: int = 0  # in a row, and the losses they counted (count_losses)
+    long_gaps_lost: int = 0
     longest_ns: int = 0
     longest_cpu_ns: int = 0
     core_accepted: int = 0
@@ -132,7 +137,9 @@ class InputStats:
 
         From the gap of ``stamp_ns`` to the stamp before: the input's own period is the
         running mean of its regular gaps (those under 1.5 periods); a longer gap of k periods
-        (up to 100: longer is silence, not loss) counts k - 1 lost messages.
+        (up to 100: longer is silence, not loss) counts k - 1 lost messages. After
+        :data:`RATE_CHANGE_GAPS` long gaps in a row the input's rate has dropped (as after an
+        overload): the period becomes the last gap and the run's losses are taken back.
         """
         last, self.last_stamp_ns = self.last_stamp_ns, stamp_ns
         if last is None or stamp_ns <= last:
@@ -141,8 +148,16 @@ class InputStats:
         period = self.period_ns
         if period <= 0.0 or gap < 1.5 * period:
             self.period_ns = gap if period <= 0.0 else period + 0.05 * (gap - period)
+            self.long_gaps = self.long_gaps_lost = 0
         elif gap < 100.0 * period:
-            self.lost += round(gap / period) - 1
+            lost = round(gap / period) - 1
+            self.lost += lost
+            self.long_gaps += 1
+            self.long_gaps_lost += lost
+            if self.long_gaps >= RATE_CHANGE_GAPS:
+                self.lost -= self.long_gaps_lost
+                self.period_ns = float(gap)
+                self.long_gaps = self.long_gaps_lost = 0
 
 
 @dataclass(frozen=True)

@@ -86,7 +86,9 @@ class Fault:
     window opens. ``status`` is the suffix of the ``/diagnostics`` status that must name
     the fault (``input imu``, ``filter``) at ``level`` with ``keyword`` in its message or
     values; ``resume_s`` is the longest the output may stop after the window closes (or
-    during it, when ``stops_output`` is false).
+    during it, when ``stops_output`` is false). ``workers`` (as
+    :class:`~tractor_pitch_ros.nodes.overload.Overload`) are started before the run and
+    closed after it.
     """
 
     name: str
@@ -99,6 +101,7 @@ class Fault:
     stops_output: bool = False
     resume_s: float = 0.2
     settle_s: float = 1.0
+    workers: Any = None  # publishers of its own: start(), wait_ready(), close()
     start_s: float = 0.0  # set by the schedule
 
 
@@ -282,6 +285,7 @@ class Injector:
             String, INPUT_TOPICS['ground_speed'].name, 10)
         self.params = self.node.create_client(SetParameters, f'/{NODE_NAME}/set_parameters')
         self.latest: dict[str, bytes] = {}
+        self.t0, self.wall0_ns = 0.0, 0  # of the run: its monotonic start, wall stamp base
         self.rejected_replies: list[str] = []
         self.estimates: list[tuple[float, float]] = []  # (receive time, front share)
         self.diagnostics: list[tuple[float, DiagnosticArray]] = []
@@ -337,8 +341,8 @@ class Injector:
             if window is not None:
                 start = window(fault)[1] + gap_s
         total_s = start
-        t0 = time.monotonic()
-        wall0_ns = time.time_ns()
+        t0 = self.t0 = time.monotonic()
+        wall0_ns = self.wall0_ns = time.time_ns()
         first = self.messages[0][0]
         loop, index, active = 0, 0, None
         begun: set[int] = set()
@@ -444,8 +448,8 @@ def _band_error(times: np.ndarray, share: np.ndarray, window: tuple[float, float
 def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_s: float,
           braking: tuple[float, float], band: float = 0.05) -> list[Outcome]:
     """Check each fault against what the injector recorded (module docstring)."""
-    times = np.array([t for t, _ in injector.estimates]) - t0
-    share = np.array([s for _, s in injector.estimates])
+    estimates = np.array(injector.estimates[:])  # one snapshot: the recorder goes on
+    times, share = estimates[:, 0] - t0, estimates[:, 1]
     outcomes = []
     for fault in faults:
         start, end = fault.start_s, fault.start_s + fault.duration_s
@@ -495,12 +499,18 @@ def table(outcomes: list[Outcome]) -> str:
 
 @dataclass
 class Run:
-    """One run of the suite: the outcomes, the node's log and its exit status."""
+    """One run of the suite: the outcomes, the node's log and its exit status.
+
+    And what the injector recorded, its times in s from the run's start: ``estimates``
+    (time, front share) and ``diagnostics`` (time, array).
+    """
 
     outcomes: list[Outcome]
     log: str
     exit_status: int
     replies: list[str]
+    estimates: np.ndarray
+    diagnostics: list[tuple[float, DiagnosticArray]]
 
 
 def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
@@ -526,8 +536,11 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     node = processes.start_estimator(env, parameters=['diagnostics_period_s:=0.2'], log=log)
+    workers = [f.workers for f in faults if f.workers is not None]
     try:
-        if not injector.wait_ready():
+        for w in workers:
+            w.start()
+        if not injector.wait_ready() or not all(w.wait_ready() for w in workers):
             raise RuntimeError(f'pitch_estimator did not come up; see {log}')
         time.sleep(0.5)
         window = (lambda f: share_window(f, loop_s, braking)) if spaced else None
@@ -535,15 +548,19 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
         time.sleep(0.5)
         alive = node.poll() is None
         outcomes = judge(injector, faults, t0, alive, loop_s, braking)
-        np.save(out / 'front_share.npy', np.array(injector.estimates) - [t0, 0.0])
+        estimates = np.array(injector.estimates) - [t0, 0.0]
+        np.save(out / 'front_share.npy', estimates)
     finally:
+        for w in workers:
+            w.close()
         status = processes.stop(node)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
         injector.close()
         rclpy.try_shutdown(context=context)
     return Run(outcomes, log.read_text(encoding='utf-8', errors='replace'), status,
-               injector.rejected_replies)
+               injector.rejected_replies, estimates,
+               [(t - t0, array) for t, array in injector.diagnostics])
 
 
 def bad_parameter_files(out: Path) -> list[tuple[str, str, str, bool]]:
