@@ -499,7 +499,8 @@ def table(outcomes: list[Outcome]) -> str:
 
 @dataclass
 class Run:
-    """One run of the suite: the outcomes, the node's log and its exit status.
+    """
+    One run of the suite: the outcomes, the node's log and its exit status.
 
     And what the injector recorded, its times in s from the run's start: ``estimates``
     (time, front share) and ``diagnostics`` (time, array).
