@@ -13,7 +13,7 @@ received per input, the node's output rate and longest gap during it, the time f
 until the output is back at the IMU rate and the front share back in its band
 (``--overload``: that scenario alone)::
 
-    python bench/faults.py [--short | --overload] [--out DIR]
+    python bench/faults.py [--short | --overload] [--qos-depth N] [--out DIR]
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from tractor_pitch_ros.nodes.overload import Overload
 
 IMU_HZ = 500.0
 BAND = 0.05  # of the front share, as the fault table's
+LIVE_S = 0.02  # an estimate received later than this after its IMU sample was due lags
 
 
 def _steady_from(times: np.ndarray, ok: np.ndarray, after: float, hold_s: float = 0.5) -> float:
@@ -83,13 +84,23 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
     counts = np.array([((times >= t) & (times < t + 0.1)).sum() for t in times])
     at_rate = np.abs(counts - 0.1 * IMU_HZ) <= 0.1 * 0.1 * IMU_HZ
     rate_back = _steady_from(times, at_rate, end) - end
+    # Output live again: each estimate received within 20 ms of its input's stamp being due
+    # (Injector.run publishes bag time t of loop L at t + L span, stamped t - L span).
+    stamps = run.estimates[:, 2]
+    loops = np.round((times - stamps) / (2.0 * loop_s))
+    delay = times - stamps - 2.0 * loops * loop_s
+    live_back = _steady_from(times, delay < LIVE_S, end) - end
+    lines.append(f'output delay (receipt - due time of its IMU sample): median before '
+                 f'{np.median(delay[times < start]) * 1e3:.1f} ms, longest during it '
+                 f'{delay[during].max():.3f} s')
     # Front share back in its band: within 0.05 of the first loop's at the same bag phase.
     first = times < loop_s
     reference = np.interp(times % loop_s, times[first], share[first])
     in_band = ~(np.abs(share - reference) > BAND)  # nan (share undefined) counts as in band
     band_back = _steady_from(times, in_band, end) - end
-    lines.append(f'recovery after its end: output at the IMU rate after {rate_back:.3f} s, '
-                 f'front share in its band ({BAND}) after {band_back:.3f} s (target <= 0.2 s)')
+    lines.append(f'recovery after its end (target <= 0.2 s): output live ({LIVE_S * 1e3:.0f} ms) '
+                 f'after {live_back:.3f} s, at the IMU rate after {rate_back:.3f} s, '
+                 f'front share in its band ({BAND}) after {band_back:.3f} s')
     lines.append(f'longest callback {fault.name}: ' + next(
         f'{o.longest_callback_ms:.2f} ms wall ({o.longest_callback_cpu_ms:.2f} ms CPU)'
         for o in run.outcomes if o.fault is fault))
@@ -100,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--short', action='store_true', help='the fast cases only')
     parser.add_argument('--overload', action='store_true', help='the 10x overload only')
+    parser.add_argument('--qos-depth', type=int, default=None,
+                        help="the node's qos_depth (default: the shipped 1000)")
     parser.add_argument('--out', type=Path, default=None, help='keep files here')
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
@@ -112,7 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         faults = [] if args.overload else fault_injection.standard_faults(long=not args.short)
         if not args.short:
             faults.append(overload.fault(3.0))
-        run = fault_injection.run_faults(bag, out, faults, gap_s=0.5, spaced=True)
+        extra = () if args.qos_depth is None else (f'qos_depth:={args.qos_depth}',)
+        run = fault_injection.run_faults(bag, out, faults, gap_s=0.5, spaced=True,
+                                         parameters=extra)
         print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')
         print(fault_injection.table(run.outcomes))
         print(f'node exit status {run.exit_status}; traceback in its log: '

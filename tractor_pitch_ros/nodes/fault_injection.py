@@ -287,14 +287,29 @@ class Injector:
         self.latest: dict[str, bytes] = {}
         self.t0, self.wall0_ns = 0.0, 0  # of the run: its monotonic start, wall stamp base
         self.rejected_replies: list[str] = []
-        self.estimates: list[tuple[float, float]] = []  # (receive time, front share)
+        self._estimates: list[tuple[float, float, int]] = []  # (receive time, share, stamp)
+        self._raw_estimates: list[tuple[float, bytes]] = []
         self.diagnostics: list[tuple[float, DiagnosticArray]] = []
         self.node.create_subscription(JointState, OUTPUT_TOPIC, self._on_estimate, QoSProfile(
-            depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+            depth=5000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
 
-    def _on_estimate(self, msg: JointState) -> None:
-        self.estimates.append((time.monotonic(), msg.position[_SHARE]))
+    def _on_estimate(self, raw: bytes) -> None:
+        # Raw: a recorder that deserialised each estimate would lag at an overload's rates.
+        self._raw_estimates.append((time.monotonic(), raw))
+
+    @property
+    def estimates(self) -> list[tuple[float, float, int]]:
+        """Return the estimates so far: (receive time, front share, stamp ns)."""
+        count = len(self._raw_estimates)  # the recorder may append meanwhile
+        new = self._raw_estimates[:count]
+        del self._raw_estimates[:count]
+        for received, raw in new:
+            msg = deserialize_message(raw, JointState)
+            stamp = msg.header.stamp
+            self._estimates.append((received, msg.position[_SHARE],
+                                    stamp.sec * NS + stamp.nanosec))
+        return self._estimates
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         self.diagnostics.append((time.monotonic(), msg))
@@ -448,7 +463,7 @@ def _band_error(times: np.ndarray, share: np.ndarray, window: tuple[float, float
 def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_s: float,
           braking: tuple[float, float], band: float = 0.05) -> list[Outcome]:
     """Check each fault against what the injector recorded (module docstring)."""
-    estimates = np.array(injector.estimates[:])  # one snapshot: the recorder goes on
+    estimates = np.array(injector.estimates[:])
     times, share = estimates[:, 0] - t0, estimates[:, 1]
     outcomes = []
     for fault in faults:
@@ -503,7 +518,9 @@ class Run:
     One run of the suite: the outcomes, the node's log and its exit status.
 
     And what the injector recorded, its times in s from the run's start: ``estimates``
-    (time, front share) and ``diagnostics`` (time, array).
+    (time, front share, stamp from the wall clock at the start: :meth:`Injector.run` maps
+    bag time t of loop L to t + L span, stamped t - L span) and ``diagnostics`` (time,
+    array).
     """
 
     outcomes: list[Outcome]
@@ -515,14 +532,15 @@ class Run:
 
 
 def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
-               spaced: bool = False) -> Run:
+               spaced: bool = False, parameters: tuple[str, ...] = ()) -> Run:
     """
     Start ``pitch_estimator`` (a process, loopback DDS), inject ``faults``, judge them.
 
     The node runs with ``diagnostics_period_s`` 0.2 s (so a fault of 0.6 s spans windows)
-    and the shipped parameters otherwise. ``spaced``: each fault starts after the previous
-    one's front share was judged (its band judged clean; a loop of the bag per fault), else
-    ``gap_s`` after the previous one ends (the band judged where no other fault overlaps).
+    and the shipped parameters otherwise (``parameters``: more ``name:=value``). ``spaced``:
+    each fault starts after the previous one's front share was judged (its band judged
+    clean; a loop of the bag per fault), else ``gap_s`` after the previous one ends (the
+    band judged where no other fault overlaps).
     """
     messages = bag_messages(bag)
     loop_s = (messages[-1][0] - messages[0][0]) * 1e-9 + 0.002
@@ -536,7 +554,8 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
     executor.add_node(injector.node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
-    node = processes.start_estimator(env, parameters=['diagnostics_period_s:=0.2'], log=log)
+    node = processes.start_estimator(env, parameters=['diagnostics_period_s:=0.2', *parameters],
+                                     log=log)
     workers = [f.workers for f in faults if f.workers is not None]
     try:
         for w in workers:
@@ -549,7 +568,9 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
         time.sleep(0.5)
         alive = node.poll() is None
         outcomes = judge(injector, faults, t0, alive, loop_s, braking)
-        estimates = np.array(injector.estimates) - [t0, 0.0]
+        estimates = np.array(injector.estimates, dtype=float)
+        estimates[:, 0] -= t0
+        estimates[:, 2] = (estimates[:, 2] - injector.wall0_ns) * 1e-9
         np.save(out / 'front_share.npy', estimates)
     finally:
         for w in workers:
