@@ -33,6 +33,7 @@ from tractor_pitch_ros.nodes.overload import Overload
 
 IMU_HZ = 500.0
 BAND = 0.05  # of the front share, as the fault table's
+DIAG_S = 0.2  # the node's diagnostics_period_s in fault_injection.run_faults
 LIVE_S = 0.02  # an estimate received later than this after its IMU sample was due lags
 
 
@@ -59,14 +60,17 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
         + f'; last message {max(r["lag_s"] for r in overload.reports) * 1e3:.0f} ms late']
     received: dict[str, list[float]] = {}
     rejected: dict[str, dict[str, int]] = {}
+    published: list[float] = []
     for t, array in run.diagnostics:
         for status in array.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name.endswith(': filter') and start + 0.4 <= t <= end:
+                published.append(int(values['estimates_in_window']) / DIAG_S)
             if ': input ' not in status.name:
                 continue
             role = status.name.rsplit(' ', 1)[-1]
             if role not in injected:
                 continue
-            values = {kv.key: kv.value for kv in status.values}
             if start + 0.4 <= t <= end:  # a diagnostics window (0.2 s) inside the overload
                 received.setdefault(role, []).append(float(values['rate_hz']))
             if start <= t <= end + 1.0:
@@ -77,7 +81,9 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
     lines.append('lost (estimated by the node) and rejected by 1 s after: ' + '; '.join(
         f'{role} ' + ', '.join(f'{k} {v}' for k, v in sorted(c.items()))
         for role, c in sorted(rejected.items())))
-    lines.append(f'output during it: {during.sum() / fault.duration_s:.0f} estimates/s '
+    lines.append(f'published by the node (estimates_in_window / {DIAG_S} s, median): '
+                 f'{np.median(published) if published else float("nan"):.0f} /s')
+    lines.append(f'received during it: {during.sum() / fault.duration_s:.0f} estimates/s '
                  f'(IMU rate {IMU_HZ:.0f} Hz standard, {IMU_HZ * overload.factor:.0f} Hz '
                  f'injected); longest gap {gaps.max():.3f} s (to 0.5 s after)')
     # Output back at the IMU rate: every 0.1 s from then on holds 500 +- 10 % estimates.
