@@ -463,7 +463,7 @@ def _band_error(times: np.ndarray, share: np.ndarray, window: tuple[float, float
 def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_s: float,
           braking: tuple[float, float], band: float = 0.05) -> list[Outcome]:
     """Check each fault against what the injector recorded (module docstring)."""
-    estimates = np.array(injector.estimates[:])
+    estimates = np.array(injector.estimates)
     times, share = estimates[:, 0] - t0, estimates[:, 1]
     outcomes = []
     for fault in faults:
