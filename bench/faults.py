@@ -33,7 +33,6 @@ from tractor_pitch_ros.nodes.overload import Overload
 
 IMU_HZ = 500.0
 BAND = 0.05  # of the front share, as the fault table's
-DIAG_S = 0.2  # the node's diagnostics_period_s in fault_injection.run_faults
 LIVE_S = 0.02  # an estimate received later than this after its IMU sample was due lags
 
 
@@ -60,12 +59,14 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
         + f'; last message {max(r["lag_s"] for r in overload.reports) * 1e3:.0f} ms late']
     received: dict[str, list[float]] = {}
     rejected: dict[str, dict[str, int]] = {}
-    published: list[float] = []
+    published: list[tuple[float, int]] = []  # (node clock s, estimates published so far)
+    before: dict[str, dict[str, int]] = {}
     for t, array in run.diagnostics:
+        stamp_s = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
         for status in array.status:
             values = {kv.key: kv.value for kv in status.values}
-            if status.name.endswith(': filter') and start + 0.4 <= t <= end:
-                published.append(int(values['estimates_in_window']) / DIAG_S)
+            if status.name.endswith(': filter') and start <= t <= end:
+                published.append((stamp_s, int(values['estimates_published'])))
             if ': input ' not in status.name:
                 continue
             role = status.name.rsplit(' ', 1)[-1]
@@ -73,16 +74,22 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
                 continue
             if start + 0.4 <= t <= end:  # a diagnostics window (0.2 s) inside the overload
                 received.setdefault(role, []).append(float(values['rate_hz']))
-            if start <= t <= end + 1.0:
-                counts = {k[9:]: int(v) for k, v in values.items() if k.startswith('rejected.')}
-                rejected[role] = {'lost': int(values['lost_estimated']), **counts}
+            counts = {k[9:]: int(v) for k, v in values.items() if k.startswith('rejected.')}
+            counts['lost'] = int(values['lost_estimated'])
+            if t < start:
+                before[role] = counts
+            elif t <= end + 1.0:
+                rejected[role] = {k: v - before.get(role, {}).get(k, 0)
+                                  for k, v in counts.items()}
     lines.append('received at the node (rate_hz, median of its windows): ' + ', '.join(
         f'{role} {np.median(hz):.0f}' for role, hz in sorted(received.items())))
-    lines.append('lost (estimated by the node) and rejected by 1 s after: ' + '; '.join(
-        f'{role} ' + ', '.join(f'{k} {v}' for k, v in sorted(c.items()))
-        for role, c in sorted(rejected.items())))
-    lines.append(f'published by the node (estimates_in_window / {DIAG_S} s, median): '
-                 f'{np.median(published) if published else float("nan"):.0f} /s')
+    lines.append('lost (estimated by the node) and rejected, from its start to 1 s after: '
+                 + '; '.join(f'{role} ' + ', '.join(f'{k} {v}' for k, v in sorted(c.items())
+                                                    if v)
+                             for role, c in sorted(rejected.items()) if any(c.values())))
+    (t_a, n_a), (t_b, n_b) = (published[0], published[-1]) if published else ((0, 0), (1, 0))
+    lines.append(f'published by the node (estimates_published over its diagnostics\' stamps): '
+                 f'{(n_b - n_a) / max(t_b - t_a, 1e-9):.0f} /s')
     lines.append(f'received during it: {during.sum() / fault.duration_s:.0f} estimates/s '
                  f'(IMU rate {IMU_HZ:.0f} Hz standard, {IMU_HZ * overload.factor:.0f} Hz '
                  f'injected); longest gap {gaps.max():.3f} s (to 0.5 s after)')
