@@ -24,22 +24,18 @@ import math
 import sys
 from typing import Any, Optional
 
-import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
-from tractor_pitch_ros.console import EXIT_USAGE
 from tractor_pitch_ros.core.control import ControllerSettings, SuspensionController
-from tractor_pitch_ros.core.errors import TractorPitchError
 from tractor_pitch_ros.node_parameters import (
     CONTROLLER_NODE, CONTROLLER_NODE_PARAMETERS, SUITE_NODES, declared_names)
 from tractor_pitch_ros.nodes.ros_params import (
-    apply_realtime_priority, current_values, declare_fields, declare_table)
+    apply_realtime_priority, current_values, declare_fields, declare_table, run_node)
 
 COMMAND_TOPIC = 'front_suspension_force_command'
 FEEDFORWARD_TOPIC = 'pitch_feedforward'
@@ -117,32 +113,19 @@ class ControllerNode(Node):
         self._pub.publish(out)
 
 
+def _serve(node: Node) -> None:
+    """Serve the node with rclpy's EventsExecutor until its context shuts down."""
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    apply_realtime_priority(node)
+    while node.context.ok():
+        # A timeout on each call: this rclpy's EventsExecutor busy-waits without one.
+        executor.spin_until_future_complete(Future(), timeout_sec=1.0)
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of the ``suspension_controller`` console script."""
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as err:
-        print(f'{CONTROLLER_NODE}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
-        return EXIT_USAGE
-    node = None
-    try:
-        node = ControllerNode()
-        executor = EventsExecutor(context=node.context)
-        executor.add_node(node)
-        apply_realtime_priority(node)
-        while node.context.ok():
-            # A timeout on each call: this rclpy's EventsExecutor busy-waits without one.
-            executor.spin_until_future_complete(Future(), timeout_sec=1.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except TractorPitchError as err:
-        print(f'{CONTROLLER_NODE}: error: {err}', file=sys.stderr)
-        return EXIT_USAGE
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(CONTROLLER_NODE, ControllerNode, _serve, args)
 
 
 if __name__ == '__main__':

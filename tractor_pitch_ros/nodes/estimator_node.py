@@ -33,13 +33,12 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -51,8 +50,7 @@ from visualization_msgs.msg import MarkerArray
 
 from tractor_pitch_ros.bag import contract
 from tractor_pitch_ros.bag.reader import VIEWS, stream_decoder
-from tractor_pitch_ros.console import EXIT_USAGE
-from tractor_pitch_ros.core.errors import InputError, ParameterError, TractorPitchError
+from tractor_pitch_ros.core.errors import InputError, ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.params import TractorParams
@@ -62,7 +60,7 @@ from tractor_pitch_ros.nodes import outputs
 from tractor_pitch_ros.nodes.outputs import DIAGNOSTICS_TOPIC, MARKER_TOPIC, OUTPUT_TOPIC
 from tractor_pitch_ros.nodes.ros_params import (
     apply_realtime_priority, changed_values, current_values, declare_fields, declare_table,
-    descriptor_violation, warn_undeclared_overrides)
+    descriptor_violation, run_node, warn_undeclared_overrides)
 
 NODE_NAME = ESTIMATOR_NODE
 
@@ -681,28 +679,14 @@ def spin(node: EstimatorNode) -> None:
         executor.remove_node(node)
 
 
+def _serve(node: EstimatorNode) -> None:
+    apply_realtime_priority(node)
+    spin(node)
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of the ``pitch_estimator`` console script (Jazzy node life cycle)."""
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as err:  # rclpy's RCLError: malformed --ros-args, bad params file
-        print(f'{NODE_NAME}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
-        return EXIT_USAGE
-    node = None
-    try:
-        node = EstimatorNode()
-        apply_realtime_priority(node)
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except TractorPitchError as err:
-        print(f'{NODE_NAME}: error: {err}', file=sys.stderr)
-        return EXIT_USAGE
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NODE_NAME, EstimatorNode, _serve, args)
 
 
 if __name__ == '__main__':

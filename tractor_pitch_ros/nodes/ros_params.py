@@ -13,16 +13,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Mapping, Optional, Sequence
+import sys
+from typing import Any, Callable, Mapping, Optional, Sequence
 
+import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType)
 from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from tractor_pitch_ros.bag.player import set_realtime_priority
-from tractor_pitch_ros.core.errors import ParameterError
+from tractor_pitch_ros.console import EXIT_USAGE
+from tractor_pitch_ros.core.errors import ParameterError, TractorPitchError
 from tractor_pitch_ros.core.fields import range_text
 from tractor_pitch_ros.node_parameters import unknown_hint
 
@@ -200,3 +204,33 @@ def declare_table(node: Node, table: Sequence[tuple[str, Any, str, bool, Any]]) 
             node.declare_parameter(name, default, desc)
         except ParameterException as err:
             raise ParameterError(parameter_error_text(name, err)) from err
+
+
+def run_node(name: str, make_node: Callable[[], Node], serve: Callable[[Node], None],
+             args: Optional[list[str]] = None) -> int:
+    """
+    Run a node's console script: init, build, serve, shut down; return the exit status.
+
+    A malformed ``--ros-args`` (rclpy's RCLError) or a :class:`TractorPitchError` (bad
+    parameters) is one line on stderr and :data:`EXIT_USAGE`; Ctrl-C or an external
+    shutdown ends ``serve`` quietly with status 0.
+    """
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as err:
+        print(f'{name}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
+        return EXIT_USAGE
+    node = None
+    try:
+        node = make_node()
+        serve(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except TractorPitchError as err:
+        print(f'{name}: error: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
