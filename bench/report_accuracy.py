@@ -68,6 +68,7 @@ BANDS = {'production': {'bf_share': 0.03, 'alpha': (0.15, 0.15), 'hsf_100_m': 0.
                           'pitch_pred_deg': 0.02}}
 for _bands in BANDS.values():
     _bands['pitch_deg'] = _bands['pitch_pred_deg']
+BANDS['ahrs'] = BANDS['production']
 """The issue's bands; alpha's is (absolute, relative), whichever is larger."""
 
 
@@ -211,6 +212,10 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     '-0.6g standard': dict(accel_g=-0.6),
     '-0.5g instrumented': dict(accel_g=-0.5, sensors='instrumented'),
     '-0.3g instrumented': dict(accel_g=-0.3, sensors='instrumented'),
+    '-0.5g IMU orientation': dict(accel_g=-0.5, sensors='ahrs'),
+    '-0.3g IMU orientation': dict(accel_g=-0.3, sensors='ahrs'),
+    '-0.5g IMU orientation radar_scale_minus': dict(accel_g=-0.5, sensors='ahrs',
+                                                    corner='radar_scale_minus'),
     '-0.5g field soil': dict(accel_g=-0.5, profile='field-soil'),
     '-0.3g 4x2': dict(accel_g=-0.3, driveline='4x2'),
     '-0.5g body brakes': dict(accel_g=-0.5, brakes='body'),

@@ -170,3 +170,14 @@ def test_a_4x4_coasting_after_a_pull_away_shows_the_circulating_force():
     front = np.array([r.braking_front_n for r in rows])
     for w in phases(coast, t, 0.5):
         assert front[w].mean() == pytest.approx(truth['B_f_n'][w].mean(), abs=150.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('seed', [1, 2])
+def test_the_imus_orientation_is_used_where_the_message_has_one(seed):
+    # Production sensors with an AHRS (sensor set ahrs): the same run but for the IMU's
+    # orientation pitch (bias 0.1 deg per run). Its row pins the absolute body pitch.
+    without, with_ = case('production', 'brake', -0.5, seed), case('ahrs', 'brake', -0.5, seed)
+    assert e95(with_, 'pitch_deg') <= 0.7 * e95(without, 'pitch_deg')
+    assert np.nanmedian(with_.stds['pitch_deg']) < np.nanmedian(without.stds['pitch_deg'])
+    assert e95(with_, 'bf_share') <= REACHABLE['production']['bf_share']

@@ -18,7 +18,7 @@ from tractor_pitch_ros.core.state import N_STATES, STATE, STATE_NAMES, X
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
 SAMPLES = {
-    'imu': ImuSample(1.0, -3.0, 0.01, math.nan),
+    'imu': ImuSample(1.0, -3.0, 0.01, 0.004),
     'brake_torque': BrakeTorqueSample(1.0, np.array([900.0, 1100.0, 2000.0, 2100.0])),
     'wheel_torque': WheelTorqueSample(1.0, np.array([-600.0, -640.0, -1500.0, -1450.0]),
                                       np.array([9.0, 9.1, 7.0, 7.05])),
@@ -26,7 +26,8 @@ SAMPLES = {
     'ground_speed': GroundSpeedSample(1.0, 8.0),
     'front_suspension_force': SuspensionForceSample(1.0, 2500.0),
 }
-"""A sample of each role with every row present (one slip wheel unmeasured)."""
+"""A sample of each role with every row present (the IMU with its orientation, one slip wheel
+unmeasured)."""
 
 INPUTS_WITHOUT_ROWS = ('front_suspension_force',)
 """Inputs of the process model, not measurements: their samples add no row of the update
@@ -63,6 +64,7 @@ def grid_of_states(count: int, seed: int) -> list[np.ndarray]:
         x[[X.cf, X.cr]] = u(0.05, 0.2, 2)
         x[X.Md] = u(-0.5, 0.5)
         x[X.th], x[X.pe] = u(-20.0, 20.0), u(-2.0, 2.0)
+        x[X.bo] = 1.5 * x[X.pe]         # no draw: the grid stays that of the other states
         states.append(x)
     return states
 

@@ -26,7 +26,7 @@ def simulate(out: Path, *extra: str) -> None:
 
 
 @pytest.mark.parametrize('storage, sensors', [('mcap', 'production'),
-                                              ('sqlite3', 'instrumented')])
+                                              ('sqlite3', 'instrumented'), ('mcap', 'ahrs')])
 def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage, sensors):
     simulate(tmp_path, '--storage', storage, '--sensors', sensors, '--seed', '7')
     bag = tmp_path / 'bag'
@@ -63,11 +63,11 @@ def test_every_message_of_a_simulated_bag_decodes_with_rosbags(tmp_path, storage
     duration = meta['duration']['nanoseconds'] * 1e-9
     assert counts['imu'] == pytest.approx(500 * duration, abs=2)
     assert counts['ground_speed'] == pytest.approx(50 * duration, abs=2)
-    if sensors == 'production':
-        assert efforts == 0 and orientations == 0
-    else:
+    if sensors == 'instrumented':
         assert efforts == pytest.approx(500 * duration, abs=2)
-        assert orientations == counts['imu']
+    else:
+        assert efforts == 0
+    assert orientations == (counts['imu'] if sensors == 'ahrs' else 0)
 
 
 def test_truth_csv_has_the_shared_columns_and_empty_cells_for_undefined_alpha(tmp_path):

@@ -48,8 +48,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--brakes', choices=BRAKE_LOCATIONS, default=None,
                         help='override the config\'s front brake location')
     parser.add_argument('--sensors', choices=SENSOR_SETS, default='production',
-                        help='production (no hub torque) or instrumented (hub torque '
-                        'transducers and IMU orientation); default production')
+                        help='production (no hub torque), instrumented (hub torque '
+                        'transducers) or ahrs (production and the IMU\'s orientation); '
+                        'default production')
     parser.add_argument('--profile', choices=tuple(PROFILES), default='standard',
                         help='sensor error profile and surface (default standard)')
     parser.add_argument('--rigid-tyres', action='store_true',

@@ -33,6 +33,9 @@ class EstimatorSettings:
     accel_noise_m_s2: float = num(0.03, 'm/s^2', 'accelerometer x white noise plus '
                                   'unmodelled vibration', 1e-5, 10.0)
     gyro_noise_rad_s: float = num(0.002, 'rad/s', 'gyro y white noise', 1e-6, 1.0)
+    orientation_noise_rad: float = num(5e-4, 'rad', 'white noise of the IMU\'s orientation '
+                                       'pitch (where its covariance marks it valid)',
+                                       1e-7, 1.0)
     radar_noise_m_s: float = num(0.02, 'm/s', 'radar ground speed white noise', 1e-5, 10.0)
     brake_noise_rel: float = num(0.01, '1', 'brake torque noise, share of the reading',
                                  0.0, 1.0)
@@ -117,6 +120,9 @@ class EstimatorSettings:
     # Priors (1 sigma), the per-run constant errors of the standard profile.
     accel_bias_prior_m_s2: float = num(0.05, 'm/s^2', 'accelerometer bias prior', 1e-6, 10.0)
     gyro_bias_prior_rad_s: float = num(0.001, 'rad/s', 'gyro bias prior', 1e-8, 1.0)
+    orientation_bias_prior_rad: float = num(1.75e-3, 'rad', 'prior of the bias of the IMU\'s '
+                                            'orientation pitch (mounting and alignment)',
+                                            1e-7, 1.0)
     radar_scale_prior: float = num(0.005, '1', 'radar scale error prior', 1e-6, 0.5)
     brake_gain_prior: float = num(0.03, '1', 'brake torque gain error prior per axle',
                                   1e-6, 0.5)

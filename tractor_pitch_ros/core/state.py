@@ -100,6 +100,8 @@ STATE: tuple[StateSpec, ...] = (
               '(strapdown)', _const(20.0)),
     StateSpec('pe', 'mrad', 'error of the pitch model (Eqs. 25, 39) against the body pitch',
               lambda s, m: s.pitch_model_error_rad / MRAD),
+    StateSpec('bo', 'mrad', 'bias of the IMU\'s orientation pitch (measured = th + bo)',
+              lambda s, m: s.orientation_bias_prior_rad / MRAD, _CONSTANT),
 )
 """The state table (see the module docstring)."""
 

@@ -28,7 +28,9 @@ computes from the encoders and the radar with the configured radii,
 their errors. Brake torque from brake pressure is the torque at each brake, >= 0; a wheel
 without a service brake (rear-only brakes) reads exactly 0. The production set carries no
 hub torque (``wheel_torque`` has wheel speeds only); the instrumented set adds hub torque
-transducers and an orientation (pitch) output with 0.03 deg noise for residual checks.
+transducers; ``ahrs`` is the production set with an IMU that reports its orientation (an
+AHRS or an aided INS): the body pitch with a per-run bias (mounting and alignment, 0.1 deg
+1 sigma) and 0.03 deg white noise.
 
 The noise-free profile has no noise, no constant error and ideal encoders. The field-soil
 profile (with the field-soil tyres and a slip stiffness varying along the path, chosen by
@@ -48,8 +50,9 @@ from tractor_pitch_ros.core.fields import num, validate
 SLIP_MIN_SPEED_M_S = 0.1
 """Below this radar speed ``wheel_slip`` carries NaN (the slip ratio is singular at rest)."""
 
-SENSOR_SETS = ('production', 'instrumented')
-"""Production tractor sensors, or those plus hub torque transducers and an orientation."""
+SENSOR_SETS = ('production', 'instrumented', 'ahrs')
+"""Production tractor sensors, those plus hub torque transducers, or those plus an IMU that
+reports its orientation (an AHRS)."""
 
 
 @dataclass(frozen=True)
@@ -61,8 +64,10 @@ class SensorProfile:
     accel_bias_m_s2: float = num(0.05, 'm/s^2', 'IMU accel x bias (1 sigma per run)', 0.0, 10.0)
     gyro_noise_rad_s: float = num(0.002, 'rad/s', 'IMU gyro y white noise', 0.0, 1.0)
     gyro_bias_rad_s: float = num(0.001, 'rad/s', 'IMU gyro y bias (1 sigma per run)', 0.0, 1.0)
-    orientation_noise_rad: float = num(0.0005, 'rad', 'instrumented IMU pitch white noise',
+    orientation_noise_rad: float = num(0.0005, 'rad', 'IMU orientation pitch white noise',
                                        0.0, 1.0)
+    orientation_bias_rad: float = num(0.00175, 'rad', 'IMU orientation pitch bias (mounting '
+                                      'and alignment, 1 sigma per run)', 0.0, 1.0)
     brake_rate_hz: float = num(200.0, 'Hz', 'brake torque sample rate', 1.0, 5000.0)
     brake_noise_rel: float = num(0.01, '1', 'brake torque white noise, share of reading',
                                  0.0, 1.0)
@@ -95,7 +100,8 @@ class SensorProfile:
 STANDARD = SensorProfile()
 NOISE_FREE = SensorProfile(
     accel_noise_m_s2=0.0, accel_bias_m_s2=0.0, gyro_noise_rad_s=0.0, gyro_bias_rad_s=0.0,
-    orientation_noise_rad=0.0, brake_noise_rel=0.0, brake_noise_nm=0.0, brake_gain_error=0.0,
+    orientation_noise_rad=0.0, orientation_bias_rad=0.0, brake_noise_rel=0.0,
+    brake_noise_nm=0.0, brake_gain_error=0.0,
     hub_noise_rel=0.0, hub_noise_nm=0.0, hub_gain_error=0.0, wheel_noise_rad_s=0.0,
     encoder_pulses=0.0, radar_noise_m_s=0.0, radar_scale_error=0.0, radius_error=0.0)
 FIELD_SOIL = replace(STANDARD, radar_noise_m_s=0.05, radar_scale_error=0.02, radius_error=0.01)
@@ -114,6 +120,7 @@ class RunErrors:
     radar_scale: float
     radius_scale: tuple[float, float]
     encoder_phase: tuple[float, float, float, float]
+    orientation_bias_rad: float = 0.0
 
 
 def draw_errors(profile: SensorProfile, rng: np.random.Generator) -> RunErrors:
@@ -128,6 +135,7 @@ def draw_errors(profile: SensorProfile, rng: np.random.Generator) -> RunErrors:
         radar_scale=1.0 + profile.radar_scale_error * z[8],
         radius_scale=(1.0 + profile.radius_error * z[9], 1.0 + profile.radius_error * z[10]),
         encoder_phase=tuple(rng.uniform(0.0, 1.0, 4)),
+        orientation_bias_rad=profile.orientation_bias_rad * z[11],
     )
 
 
@@ -291,6 +299,7 @@ class SensorSlicer:
         """Hold the run's constants; no slice seen yet."""
         self.params, self.profile, self.errors, self.rng = params, profile, errors, rng
         self.instrumented = sensor_set == 'instrumented'
+        self.orientation = sensor_set == 'ahrs'
         self._last: dict[str, np.ndarray] = {}
         self._tracks = [_EncoderTrack(), _EncoderTrack()]
         self._last_speed = (np.empty(0), np.empty((0, 4)))
@@ -325,8 +334,9 @@ class SensorSlicer:
         gyro = np.zeros((n, 3))
         gyro[:, 1] = np.radians(at(t_imu, 'pitch_rate_deg_s')) + errors.gyro_bias_rad_s
         gyro += profile.gyro_noise_rad_s * rng.standard_normal((n, 3))
-        pitch = phi + profile.orientation_noise_rad * rng.standard_normal(n)
-        imu = ImuStream(_to_ns(t_imu), accel, gyro, pitch if self.instrumented else None,
+        pitch = (phi + errors.orientation_bias_rad
+                 + profile.orientation_noise_rad * rng.standard_normal(n))
+        imu = ImuStream(_to_ns(t_imu), accel, gyro, pitch if self.orientation else None,
                         profile.accel_noise_m_s2 ** 2, profile.gyro_noise_rad_s ** 2,
                         profile.orientation_noise_rad ** 2)
 

@@ -121,10 +121,10 @@ class LiveSensors:
     """
 
     def __init__(self, params: TractorParams, profile: SensorProfile, errors: RunErrors,
-                 rng: np.random.Generator, step_s: float, instrumented: bool = False) -> None:
+                 rng: np.random.Generator, step_s: float, orientation: bool = False) -> None:
         """Use the run's ``errors`` (drawn once) and ``rng`` for the white noise."""
         self.params, self.profile, self.errors, self.rng = params, profile, errors, rng
-        self.instrumented = instrumented
+        self.orientation = orientation
         self.every: dict[str, int] = {}
         for role, rate in (('imu', profile.imu_rate_hz), ('wheel_torque', profile.wheel_rate_hz),
                            ('brake_torque', profile.brake_rate_hz),
@@ -152,8 +152,8 @@ class LiveSensors:
                                           stepper.signal('accel_up_m_s2'), phi)
             noise = rng.standard_normal(6)
             gyro = stepper.state('phi_rate') + e.gyro_bias_rad_s + p.gyro_noise_rad_s * noise[4]
-            pitch = (phi + p.orientation_noise_rad * rng.standard_normal()
-                     if self.instrumented else math.nan)
+            pitch = (phi + e.orientation_bias_rad + p.orientation_noise_rad * rng.standard_normal()
+                     if self.orientation else math.nan)
             out.append(LiveSample('imu', stamp, (
                 f_x + e.accel_bias_m_s2 + p.accel_noise_m_s2 * noise[0],
                 f_z + p.accel_noise_m_s2 * noise[2], gyro, pitch)))

@@ -3,7 +3,10 @@ The IMU: the accelerometer (a measurement) and the gyro (the input of the strapd
 
 The gyro's pitch rate drives the body pitch th in the prediction, th' = gyro - b_g (the
 trapezoid of the rates at the ends of the tick interval); the accelerometer's specific force
-is a row of the update.
+is a row of the update, and so is the IMU's orientation pitch where the message has one
+(``orientation_covariance[0] != -1``, REP-145): theta_m = th + b_o, b_o the orientation's
+constant bias (mounting and alignment). Through the accelerometer's gravity term
+(-g sin th) the absolute pitch separates the accelerometer bias from the body pitch.
 """
 
 from __future__ import annotations
@@ -19,7 +22,10 @@ from tractor_pitch_ros.core.state import KN, MRAD, X
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
 ACCEL_IDX = (X.F, X.th, X.ba, X.Fd)
-_F, _FD, _TH, _BA = X.F, X.Fd, X.th, X.ba
+ORIENTATION_IDX = (X.th, X.bo)
+MAX_ORIENTATION_PITCH_RAD = 0.5
+"""An orientation pitch beyond this (29 deg) is not a tractor's body pitch: not used."""
+_F, _FD, _TH, _BA, _BO = X.F, X.Fd, X.th, X.ba, X.bo
 
 
 def accel_model(model: VehicleModel, x: Sequence[float], age_s: float = 0.0,
@@ -40,6 +46,16 @@ def accel_model(model: VehicleModel, x: Sequence[float], age_s: float = 0.0,
     d_force = -KN / model.mass_kg * c
     jac = [d_force, (-accel * s - GRAVITY_M_S2 * c) * MRAD, 1.0, -age_s * d_force]
     return value, ACCEL_IDX, jac
+
+
+def orientation_model(x: Sequence[float], age_s: float = 0.0, rate_mrad_s: float = 0.0
+                      ) -> tuple[float, tuple[int, ...], list[float]]:
+    """
+    Orientation pitch, mrad: theta_m = th + b_o, th moved back along the gyro rate by the age.
+
+    Returns (h(x), indices, Jacobian entries); nose down positive (REP-103 about +y).
+    """
+    return x[_TH] - rate_mrad_s * age_s + x[_BO], ORIENTATION_IDX, [1.0, 1.0]
 
 
 def strapdown_rate(gyro_rad_s: float, previous_mrad_s: float) -> tuple[float, float]:
@@ -73,8 +89,14 @@ class ImuModel(InputModel):
 
     def assimilate(self, sample: ImuSample, age_s: float, prior: Prior, facts: SensorFacts,
                    rows: Rows) -> Optional[str]:
-        """Accelerometer row (the sample passed :meth:`check` when it ticked)."""
+        """Accelerometer row (the sample passed :meth:`check` when it ticked), orientation row."""
+        s = self.settings
         value, idx, jac = accel_model(self.vehicle, prior.x, age_s, prior.gyro_rate_mrad_s)
         prior.accel_rows.append(rows.add(idx, jac, sample.accel_x_m_s2 - value,
-                                         self.settings.accel_noise_m_s2 ** 2, self.role))
+                                         s.accel_noise_m_s2 ** 2, self.role))
+        pitch = sample.pitch_rad
+        if abs(pitch) <= MAX_ORIENTATION_PITCH_RAD:        # nan (no orientation) compares false
+            value, idx, jac = orientation_model(prior.x, age_s, prior.gyro_rate_mrad_s)
+            rows.add(idx, jac, pitch / MRAD - value, (s.orientation_noise_rad / MRAD) ** 2,
+                     self.role)
         return None
