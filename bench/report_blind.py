@@ -170,8 +170,11 @@ def main() -> int:
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
     args = p.parse_args()
-    cases = dict(CORE, **(MORE if args.cases == 'all' else {}))
+    cases = dict(CORE, **(MORE if args.cases == 'all' or args.only else {}))
     if args.only:
+        unknown = sorted(set(args.only) - set(cases))
+        if unknown:
+            p.error(f'unknown case(s): {", ".join(unknown)}')
         cases = {k: v for k, v in cases.items() if k in args.only}
     base = args.keep or Path(tempfile.mkdtemp(prefix='report_blind_'))
     jobs = []

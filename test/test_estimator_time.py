@@ -94,6 +94,38 @@ def test_jitter_of_the_other_topics_within_5_ms_moves_the_split_little():
     assert b == pytest.approx(a, abs=0.005)
 
 
+@pytest.mark.parametrize('seed', [1, 2])
+def test_arrival_up_to_50_ms_late_across_topics_moves_the_split_little(seed):
+    # Every non-IMU sample delivered 0-50 ms after its stamp (a bus, a bridge): after later
+    # IMU ticks and covariance updates, the topics interleaved anew; each topic in its own
+    # order, as DDS delivers one writer's samples. Each is assimilated at its age, none lost.
+    rng = np.random.default_rng(seed)
+    samples = braking_run(500.0, 50.0)
+    arrival, last = {}, {}
+    for sample in samples:
+        kind = type(sample)
+        delay = 0.0 if kind is ImuSample else rng.uniform(0.0, 0.05)
+        last[kind] = arrival[id(sample)] = max(sample.stamp_s + delay, last.get(kind, 0.0))
+    late = sorted(samples, key=lambda s: arrival[id(s)])
+    assert [type(s) for s in late] != [type(s) for s in samples]
+    exact_est, exact = run(samples)
+    late_est, delayed = run(late)
+    a = np.mean([e.bf_share for e in exact if e.stamp_s > 2.5])
+    b = np.mean([e.bf_share for e in delayed if e.stamp_s > 2.5])
+    std = np.mean([e.bf_share_std for e in exact if e.stamp_s > 2.5])
+    # Measured: 0.007 (a seventh of the std): a sample assimilated late is moved back along
+    # v' = -F/m, but the brake torques, random walks, are taken as they are now.
+    assert b == pytest.approx(a, abs=0.2 * std)
+    # Every sample taken (a last IMU tick after the last arrival), none stale or thinned.
+    for estimator in (exact_est, late_est):
+        estimator.process(ImuSample(3.1, 0.0, 0.0, math.nan))
+    for role, inp in late_est.health().inputs.items():
+        exact_inp = exact_est.health().inputs[role]
+        assert inp.accepted + sum(inp.rejected.values()) == (
+            exact_inp.accepted + sum(exact_inp.rejected.values())), role
+        assert not {'stale', 'thinned'} & set(inp.rejected), role
+
+
 @pytest.mark.parametrize('second_s, factor', [
     (1.02, 0.5 / 0.02),         # the measured interval
     (1.004, 0.5 / 0.004),
