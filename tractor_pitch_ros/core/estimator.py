@@ -331,11 +331,15 @@ class PitchEstimator:
         return {role for role in self._roles if not self._stale(role, t)}
 
     def _sensor_set(self, t: float) -> str:
+        """Name the live inputs (wheel_torque by what it carries, the IMU with its orientation)."""
         active = self._active(t)
-        if 'wheel_torque' in active and self.facts.hub_torque_recent:
+        facts = self.facts
+        if 'wheel_torque' in active and facts.hub_torque_recent:
             return 'hub transducers' + (' + brake torque' if 'brake_torque' in active else '')
-        parts = [r for r in self._roles if r in active and r != 'wheel_torque']
-        return ' + '.join(parts) if parts else 'none'
+        names = {'wheel_torque': 'wheel speeds' if facts.wheel_speed_recent else '',
+                 'imu': 'imu with orientation' if facts.orientation_recent else 'imu'}
+        parts = [names.get(r, r) for r in self._roles if r in active]
+        return ' + '.join(p for p in parts if p) or 'none'
 
     def _unobservable(self, t: float) -> tuple[str, ...]:
         """Quantities that currently rest on priors (their std grows with time)."""

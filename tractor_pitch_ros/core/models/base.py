@@ -33,6 +33,8 @@ class SensorFacts:
     """The last ``wheel_torque`` sample carried a hub torque."""
     wheel_speed_recent: bool = False
     """The last ``wheel_torque`` sample carried a wheel speed."""
+    orientation_recent: bool = False
+    """The last assimilated ``imu`` sample carried an orientation that was used."""
     suspension_force_measured_n: float = math.nan
     """The last accepted ``front_suspension_force``, N (nan: none since the last reset)."""
     suspension_force_n: float = 0.0

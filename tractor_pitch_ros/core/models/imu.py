@@ -95,7 +95,8 @@ class ImuModel(InputModel):
         prior.accel_rows.append(rows.add(idx, jac, sample.accel_x_m_s2 - value,
                                          s.accel_noise_m_s2 ** 2, self.role))
         pitch = sample.pitch_rad
-        if abs(pitch) <= MAX_ORIENTATION_PITCH_RAD:        # nan (no orientation) compares false
+        facts.orientation_recent = abs(pitch) <= MAX_ORIENTATION_PITCH_RAD  # nan: false
+        if facts.orientation_recent:
             value, idx, jac = orientation_model(prior.x, age_s, prior.gyro_rate_mrad_s)
             rows.add(idx, jac, pitch / MRAD - value, (s.orientation_noise_rad / MRAD) ** 2,
                      self.role)
