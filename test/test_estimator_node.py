@@ -23,6 +23,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
+from dds_peer import NodeAndPeer, wait_for
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
@@ -36,7 +37,7 @@ RATE_HZ = 100.0
 DECEL = 0.3 * GRAVITY_M_S2
 
 
-class Harness:
+class Harness(NodeAndPeer):
     """
     The node under test plus a peer node that feeds inputs and records outputs.
 
@@ -46,11 +47,10 @@ class Harness:
 
     def __init__(self, overrides: list[Parameter] | None = None,
                  executor: str = 'single_threaded') -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
         overrides = [Parameter('executor', value=executor), *(overrides or [])]
-        self.node = EstimatorNode(context=self.context, parameter_overrides=overrides)
-        self.peer = rclpy.create_node('estimator_node_test_peer', context=self.context)
+        super().__init__(lambda context: EstimatorNode(context=context,
+                                                       parameter_overrides=overrides),
+                         'estimator_node_test_peer')
         qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         self.pubs = {
             'wheel_torque': self.peer.create_publisher(JointState, 'wheel_torque', qos),
@@ -61,26 +61,12 @@ class Harness:
         }
         self.estimates: list[JointState] = []
         self.diagnostics: list[DiagnosticArray] = []
-        self.lock = threading.Lock()
         self.peer.create_subscription(JointState, 'pitch_estimate', self._on_estimate, qos)
         self.peer.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
-        self.executor = make_executor(self.node)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start(make_executor(self.node))
         self.t0 = time.time() - 30.0
         self.tick = 0
         wait_for(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()))
-
-    def _spin(self) -> None:
-        # With a timeout: this rclpy's EventsExecutor serves nothing without one.
-        while not self.stop.is_set() and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except ExternalShutdownException:
-                return
 
     def _on_estimate(self, msg: JointState) -> None:
         with self.lock:
@@ -89,16 +75,6 @@ class Harness:
     def _on_diag(self, msg: DiagnosticArray) -> None:
         with self.lock:
             self.diagnostics.append(msg)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(timeout=2.0)
-        self.executor.shutdown(timeout_sec=2.0)
-        for pub in self.pubs.values():
-            self.peer.destroy_publisher(pub)
-        self.node.destroy_node()
-        self.peer.destroy_node()
-        rclpy.shutdown(context=self.context)
 
     def stamp_s(self, tick: int) -> float:
         return self.t0 + tick / RATE_HZ
@@ -178,14 +154,6 @@ def make_message(role: str, stamp_s: float, speed: float):
     msg.header.stamp.sec = sec
     msg.header.stamp.nanosec = nanosec
     return msg
-
-
-def wait_for(predicate, timeout: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError('condition not reached in time')
-        time.sleep(0.01)
 
 
 EXECUTORS = ('single_threaded', 'events')

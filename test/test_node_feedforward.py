@@ -8,18 +8,17 @@ WrenchStamped in the front axle frame equal to the numeric output's parts, and s
 """
 
 import math
-import threading
 import time
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
+from dds_peer import NodeAndPeer, wait_for
 from tractor_pitch_ros.core.estimator import PASSIVE_PITCH_MODEL
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.nodes import outputs
@@ -31,60 +30,36 @@ RATE_HZ = 100.0
 ACTUATOR_N = 800.0
 
 
-def wait_for(predicate, timeout: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError('condition not reached in time')
-        time.sleep(0.01)
-
-
 def _stamp(msg, stamp_s: float):
     msg.header.stamp.sec = int(stamp_s)
     msg.header.stamp.nanosec = int(round((stamp_s - int(stamp_s)) * 1e9))
     return msg
 
 
-class Peer:
+class Peer(NodeAndPeer):
     """The node under test and a peer that feeds it and records its outputs (one executor)."""
 
     def __init__(self) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = EstimatorNode(context=self.context, parameter_overrides=[
+        super().__init__(lambda context: EstimatorNode(context=context, parameter_overrides=[
             Parameter('executor', value='single_threaded'),
-            Parameter('diagnostics_period_s', value=0.1)])
-        self.peer = rclpy.create_node('feedforward_test_peer', context=self.context)
+            Parameter('diagnostics_period_s', value=0.1)]), 'feedforward_test_peer')
         qos = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
         self.imu = self.peer.create_publisher(Imu, 'imu', qos)
         self.force = self.peer.create_publisher(WrenchStamped, 'front_suspension_force', qos)
-        self.lock = threading.Lock()
         self.got = {'estimate': [], 'feedforward': [], 'diagnostics': []}
         for kind, msg_type, topic in (('estimate', JointState, 'pitch_estimate'),
                                       ('feedforward', WrenchStamped, 'pitch_feedforward'),
                                       ('diagnostics', DiagnosticArray, '/diagnostics')):
             self.peer.create_subscription(msg_type, topic, self._keep(kind), qos)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start(SingleThreadedExecutor(context=self.context))
         wait_for(lambda: self.imu.get_subscription_count() > 0
-                 and self.force.get_subscription_count() > 0)
+                 and self.force.get_subscription_count() > 0, timeout=15.0)
 
     def _keep(self, kind):
         def keep(msg):
             with self.lock:
                 self.got[kind].append(msg)
         return keep
-
-    def _spin(self) -> None:
-        while not self.stop.is_set() and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except ExternalShutdownException:
-                return
 
     def publish(self, ticks: int, with_force: bool) -> None:
         t0 = time.time() - 10.0
@@ -106,18 +81,11 @@ class Peer:
     def filter_status(self) -> dict[str, str]:
         """Wait for a /diagnostics report after now; the filter's key/values."""
         seen = self.count('diagnostics')
-        wait_for(lambda: self.count('diagnostics') > seen + 1)
+        wait_for(lambda: self.count('diagnostics') > seen + 1, timeout=15.0)
         with self.lock:
             msg = self.got['diagnostics'][-1]
         (status,) = [s for s in msg.status if s.name.endswith(': filter')]
         return {kv.key: kv.value for kv in status.values}
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(timeout=2.0)
-        self.node.destroy_node()
-        self.peer.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture
@@ -129,7 +97,8 @@ def peer():
 
 def test_pitch_feedforward_carries_the_level_force_and_q_of_each_estimate(peer):
     peer.publish(40, with_force=False)
-    wait_for(lambda: peer.count('estimate') >= 40 and peer.count('feedforward') >= 40)
+    wait_for(lambda: peer.count('estimate') >= 40 and peer.count('feedforward') >= 40,
+             timeout=15.0)
     with peer.lock:
         estimates = list(peer.got['estimate'])
         feedforwards = list(peer.got['feedforward'])
@@ -151,7 +120,7 @@ def test_pitch_feedforward_carries_the_level_force_and_q_of_each_estimate(peer):
 
 def test_the_actuator_force_reaches_the_pitch_model(peer):
     peer.publish(40, with_force=True)
-    wait_for(lambda: peer.count('estimate') >= 40)
+    wait_for(lambda: peer.count('estimate') >= 40, timeout=15.0)
     status = peer.filter_status()
     assert int(status['health.inputs.front_suspension_force.accepted']) >= 30
     assert status['health.pitch_model'] == (

@@ -10,7 +10,6 @@ and logged with the name and the reason.
 import math
 import os
 import re
-import threading
 import time
 from pathlib import Path
 
@@ -18,9 +17,10 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from dds_peer import NodeAndPeer, wait_for
 from test_bag_reader import joint_state_bag
 from tractor_pitch_ros.nodes import processes
 from tractor_pitch_ros.nodes.estimator_node import EstimatorNode
@@ -45,14 +45,6 @@ some_other_node:
     foo: 1
 """
 """Keys of every kind: the estimator's sections, the replay node's, a node outside the suite."""
-
-
-def wait_for(predicate, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError('condition not reached in time')
-        time.sleep(0.02)
 
 
 def warnings_in(log: Path) -> list[str]:
@@ -116,33 +108,18 @@ def test_bag_replay_warns_about_the_undeclared_keys_of_its_sections(tmp_path, en
     ]
 
 
-class Node:
+class Node(NodeAndPeer):
     """The estimator in-process with a peer that calls its parameter service over DDS."""
 
     def __init__(self) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = EstimatorNode(context=self.context, parameter_overrides=[
+        super().__init__(lambda context: EstimatorNode(context=context, parameter_overrides=[
             Parameter('executor', value='single_threaded'),
-            Parameter('diagnostics_period_s', value=0.1)])
-        self.peer = rclpy.create_node('parameter_test_peer', context=self.context)
+            Parameter('diagnostics_period_s', value=0.1)]), 'parameter_test_peer')
         self.client = self.peer.create_client(SetParameters, '/pitch_estimator/set_parameters')
         self.filter_values: list[dict[str, str]] = []
         self.peer.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start(SingleThreadedExecutor(context=self.context))
         assert self.client.wait_for_service(timeout_sec=10.0)
-
-    def _spin(self) -> None:
-        while not self.stop.is_set() and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except ExternalShutdownException:
-                return
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -155,13 +132,6 @@ class Node:
         future = self.client.call_async(request)
         wait_for(future.done, timeout=10.0)
         return future.result().results[0]
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(timeout=5.0)
-        self.node.destroy_node()
-        self.peer.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture
@@ -190,7 +160,7 @@ def test_every_rejected_change_is_counted_with_its_name_and_reason(node, name, v
     accepted = node.set('pole_height_m', 0.4)
     assert accepted.successful, accepted.reason
     wait_for(lambda: node.filter_values
-             and node.filter_values[-1]['parameter_changes_accepted'] == '1')
+             and node.filter_values[-1]['parameter_changes_accepted'] == '1', timeout=20.0)
     values = node.filter_values[-1]
     assert values['parameter_changes_rejected'] == '1'
     assert values['last_parameter_rejection'].startswith(logged)
