@@ -19,7 +19,9 @@ printed with them. Each row also gives the p99 of the wall-time hops from ``late
 controller) and ``behind`` (how far the simulator's step ran behind the wall clock).
 
 Usage: ``python bench/bench_closed_loop.py [OUT_DIR] [--realtime-priority PRIO]
-[--cases brake]`` (``--cases``: only the runs whose name or manoeuvre contains the text).
+[--cases brake] [--in-process]`` (``--cases``: only the runs whose name or manoeuvre
+contains the text; ``--in-process``: the same runs in this process, deterministic, without
+DDS and with the fixed 1 ms loop latency, :mod:`tractor_pitch_ros.sim.loop`).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tractor_pitch_ros.cli.closed_loop import plot_runs, run_closed_loop
+from tractor_pitch_ros.cli.closed_loop import plot_runs, run_closed_loop, run_in_process
 
 CONTROLLERS = ('passive', 'feedback', 'feedforward', 'both')
 CASES = (
@@ -59,10 +61,13 @@ def main() -> int:
     parser.add_argument('out', type=Path, nargs='?', default=None)
     parser.add_argument('--realtime-priority', type=int, default=0)
     parser.add_argument('--cases', default='', help='only runs whose name/manoeuvre has this')
+    parser.add_argument('--in-process', action='store_true',
+                        help='run each loop in this process (no DDS, deterministic)')
     args = parser.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix='loop_'))
     print(f'load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores); '
-          f'realtime priority {args.realtime_priority}')
+          + ('in process' if args.in_process else
+             f'realtime priority {args.realtime_priority}'))
     print(f'{"run":30s} {"controller":11s} {"steady":>8s} {"peak":>8s} {"force":>7s} '
           f'{"lat p50":>7s} {"lat p99":>7s} {"wall p99":>8s} {"recv p99":>8s} '
           f'{"behind p99":>10s} {"share e95":>9s}')
@@ -72,9 +77,13 @@ def main() -> int:
         runs = {}
         for controller in controllers:
             folder = out / f'{name.split(",")[0].replace(" ", "_")}_{controller}'
-            run = run_closed_loop(folder, controller=controller, manoeuvre=manoeuvre,
-                                  accel_g=accel, overrides=overrides,
-                                  realtime_priority=args.realtime_priority)
+            if args.in_process:
+                run = run_in_process(folder, controller=controller, manoeuvre=manoeuvre,
+                                     accel_g=accel, overrides=overrides)
+            else:
+                run = run_closed_loop(folder, controller=controller, manoeuvre=manoeuvre,
+                                      accel_g=accel, overrides=overrides,
+                                      realtime_priority=args.realtime_priority)
             runs[controller] = run
             s = run.summary
             hops = np.genfromtxt(folder / 'latency.csv', delimiter=',', names=True)

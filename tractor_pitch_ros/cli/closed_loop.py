@@ -10,7 +10,9 @@ logs. With ``--json`` one line: ``controller``, ``peak_pitch_deg``, ``steady_pit
 (true body pitch, tyres included: largest magnitude after the manoeuvre starts, and the mean
 over the steady phase), ``peak_force_n`` (actuator), ``loop_latency_p99_ms`` (sensor stamp
 to command applied, simulated time), ``share_p95_error`` (95th percentile of the
-estimator's |B_f share error| over the steady phase).
+estimator's |B_f share error| over the steady phase). ``--in-process`` runs the same parts
+in this process instead (:mod:`tractor_pitch_ros.sim.loop`): no DDS, deterministic, faster
+than real time, the command applied at the step after the sample it answers.
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--realtime-priority', type=int, default=0, metavar='PRIO',
                         help='run the three nodes under SCHED_FIFO at this priority, 1-99 '
                         '(needs CAP_SYS_NICE; default 0: normal scheduling)')
+    parser.add_argument('--in-process', action='store_true',
+                        help='run simulator, estimator and controller in this process: no '
+                        'DDS, deterministic, faster than real time (1 ms loop latency)')
     parser.add_argument('--out', type=Path, required=True, help='output folder')
     parser.add_argument('--json', action='store_true', help='print the figures as one line')
     parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
@@ -81,13 +86,19 @@ def handler(args: argparse.Namespace) -> int:
         overrides['driveline'] = args.driveline
     if args.brakes is not None:
         overrides['brake_location'] = args.brakes
-    run = run_closed_loop(args.out, controller=args.controller, manoeuvre=args.manoeuvre,
-                          accel_g=args.accel_g, config=args.config, overrides=overrides,
-                          realtime_priority=args.realtime_priority)
+    if args.in_process:
+        run = run_in_process(args.out, controller=args.controller, manoeuvre=args.manoeuvre,
+                             accel_g=args.accel_g, config=args.config, overrides=overrides)
+    else:
+        run = run_closed_loop(args.out, controller=args.controller, manoeuvre=args.manoeuvre,
+                              accel_g=args.accel_g, config=args.config, overrides=overrides,
+                              realtime_priority=args.realtime_priority)
     if args.plot is not None:
         plot_runs([run], args.plot)
     if args.json:
-        print(json.dumps(run.summary))
+        # Strict JSON: a figure the run could not give (nan) is null.
+        print(json.dumps({k: None if isinstance(v, float) and not math.isfinite(v) else v
+                          for k, v in run.summary.items()}))
     else:
         s = run.summary
         print(f'{s["controller"]}: steady {s["steady_pitch_deg"]:.3f} deg, peak '
@@ -112,14 +123,9 @@ def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'br
     from tractor_pitch_ros.nodes import processes   # rclpy: only when a run is made
 
     params = load_params(config).replace(**dict(overrides or {}))
-    if controller not in CONTROLLER_MODES:
-        raise ParameterError(f'controller {controller!r}: choose {", ".join(CONTROLLER_MODES)}')
+    _check_run(controller, manoeuvre, accel_g)
     if not 0 <= realtime_priority <= 99:
         raise ParameterError(f'--realtime-priority {realtime_priority}: must be in 0-99')
-    if accel_g is not None and (accel_g >= 0.0 if manoeuvre == 'brake' else accel_g <= 0.0):
-        raise ManoeuvreError(f'--accel-g = {accel_g}: a {manoeuvre} run needs a '
-                             f'{"negative" if manoeuvre == "brake" else "positive"} '
-                             f'acceleration')
     out.mkdir(parents=True, exist_ok=True)
     for stale in ('truth.csv', 'latency.csv', 'run.json'):
         (out / stale).unlink(missing_ok=True)
@@ -161,6 +167,53 @@ def run_closed_loop(out: Path, *, controller: str = 'both', manoeuvre: str = 'br
             rows = [item for _, item in recorder.estimates]
         recorder.close()
     return _evaluate(out, params.driveline, params.brake_location, controller, rows)
+
+
+def run_in_process(out: Path, *, controller: str = 'both', manoeuvre: str = 'brake',
+                   accel_g: Optional[float] = None, config: Optional[Path] = None,
+                   overrides: Optional[Mapping[str, object]] = None, seed: int = 0,
+                   controller_settings: Optional[Mapping[str, object]] = None
+                   ) -> ClosedLoopRun:
+    """
+    Run the loop in this process (:func:`tractor_pitch_ros.sim.loop.run_loop`).
+
+    The same files and figures as :func:`run_closed_loop` (``latency.csv``: the fixed 1 ms;
+    no wall-clock columns, no bag); ``controller_settings``: gains over the defaults.
+    """
+    from tractor_pitch_ros.bag.writer import write_truth_csv
+    from tractor_pitch_ros.core.control import ControllerSettings
+    from tractor_pitch_ros.sim.loop import run_loop
+
+    params = load_params(config).replace(**dict(overrides or {}))
+    _check_run(controller, manoeuvre, accel_g)
+    settings = ControllerSettings(**{**dict(controller_settings or {}), 'mode': controller})
+    run = run_loop(params, settings, manoeuvre=manoeuvre, accel_g=float(accel_g or 0.0),
+                   seed=seed)
+    out.mkdir(parents=True, exist_ok=True)
+    write_truth_csv(out / 'truth.csv', run.truth)
+    stamps = np.array([c[0] for c in run.commands], dtype=float) * 1e-9
+    nan = np.full(stamps.size, math.nan)
+    write_truth_csv(out / 'latency.csv', {
+        'stamp_s': stamps, 'loop_latency_ms': np.full(stamps.size, run.latency_ms),
+        'command_n': np.array([c[1] for c in run.commands]), 'wall_latency_ms': nan,
+        'wall_received_ms': nan, 'step_behind_ms': nan})
+    (out / 'run.json').write_text(json.dumps({
+        'manoeuvre': run.name, 'epoch_ns': 0, 'step_s': 0.001, 'in_process': True,
+        'driveline': params.driveline, 'brake_location': params.brake_location,
+    }) + '\n', encoding='utf-8')
+    rows = [(round(e.stamp_s * 1e9), e.bf_share, e.pitch_deg, e.feedforward_front_force_n)
+            for e in run.estimates]
+    return _evaluate(out, params.driveline, params.brake_location, controller, rows)
+
+
+def _check_run(controller: str, manoeuvre: str, accel_g: Optional[float]) -> None:
+    """Refuse an unknown controller mode or an acceleration of the wrong sign."""
+    if controller not in CONTROLLER_MODES:
+        raise ParameterError(f'controller {controller!r}: choose {", ".join(CONTROLLER_MODES)}')
+    if accel_g is not None and (accel_g >= 0.0 if manoeuvre == 'brake' else accel_g <= 0.0):
+        raise ManoeuvreError(f'--accel-g = {accel_g}: a {manoeuvre} run needs a '
+                             f'{"negative" if manoeuvre == "brake" else "positive"} '
+                             f'acceleration')
 
 
 _KEPT = ('bf_share', 'pitch_deg', 'feedforward_front_force_n')
@@ -211,7 +264,7 @@ def _evaluate(out: Path, driveline: str, brakes: str, controller: str,
         'loop_latency_p99_ms': float(np.percentile(lat, 99)) if lat.size else math.nan,
         'loop_latency_p50_ms': float(np.percentile(lat, 50)) if lat.size else math.nan,
         'wall_latency_p99_ms': (float(np.nanpercentile(latency['wall_latency_ms'], 99))
-                                if lat.size else math.nan),
+                                if np.isfinite(latency['wall_latency_ms']).any() else math.nan),
         'share_p95_error': share_error,
     }
     return ClosedLoopRun(summary, truth, estimate)

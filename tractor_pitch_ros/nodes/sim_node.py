@@ -44,24 +44,21 @@ from sensor_msgs.msg import Imu, JointState
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
 from tractor_pitch_ros.bag.writer import FRAME_ID, write_bag, write_truth_csv
 from tractor_pitch_ros.console import EXIT_USAGE
-from tractor_pitch_ros.core.errors import ParameterError, TractorPitchError
+from tractor_pitch_ros.core.errors import TractorPitchError
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.node_parameters import SIM_NODE, SIM_NODE_PARAMETERS
 from tractor_pitch_ros.nodes.ros_params import (
     apply_realtime_priority, current_values, declare_fields, declare_table,
     warn_undeclared_overrides)
-from tractor_pitch_ros.sim.manoeuvres import paper_braking, traction
-from tractor_pitch_ros.sim.run import Trajectory, build_model, truth_table
-from tractor_pitch_ros.sim.sensors import (
-    PROFILES, ImuStream, JointStream, SensorData, SpeedStream, draw_errors)
-from tractor_pitch_ros.sim.stepper import LIVE_STEP_S, LiveSample, LiveSensors, Stepper
+from tractor_pitch_ros.sim.loop import LiveRow, live_run, live_truth
+from tractor_pitch_ros.sim.sensors import ImuStream, JointStream, SensorData, SpeedStream
+from tractor_pitch_ros.sim.stepper import LiveSample
 
 COMMAND_TOPIC = 'front_suspension_force_command'
 FORCE_TOPIC = 'front_suspension_force'
 FORCE_FRAME_ID = 'front_axle'
 """Frame of the actuator force and its command (the front axle, z up)."""
 
-MANOEUVRES = ('brake', 'traction')
 SWITCH_INTERVAL_S = 0.0005
 
 
@@ -77,23 +74,9 @@ class SimNode(Node):
         self.params = TractorParams.from_mapping(current_values(self, vehicle))
         cfg = current_values(self, tuple(p[0] for p in SIM_NODE_PARAMETERS))
         self.cfg = cfg
-        if cfg['manoeuvre'] not in MANOEUVRES:
-            raise ParameterError(f'manoeuvre {cfg["manoeuvre"]!r}: choose '
-                                 f'{", ".join(MANOEUVRES)}')
-        profile = PROFILES.get(cfg['profile'])
-        if profile is None:
-            raise ParameterError(f'profile {cfg["profile"]!r}: choose {", ".join(PROFILES)}')
-        rng = np.random.default_rng(int(cfg['seed']))
-        errors = draw_errors(profile, rng)
-        model = build_model(self.params, cfg['profile'], errors)
-        accel = float(cfg['accel_g'])
-        if cfg['manoeuvre'] == 'brake':
-            run = paper_braking(self.params, model.effective_mass_kg, accel or -0.5)
-        else:
-            run = traction(self.params, model.effective_mass_kg, accel or 0.2)
-        self.run_name = run.name
-        self.stepper = Stepper(model, run, LIVE_STEP_S)
-        self.sensors = LiveSensors(self.params, profile, errors, rng, LIVE_STEP_S)
+        self.run_name, self.stepper, self.sensors = live_run(
+            self.params, cfg['manoeuvre'], float(cfg['accel_g']), cfg['profile'],
+            int(cfg['seed']))
         self._pubs = {
             'imu': self.create_publisher(Imu, 'imu', qos_profile_sensor_data),
             'wheel_torque': self.create_publisher(JointState, 'wheel_torque',
@@ -138,7 +121,7 @@ class SimNode(Node):
         """Step the manoeuvre on the wall clock, publish, apply commands; write the record."""
         self._wait_for_peers()
         st = self.stepper
-        rows: list[tuple[list[float], tuple[float, ...], list[float], float, float]] = []
+        rows: list[LiveRow] = []
         samples: list[LiveSample] = []
         latency: list[tuple[int, int, float, float, float, float]] = []
         published: dict[int, int] = {}
@@ -212,18 +195,11 @@ class SimNode(Node):
             setattr(msg, _JOINT_FIELD[role], list(v))
             self._pubs[role].publish(msg)
 
-    def _write(self, out: Path, rows: list[Any], samples: list[LiveSample],
+    def _write(self, out: Path, rows: list[LiveRow], samples: list[LiveSample],
                latency: list[tuple[int, int, float, float, float, float]]) -> None:
         out.mkdir(parents=True, exist_ok=True)
         st = self.stepper
-        traj = Trajectory(t_s=np.arange(len(rows)) * st.step_s,
-                          states=np.array([r[0] for r in rows]),
-                          aux=np.array([r[1] for r in rows]),
-                          torques=np.array([r[2] for r in rows]))
-        table = truth_table(self.params, traj)
-        table['actuator_force_n'] = np.array([r[3] for r in rows])
-        table['actuator_command_n'] = np.array([r[4] for r in rows])
-        write_truth_csv(out / 'truth.csv', table)
+        write_truth_csv(out / 'truth.csv', live_truth(self.params, rows, st.step_s))
         lat = np.array(latency, dtype=float).reshape(-1, 6)
         write_truth_csv(out / 'latency.csv', {
             'stamp_s': lat[:, 0] * 1e-9, 'loop_latency_ms': lat[:, 1] * 1e-6,
