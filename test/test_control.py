@@ -105,3 +105,31 @@ def test_undefined_feedforward_fades_like_a_stale_one():
 def test_settings_are_validated(field, value):
     with pytest.raises(ParameterError, match=field):
         ControllerSettings(**{field: value})
+
+
+@pytest.mark.parametrize('std, acts', [(0.001, True), (0.004, True), (0.02, False),
+                                       (math.nan, False)])
+def test_a_pitch_too_uncertain_to_act_on_drops_the_p_and_i_terms(std, acts):
+    # A converging filter (after a start or a reset) reports its pitch with a large std.
+    s = ControllerSettings(mode='feedback', max_pitch_std_rad=0.005)
+    ctl = SuspensionController(s)
+    u = [ctl.update(k * DT, 0.01, 0.02, std) for k in range(10)]
+    rate_only = s.pitch_rate_gain_n_s_rad * 0.02
+    if acts:
+        assert u[0] == pytest.approx(s.pitch_gain_n_rad * 0.01 + rate_only)
+        assert ctl.integral_n > 0.0
+    else:
+        assert u == pytest.approx([rate_only] * 10)
+        assert ctl.integral_n == 0.0
+
+
+def test_a_feedforward_too_uncertain_does_not_fade_in():
+    s = ControllerSettings(mode='feedforward', max_feedforward_std_n=1000.0, fade_time_s=0.1)
+    ctl = SuspensionController(s)
+    for k in range(100):
+        ctl.set_feedforward(k * DT, 3000.0, std_n=2500.0)
+        assert ctl.update(k * DT, 0.0, 0.0) == 0.0
+    for k in range(100, 200):
+        ctl.set_feedforward(k * DT, 3000.0, std_n=300.0)
+        u = ctl.update(k * DT, 0.0, 0.0)
+    assert u == pytest.approx(3000.0)

@@ -20,6 +20,11 @@ falls to 0 linearly over ``fade_time_s``: it falls while the feedforward is olde
 ``stale_after_s`` or undefined (NaN), holding the last defined value, and rises again once a
 fresh one arrives. A NaN input never reaches the command: a NaN pitch drops the P term and
 holds the integral, a NaN rate drops the D term.
+
+Confidence: an estimate whose std says it is not yet worth acting on (the filter converging
+after a start or a reset) is treated as undefined: a body pitch with a std above
+``max_pitch_std_rad`` as a NaN pitch, a feedforward with a std above ``max_feedforward_std_n``
+as a NaN feedforward (it does not fade in, or fades out).
 """
 
 from __future__ import annotations
@@ -54,6 +59,11 @@ class ControllerSettings:
                                0.0, 60.0, low_open=True)
     fade_time_s: float = num(0.3, 's', 'time the feedforward takes to fade fully in or out',
                              0.0, 60.0, low_open=True)
+    max_pitch_std_rad: float = num(0.005, 'rad', 'the estimated body pitch is used (P and I '
+                                   'terms) only while its std is at most this', 0.0, 10.0,
+                                   low_open=True)
+    max_feedforward_std_n: float = num(1000.0, 'N', 'the feedforward is taken only while its '
+                                       'std is at most this', 0.0, 1.0e7, low_open=True)
 
     def __post_init__(self) -> None:
         """Validate every field (ParameterError naming it)."""
@@ -79,15 +89,18 @@ class SuspensionController:
         self._feedback = settings.mode in ('feedback', 'both')
         self._feedforward = settings.mode in ('feedforward', 'both')
 
-    def set_feedforward(self, t_s: float, force_n: float) -> None:
-        """Take the estimator's feedforward force at ``t_s``; NaN (undefined) is ignored."""
-        if math.isfinite(force_n):
+    def set_feedforward(self, t_s: float, force_n: float, std_n: float = 0.0) -> None:
+        """Take the estimator's feedforward force at ``t_s``; NaN or too uncertain: ignored."""
+        if math.isfinite(force_n) and std_n <= self.settings.max_feedforward_std_n:
             self.feedforward_n = force_n
             self._ff_time_s = t_s
 
-    def update(self, t_s: float, pitch_rad: float, pitch_rate_rad_s: float) -> float:
+    def update(self, t_s: float, pitch_rad: float, pitch_rate_rad_s: float,
+               pitch_std_rad: float = 0.0) -> float:
         """Return the command at ``t_s`` (always finite, within the force limit), N."""
         s = self.settings
+        if not pitch_std_rad <= s.max_pitch_std_rad:      # nan std: not known to be good
+            pitch_rad = math.nan
         dt = 0.0 if self._last_s is None else max(0.0, t_s - self._last_s)
         self._last_s = t_s
         if s.mode == 'passive':

@@ -10,8 +10,10 @@ the estimator's numeric output ``pitch_estimate`` and the feedforward from its
 ``pitch_feedforward`` (``force.z``); until a ``pitch_feedforward`` arrives, the numeric
 output's ``feedforward_front_force_n`` (Q/l without the tyres' part) stands in for it. Both
 names of the numeric output are in :data:`BODY_PITCH_FIELDS` and
-:data:`FEEDFORWARD_FIELD`, the one place that knows them. Times are message stamps, so a
-stalled estimator fades the feedforward out in the sensors' time.
+:data:`FEEDFORWARD_FIELD`, the one place that knows them; their ``_std`` entries tell the
+controller whether the estimate is worth acting on yet (``max_pitch_std_rad``,
+``max_feedforward_std_n``). Times are message stamps, so a stalled estimator fades the
+feedforward out in the sensors' time.
 
 Gains and limits are the fields of :class:`~tractor_pitch_ros.core.control.ControllerSettings`,
 declared as parameters with their ranges (read at start-up); ``realtime_priority`` puts the
@@ -44,9 +46,10 @@ COMMAND_FRAME_ID = 'front_axle'
 
 BODY_PITCH_FIELDS = (('pitch_rad', 1.0), ('pitch_deg', math.pi / 180.0))
 """Names of the estimated body pitch in ``pitch_estimate`` and their factor to rad, in order
-of preference (the SI name first)."""
+of preference (the SI name first); each is followed by ``<name>_std``."""
 FEEDFORWARD_FIELD = 'feedforward_front_force_n'
-"""The numeric output's feedforward (Q/l), used until ``pitch_feedforward`` arrives."""
+"""The numeric output's feedforward (Q/l), used until ``pitch_feedforward`` arrives; its
+``_std`` is the feedforward's confidence either way."""
 
 
 def _stamp_s(msg: object) -> float:
@@ -65,9 +68,10 @@ class ControllerNode(Node):
         self._warn_foreign_keys()
         self.settings = ControllerSettings(**current_values(self, names))
         self.controller = SuspensionController(self.settings)
-        self.pitch_rad = math.nan
-        self._pitch_index: Optional[tuple[int, float]] = None
-        self._ff_index: Optional[int] = None
+        self.pitch_rad = self.pitch_std_rad = math.nan
+        self.feedforward_std_n = math.nan
+        self._pitch_index: Optional[tuple[int, Optional[int], float]] = None
+        self._ff_index: Optional[tuple[int, Optional[int]]] = None
         self._ff_topic_seen = False
         self._pub = self.create_publisher(WrenchStamped, COMMAND_TOPIC,
                                           qos_profile_sensor_data)
@@ -88,25 +92,36 @@ class ControllerNode(Node):
     def _on_estimate(self, msg: JointState) -> None:
         if self._pitch_index is None or self._ff_index is None:
             names = list(msg.name)
+
+            def std_of(field: str) -> Optional[int]:
+                return names.index(field + '_std') if field + '_std' in names else None
             for field, scale in BODY_PITCH_FIELDS:
                 if field in names:
-                    self._pitch_index = (names.index(field), scale)
+                    self._pitch_index = (names.index(field), std_of(field), scale)
                     break
             if FEEDFORWARD_FIELD in names:
-                self._ff_index = names.index(FEEDFORWARD_FIELD)
+                self._ff_index = (names.index(FEEDFORWARD_FIELD), std_of(FEEDFORWARD_FIELD))
+        values = msg.position
+        # An output without a std (not this suite's estimator) is taken as confident.
         if self._pitch_index is not None:
-            index, scale = self._pitch_index
-            self.pitch_rad = float(msg.position[index]) * scale
-        if self._ff_index is not None and not self._ff_topic_seen:
-            self.controller.set_feedforward(_stamp_s(msg), float(msg.position[self._ff_index]))
+            index, std, scale = self._pitch_index
+            self.pitch_rad = float(values[index]) * scale
+            self.pitch_std_rad = 0.0 if std is None else float(values[std]) * scale
+        if self._ff_index is not None:
+            index, std = self._ff_index
+            self.feedforward_std_n = 0.0 if std is None else float(values[std])
+            if not self._ff_topic_seen:
+                self.controller.set_feedforward(_stamp_s(msg), float(values[index]),
+                                                self.feedforward_std_n)
 
     def _on_feedforward(self, msg: WrenchStamped) -> None:
         self._ff_topic_seen = True
-        self.controller.set_feedforward(_stamp_s(msg), float(msg.wrench.force.z))
+        self.controller.set_feedforward(_stamp_s(msg), float(msg.wrench.force.z),
+                                        self.feedforward_std_n)
 
     def _on_imu(self, msg: Imu) -> None:
         command = self.controller.update(_stamp_s(msg), self.pitch_rad,
-                                         float(msg.angular_velocity.y))
+                                         float(msg.angular_velocity.y), self.pitch_std_rad)
         out = WrenchStamped()
         out.header.stamp, out.header.frame_id = msg.header.stamp, COMMAND_FRAME_ID
         out.wrench.force.z = command

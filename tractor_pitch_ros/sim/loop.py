@@ -14,8 +14,9 @@ before taking it to the nodes):
   sample in the order ``tractor_sim`` publishes them;
 - the controller (:class:`~tractor_pitch_ros.core.control.SuspensionController`) answering
   every IMU sample with the estimate of the IMU sample before it (its body pitch and
-  ``level_front_force_n``, as ``pitch_feedforward`` carries it): over DDS the estimate of a
-  sample reaches the controller after the controller has answered that sample;
+  ``level_front_force_n``, as ``pitch_feedforward`` carries it, with their std as the
+  numeric output carries them): over DDS the estimate of a sample reaches the controller
+  after the controller has answered that sample;
 - the command applied ``latency_steps`` steps after the IMU sample it answers (1: the next
   step, the loop latency the nodes reach under ``SCHED_FIFO``).
 
@@ -130,11 +131,13 @@ def run_loop(params: TractorParams, controller: ControllerSettings, *,
         for live in sensors.samples(st):
             sample = core_sample(live)
             if isinstance(sample, ImuSample):
-                pitch = math.nan
+                pitch = pitch_std = math.nan
                 if last is not None:
-                    pitch = math.radians(last.pitch_deg)
-                    ctl.set_feedforward(last.stamp_s, last.level_front_force_n)
-                answer = ctl.update(sample.stamp_s, pitch, sample.gyro_y_rad_s)
+                    pitch, pitch_std = math.radians(last.pitch_deg), math.radians(
+                        last.pitch_deg_std)
+                    ctl.set_feedforward(last.stamp_s, last.level_front_force_n,
+                                        last.feedforward_front_force_n_std)
+                answer = ctl.update(sample.stamp_s, pitch, sample.gyro_y_rad_s, pitch_std)
                 due.append((st.index + latency_steps, answer))
                 commands.append((live.stamp_ns, answer))
             estimate = filt.process(sample)
