@@ -133,3 +133,18 @@ def test_a_feedforward_too_uncertain_does_not_fade_in():
         ctl.set_feedforward(k * DT, 3000.0, std_n=300.0)
         u = ctl.update(k * DT, 0.0, 0.0)
     assert u == pytest.approx(3000.0)
+
+
+@pytest.mark.parametrize('lead_s', [0.0, 0.03])
+def test_the_feedforward_leads_by_its_rate_while_it_changes(lead_s):
+    s = ControllerSettings(mode='feedforward', feedforward_lead_s=lead_s, fade_time_s=0.01)
+    ctl = SuspensionController(s)
+    slope = 20000.0                                   # N/s: a braking build-up
+    for k in range(200):
+        ctl.set_feedforward(k * DT, 1000.0 + slope * k * DT)
+        u = ctl.update(k * DT, 0.0, 0.0)
+    assert u == pytest.approx(1000.0 + slope * 199 * DT + lead_s * slope, rel=1e-6)
+    for k in range(200, 400):                         # then steady: no lead left
+        ctl.set_feedforward(k * DT, 5000.0)
+        u = ctl.update(k * DT, 0.0, 0.0)
+    assert u == pytest.approx(5000.0, abs=1e-6)

@@ -6,13 +6,20 @@ smooth fade of a stale feedforward.
 
 The command (N, positive lifts the body's front, like the actuator force F_a) is::
 
-    u = w F_ff + k_p phi + k_d phi' + I,        I' = k_i phi (while not winding up)
+    u = w (F_ff + T_lead dF_ff/dt) + k_p phi + k_d phi' + I,    I' = k_i phi (not winding up)
     u_cmd = clip(u, -F_max, F_max)
 
 with F_ff the estimator's front force that holds the body level (``pitch_feedforward``
 ``force.z``: Q/l of Eq. 25 plus the tyres' part of Eq. 39), phi the estimated body pitch
 (rad, nose down positive), phi' the IMU pitch rate (rad/s) and w in [0, 1] the weight of the
 feedforward. A nose-down pitch asks for a lifting force, so the gains are positive.
+
+Lead: holding the body level takes F_a = F_ff at every instant (Eq. 25 with phi = 0), but
+the force reaches the body late: the actuator's first-order lag (1 / (2 pi 8 Hz) = 20 ms),
+its 2 ms delay, the loop's 1-2 ms and the estimator's lag of the forces in a build-up (12 ms
+in the simulated -0.5 g runs). ``feedforward_lead_s`` T_lead advances F_ff by its rate
+(the difference of consecutive feedforwards over their stamps, low-passed over
+``feedforward_rate_time_s``); it acts only while the forces change.
 
 Anti-windup: the integral stops growing while the command is saturated in the direction it
 pushes (conditional integration), and is itself held within +-F_max. Fade: w rises to 1 and
@@ -59,6 +66,11 @@ class ControllerSettings:
                                0.0, 60.0, low_open=True)
     fade_time_s: float = num(0.3, 's', 'time the feedforward takes to fade fully in or out',
                              0.0, 60.0, low_open=True)
+    feedforward_lead_s: float = num(0.03, 's', 'T_lead: the feedforward is advanced by its '
+                                    'rate times this (the lags between estimate and body)',
+                                    0.0, 1.0)
+    feedforward_rate_time_s: float = num(0.005, 's', 'time constant of the low-pass of the '
+                                         'feedforward\'s rate', 0.0, 1.0, low_open=True)
     max_pitch_std_rad: float = num(0.005, 'rad', 'the estimated body pitch is used (P and I '
                                    'terms) only while its std is at most this', 0.0, 10.0,
                                    low_open=True)
@@ -84,6 +96,7 @@ class SuspensionController:
         self.integral_n = 0.0
         self.weight = 0.0
         self.feedforward_n = 0.0
+        self.feedforward_rate_n_s = 0.0
         self._ff_time_s = -math.inf
         self._last_s: float | None = None
         self._feedback = settings.mode in ('feedback', 'both')
@@ -91,9 +104,18 @@ class SuspensionController:
 
     def set_feedforward(self, t_s: float, force_n: float, std_n: float = 0.0) -> None:
         """Take the estimator's feedforward force at ``t_s``; NaN or too uncertain: ignored."""
-        if math.isfinite(force_n) and std_n <= self.settings.max_feedforward_std_n:
-            self.feedforward_n = force_n
-            self._ff_time_s = t_s
+        s = self.settings
+        if not (math.isfinite(force_n) and std_n <= s.max_feedforward_std_n):
+            return
+        dt = t_s - self._ff_time_s
+        if 0.0 < dt <= s.stale_after_s:
+            share = dt / (s.feedforward_rate_time_s + dt)
+            rate = (force_n - self.feedforward_n) / dt
+            self.feedforward_rate_n_s += share * (rate - self.feedforward_rate_n_s)
+        elif dt > s.stale_after_s:
+            self.feedforward_rate_n_s = 0.0       # after a gap: no rate to lead with
+        self.feedforward_n = force_n
+        self._ff_time_s = t_s
 
     def update(self, t_s: float, pitch_rad: float, pitch_rate_rad_s: float,
                pitch_std_rad: float = 0.0) -> float:
@@ -108,7 +130,10 @@ class SuspensionController:
         fresh = t_s - self._ff_time_s <= s.stale_after_s
         rate = dt / s.fade_time_s
         self.weight = min(1.0, self.weight + rate) if fresh else max(0.0, self.weight - rate)
-        u = s.feedforward_gain * self.weight * self.feedforward_n if self._feedforward else 0.0
+        u = 0.0
+        if self._feedforward:
+            lead = s.feedforward_lead_s * self.feedforward_rate_n_s if fresh else 0.0
+            u = s.feedforward_gain * self.weight * (self.feedforward_n + lead)
         pitch_ok = math.isfinite(pitch_rad)
         if self._feedback:
             if pitch_ok:
