@@ -16,11 +16,13 @@ torque reaches 90 % of its final value until the speed falls below 3 m/s; for tr
 
 Usage: ``python bench/report_accuracy.py [SEEDS]`` (default 50; the test suite uses fewer).
 
-``python bench/report_accuracy.py --envelope [--seeds N] [--only CELL ...]`` prints the
-operating envelope of issue 13 on this simulator, one markdown row per cell (beside
+``python bench/report_accuracy.py --envelope [--seeds N] [--only CELL ...] [--set NAME=VALUE
+...]`` prints the operating envelope of issue 13 on this simulator (with the estimator
+settings ``--set`` changes), one markdown row per cell (beside
 ``bench/report_blind.py``, the same cells on the blind truth): median / 90th percentile over
 the seeds of the steady-phase p95 |error| of bf_share, alpha, hsf_100_m (mm) and pitch_deg,
-the 2-sigma coverage of the share and the pitch, and the share's NEES (mean over seeds).
+the 2-sigma coverage of the share and the pitch, the share's NEES (mean over seeds) and its
+reported std (median over the seeds of the steady phase's median).
 Rates ``bus`` are IMU 100 Hz, wheel speeds and brake torque 50 Hz, radar 20 Hz; ``iso``
 is that with 10 Hz wheel-based and radar speeds. Corner cells fix one constant error at
 +-2 sigma of the standard profile (the others drawn from the seed).
@@ -43,7 +45,7 @@ from scipy.stats import chi2
 from tractor_pitch_ros.bag.writer import write_bag
 from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.core.estimator import PitchEstimator
+from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.sim import run as sim_run
 from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
@@ -122,7 +124,8 @@ def _cornered(corner: str):
 def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
              driveline: str = '4x4', *, profile: str = 'standard', brakes: Optional[str] = None,
              mass_scale: float = 1.0, implement_kg: float = 0.0,
-             corner: Optional[str] = None) -> RunResult:
+             corner: Optional[str] = None, slip_stiffness_ratio: float = 1.0,
+             settings: Optional[EstimatorSettings] = None) -> RunResult:
     """One seeded run through a real bag; errors against the truth over the steady phase."""
     params = load_params().replace(driveline=driveline)
     if brakes:
@@ -135,13 +138,13 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
         sim_run.draw_errors = _cornered(corner)
     try:
         result = run_scenario(params, manoeuvre, accel_g, sensor_set=sensors, seed=seed,
-                              profile=profile)
+                              profile=profile, slip_stiffness_ratio=slip_stiffness_ratio)
     finally:
         sim_run.draw_errors = draw_errors
     with tempfile.TemporaryDirectory() as tmp:
         write_bag(Path(tmp) / 'bag', result.sensors)
         samples = list(bag_samples(Path(tmp) / 'bag'))
-    estimator = PitchEstimator(params)
+    estimator = PitchEstimator(params, settings)
     rows, nis, dof = [], 0.0, 0
     for sample in samples:
         estimate = estimator.process(sample)
@@ -217,15 +220,19 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     '-0.5g mass +20%': dict(accel_g=-0.5, mass_scale=1.2),
     '-0.5g mass -20%': dict(accel_g=-0.5, mass_scale=0.8),
     '-0.5g implement 800 kg': dict(accel_g=-0.5, implement_kg=800.0),
+    **{f'{accel:.1f}g slip stiffness ratio {ratio}': dict(
+        accel_g=accel, slip_stiffness_ratio=ratio)
+       for ratio in (0.6, 1.6) for accel in (-0.5, -0.3)},
     **{f'-0.5g {corner}': dict(accel_g=-0.5, corner=corner) for corner in CORNERS},
     '+0.3g traction': dict(accel_g=0.3, manoeuvre='traction'),
 }
 """The cells of the operating envelope (names as in bench/report_blind.py)."""
 
 
-def envelope_cell(cell: dict[str, Any], seeds: int) -> str:
+def envelope_cell(cell: dict[str, Any], seeds: int,
+                  settings: Optional[EstimatorSettings] = None) -> str:
     """One markdown row: median / 90th pct of e95 over seeds, 2-sigma coverage, share NEES."""
-    cell = dict(cell)
+    cell = dict(cell, settings=settings)
     sensors = cell.pop('sensors', 'production')
     accel = cell.pop('accel_g')
     manoeuvre = cell.pop('manoeuvre', 'brake')
@@ -248,21 +255,29 @@ def envelope_cell(cell: dict[str, Any], seeds: int) -> str:
     nees = [np.nanmean((r.errors['bf_share'] / r.stds['bf_share']) ** 2) for r in runs
             if np.isfinite(r.errors['bf_share']).any()]
     cells.append(f'{np.mean(nees):.2f}' if nees else '-')
+    stds = [np.nanmedian(r.stds['bf_share']) for r in runs
+            if np.isfinite(r.stds['bf_share']).any()]
+    cells.append(f'{np.median(stds):.3f}' if stds else '-')
     return ' | '.join(cells)
 
 
-def envelope(seeds: int, only: Optional[list[str]]) -> int:
-    """Print the envelope table on this simulator."""
+def envelope(seeds: int, only: Optional[list[str]],
+             settings: Optional[EstimatorSettings] = None) -> int:
+    """Print the envelope table on this simulator (estimator ``settings``: the defaults)."""
     print(f'{seeds} seeds per cell; steady-phase p95 |error|, median / 90th percentile over '
           'seeds; cov = 2-sigma coverage over all steady rows; NEES of the share (mean over '
           'seeds)\n')
+    if settings is not None:
+        changed = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)
+                   if getattr(settings, f.name) != f.default}
+        print(f'estimator settings changed: {changed}\n')
     print('| cell | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov pitch | '
-          'NEES share |')
-    print('|---|---|---|---|---|---|---|---|')
+          'NEES share | std share |')
+    print('|---|---|---|---|---|---|---|---|---|')
     for name, cell in ENVELOPE.items():
         if only and name not in only:
             continue
-        print(f'| {name} | {envelope_cell(cell, seeds)} |')
+        print(f'| {name} | {envelope_cell(cell, seeds, settings)} |')
         sys.stdout.flush()
     return 0
 
@@ -273,8 +288,13 @@ def main() -> int:
         parser.add_argument('--envelope', action='store_true')
         parser.add_argument('--seeds', type=int, default=6)
         parser.add_argument('--only', nargs='*', default=None)
+        parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
+                            help='estimator settings other than the defaults')
         args = parser.parse_args()
-        return envelope(args.seeds, args.only)
+        changes = dict(item.split('=', 1) for item in args.set)
+        settings = EstimatorSettings.from_mapping(
+            {k: float(v) for k, v in changes.items()}, strict=True) if changes else None
+        return envelope(args.seeds, args.only, settings)
     seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 50
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]

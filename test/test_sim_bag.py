@@ -90,6 +90,20 @@ def test_the_same_seed_writes_the_same_bag_and_another_seed_does_not(tmp_path):
     assert raw['a'] != raw['c']
 
 
+def test_the_default_slip_stiffness_ratio_writes_the_bag_and_truth_without_it(tmp_path):
+    simulate(tmp_path / 'plain', '--seed', '2')
+    simulate(tmp_path / 'one', '--seed', '2', '--slip-stiffness-ratio', '1')
+    simulate(tmp_path / 'soft', '--seed', '2', '--slip-stiffness-ratio', '0.6')
+    for name in ('bag/bag.mcap', 'truth.csv'):
+        plain = (tmp_path / 'plain' / name).read_bytes()
+        assert (tmp_path / 'one' / name).read_bytes() == plain
+        assert (tmp_path / 'soft' / name).read_bytes() != plain
+    meta = yaml.safe_load((tmp_path / 'soft' / 'bag' / 'metadata.yaml').read_text())
+    record = json.loads(meta['rosbag2_bagfile_information']['custom_data'][
+        'tractor_pitch_ros.simulation'])
+    assert record['slip_stiffness_ratio'] == 0.6
+
+
 def test_noise_free_sensors_read_the_truth(tmp_path):
     simulate(tmp_path, '--profile', 'noise-free', '--driveline', '4x2')
     truth = read_truth_csv(tmp_path / 'truth.csv')

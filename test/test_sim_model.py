@@ -98,7 +98,8 @@ def test_bad_tyre_coefficients_are_refused_naming_the_field(changes, field):
 @pytest.mark.parametrize('changes, field', [
     ({'rear_tyre_damping_n_s_m': -1.0}, 'rear_tyre_damping_n_s_m'),
     ({'slip_stiffness_variation': 0.9}, 'slip_stiffness_variation'),
-    ({'rear_rolling_radius_scale': 2.0}, 'rear_rolling_radius_scale')])
+    ({'rear_rolling_radius_scale': 2.0}, 'rear_rolling_radius_scale'),
+    ({'front_rear_slip_stiffness_ratio': 0.0}, 'front_rear_slip_stiffness_ratio')])
 def test_bad_simulator_parameters_are_refused_naming_the_field(changes, field):
     with pytest.raises(ParameterError, match=f'SimParams.{field}'):
         SimParams(**changes)
@@ -192,3 +193,40 @@ def test_the_model_uses_the_tyre_module_s_magic_formula():
                                      (7, (slip_r, load_r, model.fz_r0))):
         expected = -2.0 * longitudinal_force_n(FIELD_SOIL, slip, 0.5 * load, 0.5 * nominal)
         assert y[i] + deriv[i] / rate == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize('ratio', [0.6, 1.6])
+def test_the_front_slip_at_a_given_force_scales_with_the_inverse_stiffness_ratio(ratio):
+    # In the linear range of the curve the force is K_x times the slip: the front tyres'
+    # K_x is the rear-unchanged preset's times the ratio, so a front slip 1/ratio times as
+    # large gives the same force, and the rear axle is untouched.
+    params = load_params()
+    base = TractorModel(params)
+    changed = TractorModel(params, SimParams(front_rear_slip_stiffness_ratio=ratio))
+    speed, slip = 10.0, -2e-5
+
+    def rates(model, front_slip):
+        y = [0.0, speed, speed * (1.0 + front_slip) / model.r_f,
+             speed * (1.0 + slip) / model.r_r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        deriv, _ = model.derivatives(y, 0.0, 0.0, 0.0, 0.0)
+        return deriv[6], deriv[7]
+
+    front, rear = rates(base, slip)
+    front_scaled, rear_scaled = rates(changed, slip / ratio)
+    assert front_scaled == pytest.approx(front, rel=1e-4)
+    assert rear_scaled == rear
+    assert rates(changed, slip)[0] == pytest.approx(ratio * front, rel=1e-4)
+
+
+def test_a_softer_front_tyre_takes_a_smaller_share_of_the_braking():
+    # The rigid 4x4 coupling imposes (nearly) the front slip of the rear: softer front tyres
+    # (ratio 0.6) carry less of the force at the same slip, stiffer ones (1.6) more.
+    params = load_params()
+    shares = {}
+    for ratio in (0.6, 1.0, 1.6):
+        model = TractorModel(params, SimParams(front_rear_slip_stiffness_ratio=ratio))
+        truth = truth_table(params, simulate(model, paper_braking(
+            params, model.effective_mass_kg, -0.5)))
+        steady = (truth['time_s'] > 3.0) & (truth['time_s'] < 4.0)
+        shares[ratio] = float(np.mean(truth['bf_share'][steady]))
+    assert shares[0.6] < shares[1.0] - 0.05 < shares[1.6] - 0.05

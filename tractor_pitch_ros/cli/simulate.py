@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from tractor_pitch_ros.bag.writer import STORAGES, BagWriter, prepare_bag_dir, truth_csv_text
-from tractor_pitch_ros.cli.arguments import add_accel_g, non_negative_int
+from tractor_pitch_ros.cli.arguments import add_accel_g, finite, non_negative_int
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import BagError, ManoeuvreError
 from tractor_pitch_ros.core.params import BRAKE_LOCATIONS, DRIVELINES
@@ -54,6 +54,9 @@ def register(subparsers: Any) -> None:
                         help='sensor error profile and surface (default standard)')
     parser.add_argument('--rigid-tyres', action='store_true',
                         help='rigid tyres (the paper\'s Section 2 hypothesis)')
+    parser.add_argument('--slip-stiffness-ratio', type=finite, default=1.0, metavar='R',
+                        help='the front tyres\' slip stiffness per unit load over the rear '
+                        'tyres\' (default 1: one tyre model on both axles)')
     parser.add_argument('--out', type=Path, required=True, metavar='DIR',
                         help='output directory: DIR/bag and DIR/truth.csv')
     parser.add_argument('--storage', choices=tuple(STORAGES), default='mcap',
@@ -72,6 +75,9 @@ def describe(args: argparse.Namespace, params: Any, scenario: Any) -> dict[str, 
         'sensors': args.sensors, 'rigid_tyres': args.rigid_tyres,
         'driveline': params.driveline, 'brake_location': params.brake_location,
         'sensor_errors': dataclasses.asdict(scenario.errors),
+        # Recorded only where it is not the default, which leaves default bags as they were.
+        **({'slip_stiffness_ratio': args.slip_stiffness_ratio}
+           if args.slip_stiffness_ratio != 1.0 else {}),
     }
 
 
@@ -96,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         manoeuvre = load_manoeuvre(args.manoeuvre)
     scenario = prepare_scenario(params, manoeuvre, args.accel_g, profile=args.profile,
                                 sensor_set=args.sensors, seed=args.seed,
-                                rigid_tyres=args.rigid_tyres)
+                                rigid_tyres=args.rigid_tyres,
+                                slip_stiffness_ratio=args.slip_stiffness_ratio)
     out: Path = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -366,15 +366,22 @@ class Scenario:
 
 def build_model(params: TractorParams, profile: str = 'standard',
                 errors: RunErrors | None = None, rigid_tyres: bool = False,
-                phases: tuple[float, float, float] = (0.0, 2.1, 4.2)) -> TractorModel:
-    """Build the truth model of a run profile: its surface and the true rolling radii."""
+                phases: tuple[float, float, float] = (0.0, 2.1, 4.2),
+                slip_stiffness_ratio: float = 1.0) -> TractorModel:
+    """
+    Build the truth model of a run profile: its surface and the true rolling radii.
+
+    ``slip_stiffness_ratio``: the front tyres' slip stiffness per unit load over the rear
+    tyres' (:attr:`SimParams.front_rear_slip_stiffness_ratio`).
+    """
     if profile not in PROFILES:
         raise ParameterError(f'unknown profile {profile!r}: choose {", ".join(PROFILES)}')
     radius = (1.0, 1.0) if errors is None else errors.radius_scale
     sim = SimParams(front_rolling_radius_scale=radius[0], rear_rolling_radius_scale=radius[1],
                     slip_stiffness_variation=(FIELD_SOIL_STIFFNESS_VARIATION
                                               if profile == 'field-soil' else 0.0),
-                    rigid_tyres=rigid_tyres, variation_phases_rad=phases)
+                    rigid_tyres=rigid_tyres, variation_phases_rad=phases,
+                    front_rear_slip_stiffness_ratio=slip_stiffness_ratio)
     return TractorModel(params, sim, TYRE_PRESETS[SURFACES[profile]])
 
 
@@ -382,13 +389,15 @@ def prepare_scenario(params: TractorParams,
                      manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
                      accel_g: float | None = None, *, profile: str = 'standard',
                      sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
-                     step_s: float = DEFAULT_STEP_S) -> Scenario:
+                     step_s: float = DEFAULT_STEP_S,
+                     slip_stiffness_ratio: float = 1.0) -> Scenario:
     """
     Set one run up: draw the errors and the surface, build the model, choose the manoeuvre.
 
     ``manoeuvre`` is ``'brake'`` (the paper's run, ``accel_g`` default -0.5), ``'traction'``
     (``accel_g`` default 0.2), ``'day'`` (the default :class:`WorkingDay`), a
-    :class:`WorkingDay` or a :class:`Manoeuvre`.
+    :class:`WorkingDay` or a :class:`Manoeuvre`. ``slip_stiffness_ratio``: the front tyres'
+    slip stiffness per unit load over the rear tyres' (1: the surface preset on both axles).
     """
     if sensor_set not in SENSOR_SETS:
         raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
@@ -399,7 +408,8 @@ def prepare_scenario(params: TractorParams,
         raise ParameterError(f'unknown profile {profile!r}: choose {", ".join(PROFILES)}')
     errors = draw_errors(sensor_profile, rng)
     phases = tuple(float(p) for p in rng.uniform(0.0, 2.0 * math.pi, 3))
-    model = build_model(params, profile, errors, rigid_tyres, phases)  # type: ignore[arg-type]
+    model = build_model(params, profile, errors, rigid_tyres,
+                        phases, slip_stiffness_ratio)  # type: ignore[arg-type]
     if manoeuvre == 'brake':
         chosen = paper_braking(params, model.effective_mass_kg,
                                -0.5 if accel_g is None else accel_g)
@@ -420,7 +430,7 @@ def prepare_scenario(params: TractorParams,
 def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
                  accel_g: float | None = None, *, profile: str = 'standard',
                  sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
-                 step_s: float = DEFAULT_STEP_S) -> RunResult:
+                 step_s: float = DEFAULT_STEP_S, slip_stiffness_ratio: float = 1.0) -> RunResult:
     """
     Simulate one run end to end and hold it whole: :func:`prepare_scenario`, every slice.
 
@@ -429,7 +439,7 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
     """
     scenario = prepare_scenario(params, manoeuvre, accel_g, profile=profile,
                                 sensor_set=sensor_set, seed=seed, rigid_tyres=rigid_tyres,
-                                step_s=step_s)
+                                step_s=step_s, slip_stiffness_ratio=slip_stiffness_ratio)
     parts = list(scenario.slices())
     truth = {key: np.concatenate([p.truth[key] for p in parts]) for key in TRUTH_COLUMNS}
     return RunResult(params, scenario.manoeuvre, join_trajectories([p.trajectory for p in parts]),

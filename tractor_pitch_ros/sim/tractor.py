@@ -68,6 +68,8 @@ model, Section 4). Tyres: slip k = (w R_e - v)/|v| with the true effective rolli
 R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|, regular at
 rest (:mod:`tractor_pitch_ros.sim.tyres`: the states B_f, B_r are the relaxing forces; the
 forces on the road add the low-speed damping, ``B_f_n``, ``B_r_n`` of :data:`AUX_NAMES`).
+The front tyres' slip stiffness per unit load is the rear ones' times
+``SimParams.front_rear_slip_stiffness_ratio`` (1: one tyre model on both axles).
 Brakes are dry friction with static friction (:func:`_brake_share`): the tractor stops and
 stays at rest with its brakes on, and pulls away when they are released under drive torque.
 """
@@ -119,6 +121,10 @@ class SimParams:
     slip_stiffness_variation: float = num(0.0, '1', 'relative amplitude (rms) of the slip '
                                           'stiffness variation along the path (field soil)',
                                           0.0, 0.5)
+    front_rear_slip_stiffness_ratio: float = num(
+        1.0, '1', 'slip stiffness per unit load of the front tyres over that of the rear '
+        'tyres (the front tyres\' K_x/F_z is the surface preset\'s times this; 1: one tyre '
+        'model on both axles)', 0.05, 20.0)
     slip_stiffness_wavelength_m: float = num(8.0, 'm', 'longest wavelength of the slip '
                                              'stiffness variation along the path', 0.0, 1.0e4,
                                              low_open=True)
@@ -182,6 +188,7 @@ class TractorModel:
         lam = sim.slip_stiffness_wavelength_m
         self.wavenumbers = (2 * math.pi / lam, 2 * math.pi * 1.7 / lam, 2 * math.pi * 2.9 / lam)
         self.phases = sim.variation_phases_rad
+        self.front_stiffness_ratio = sim.front_rear_slip_stiffness_ratio
         self.brake_location = params.brake_location
         self._const = self._constants()
 
@@ -281,7 +288,8 @@ class TractorModel:
         scale = self.stiffness_scale(x) if self.variation else 1.0
         accel_x = -(b_f + b_r) / m
         deriv = [v, accel_x, wd_f, wd_r, w_f, w_r,
-                 axle_braking_force_rate_n_s(tyre, bs_f, slip_velocity_f, v, fz_f, fz_f0, scale),
+                 axle_braking_force_rate_n_s(tyre, bs_f, slip_velocity_f, v, fz_f, fz_f0,
+                                             scale * self.front_stiffness_ratio),
                  axle_braking_force_rate_n_s(tyre, bs_r, slip_velocity_r, v, fz_r, fz_r0, scale),
                  dphi, phidd, dd_r, drdd, dd_f]
         speed = abs(v)
