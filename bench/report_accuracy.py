@@ -81,6 +81,8 @@ class RunResult:
     stds: dict[str, np.ndarray]
     truth_mean: dict[str, float]
     nis_per_dof: float
+    health: Any = None
+    """The estimator's ``FilterHealth`` at the end of the run."""
 
 
 def steady_window(truth: dict[str, np.ndarray], manoeuvre: str) -> tuple[float, float]:
@@ -164,7 +166,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
         errors[name] = value - true
         stds[name] = np.array([getattr(r, name + '_std') for r in rows])[inside]
         means[name] = float(np.nanmean(true))
-    return RunResult(errors, stds, means, nis / max(dof, 1))
+    return RunResult(errors, stds, means, nis / max(dof, 1), estimator.health())
 
 
 def band_of(sensors: str, name: str, truth_mean: float) -> float:

@@ -21,6 +21,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 import report_accuracy as report  # noqa: E402 - the bench script's evaluation
 
+from tractor_pitch_ros.core.settings import EstimatorSettings  # noqa: E402
+
 # Reachable 95 % bands (docs/estimator.md): production, then instrumented. Alpha as
 # (absolute, relative to the truth), whichever is larger.
 REACHABLE = {
@@ -32,8 +34,8 @@ REACHABLE = {
 
 
 @functools.lru_cache(maxsize=None)
-def case(sensors, manoeuvre, accel_g, seed, driveline='4x4'):
-    return report.run_case(sensors, manoeuvre, accel_g, seed, driveline)
+def case(sensors, manoeuvre, accel_g, seed, driveline='4x4', settings=None):
+    return report.run_case(sensors, manoeuvre, accel_g, seed, driveline, settings=settings)
 
 
 def e95(run, name):
@@ -97,17 +99,54 @@ def test_4x2_run_has_alpha_zero_and_the_statically_determined_split(sensors):
 
 
 @pytest.mark.slow
-def test_reported_std_are_consistent_with_the_errors_over_seeded_runs():
+@pytest.mark.parametrize('ratio_sd', [0.0, None])
+def test_reported_std_are_consistent_with_the_errors_over_seeded_runs(ratio_sd):
     # Four runs are four independent samples (a run's errors are strongly correlated): the
     # mean NEES must lie in the chi-square band of four runs; coverage is checked loosely
     # here and reported over 50 runs by bench/report_accuracy.py (docs/estimator.md).
-    runs = [case('production', 'brake', -0.5, seed) for seed in range(1, 5)]
+    # With the slip stiffness ratio known exactly (sd 0) the std are the filter's own; the
+    # default sd of an undeclared pair of tyres (0.4) adds what a ratio other than the
+    # declared one would shift, so on these tyres (ratio 1, the declared one) the split's
+    # std are conservative: NEES at most the band's top (the pitch is unaffected).
+    settings = None if ratio_sd is None else EstimatorSettings(slip_stiffness_ratio_sd=ratio_sd)
+    runs = [case('production', 'brake', -0.5, seed, settings=settings) for seed in range(1, 5)]
     summary = report.summarise('production', runs)
     for name in ('bf_share', 'hsf_100_m', 'pitch_deg', 'pitch_pred_deg'):
         q = summary[name]
-        assert q['nees_low'] <= q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f}'
+        low = q['nees_low'] if settings is not None or name == 'pitch_deg' else 0.0
+        assert low <= q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f}'
         assert q['cover2'] >= 0.75, f'{name}: 2-std coverage {q["cover2"]:.2f}'
     assert 0.02 < summary['nis']['per_dof'] < 2.0
+
+
+def share_nees(run) -> float:
+    return float(np.nanmean((run.errors['bf_share'] / run.stds['bf_share']) ** 2))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('accel_g', [-0.5, -0.3])
+@pytest.mark.parametrize('ratio', [0.6, 1.6])
+def test_the_share_std_covers_a_front_rear_slip_stiffness_ratio_nobody_declared(ratio, accel_g):
+    # Issue 13: without hub transducers the 4x4 split rests on the ratio of the front and
+    # rear slip compliances. Tyres with another ratio than the declared one (1) shift the
+    # split (by 0.10-0.13 at 0.6); the reported std must cover it (before: NEES 9-11 at 0.6,
+    # the prior tied the compliances within 10 % and nothing else carried the ratio), and
+    # the health says why it is large.
+    run = report.run_case('production', 'brake', accel_g, 1, slip_stiffness_ratio=ratio)
+    assert share_nees(run) <= 1.5
+    assert run.health.weakly_observable
+    assert 'front/rear slip stiffness ratio unknown' in run.health.weakly_observable[0]
+
+
+@pytest.mark.slow
+def test_a_declared_slip_stiffness_ratio_makes_the_share_accurate_again():
+    known = EstimatorSettings(slip_stiffness_ratio=0.6, slip_stiffness_ratio_sd=0.1)
+    unknown = report.run_case('production', 'brake', -0.5, 1, slip_stiffness_ratio=0.6)
+    declared = report.run_case('production', 'brake', -0.5, 1, slip_stiffness_ratio=0.6,
+                               settings=known)
+    assert e95(declared, 'bf_share') < 0.6 * e95(unknown, 'bf_share')
+    assert e95(declared, 'bf_share') <= 0.07
+    assert share_nees(declared) <= 1.5
 
 
 @functools.lru_cache(maxsize=None)

@@ -14,7 +14,8 @@ from tractor_pitch_ros.core.models.base import Prior, SensorFacts
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
 from tractor_pitch_ros.core.models.suspension_force import SuspensionForceSample
 from tractor_pitch_ros.core.settings import EstimatorSettings
-from tractor_pitch_ros.core.state import N_STATES, STATE, STATE_NAMES, X
+from tractor_pitch_ros.core.state import (
+    N_STATES, STATE, STATE_NAMES, X, prior_covariance, prior_mean)
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
 SAMPLES = {
@@ -150,3 +151,18 @@ def test_the_state_table_names_every_index_once():
     assert [getattr(X, spec.name) for spec in STATE] == list(range(N_STATES))
     assert len(set(STATE_NAMES)) == N_STATES
     assert all(spec.unit for spec in STATE) and all(spec.meaning for spec in STATE)
+
+
+@pytest.mark.parametrize('ratio', [0.6, 1.0, 1.6])
+def test_the_compliance_prior_follows_the_declared_slip_stiffness_ratio(ratio):
+    # C_f / C_r = ratio: the prior compliances in the inverse ratio, their geometric mean the
+    # configured one, their ratio uncertain by compliance_ratio_prior (relative, 1 sigma).
+    settings = EstimatorSettings(slip_stiffness_ratio=ratio, compliance_ratio_prior=0.2)
+    vehicle = VehicleModel.from_params(load_params())
+    mean, cov = prior_mean(settings, vehicle), prior_covariance(settings, vehicle)
+    assert mean[X.cf] / mean[X.cr] == pytest.approx(1.0 / ratio)
+    assert math.sqrt(mean[X.cf] * mean[X.cr]) == pytest.approx(settings.compliance_mean)
+    relative = np.zeros(N_STATES)
+    relative[X.cf], relative[X.cr] = 1.0 / mean[X.cf], -1.0 / mean[X.cr]
+    assert math.sqrt(relative @ cov @ relative) == pytest.approx(0.2)
+    assert np.all(np.linalg.eigvalsh(cov) > 0.0)

@@ -26,14 +26,14 @@ from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_
     pitch_stiffness_nm_per_rad, predicted_pitch_rad, tyre_pitch_rad
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import KN, MRAD, X
-from tractor_pitch_ros.core.vehicle import VehicleModel
+from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n
 
 JACOBIAN_TICKS = 10
 """The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
 
 FORCE_IDX = [X.F, X.Bf, X.Mbf]
 """The states z the axle forces (B_f, B_r, M_f') are linear in."""
-_F, _BF, _MBF, _TH, _PE = X.F, X.Bf, X.Mbf, X.th, X.pe
+_F, _BF, _MBF, _TH, _PE, _CF, _CR = X.F, X.Bf, X.Mbf, X.th, X.pe, X.cf, X.cr
 
 CSV_COLUMNS = ('time_s', 'bf_share', 'bf_over_br', 'alpha', 'gamma_deg', 'h0_m', 'hsf_100_m',
                'anti_dive_pct', 'pitch_pred_deg')
@@ -231,6 +231,7 @@ class Outputs:
         else:
             # (B_f, B_r, M_f') = A z with z = (F, Bf, Mbf): covariance A S A'.
             sub = [[p.item(i, j) for j in zi] for i in zi]
+            sub[1][1] += self._ratio_variance_kn2()
             s0, s1, s2 = sub
             asub = [[a0 * s0[j] + a1 * s1[j] + a2 * s2[j] for j in range(3)]
                     for a0, a1, a2 in amat]
@@ -253,6 +254,37 @@ class Outputs:
             _quad_sd(self._q_coef, cov), _quad_sd(self._ff_coef, cov),
             _quad_sd(self._tyre_ff_coef, cov))
         return self._std_cache
+
+    def _ratio_variance_kn2(self) -> float:
+        """
+        Variance of B_f (kN^2) that the front/rear slip stiffness ratio adds: a consider term.
+
+        Without hub torque transducers the 4x4 split rests on the slips under the rigid
+        coupling, c_f B_f / F_zf - c_r B_r / F_zr = D, i.e. on the ratio of the compliances
+        (docs/estimator.md, "Observability"). A relative change d of that ratio moves B_f by
+        -(a B_f + b B_r) / (2 (a + b)) d, with a = c_f / F_zf and b = c_r / F_zr. The filter
+        learns the ratio only within ``compliance_ratio_prior`` of the declared one: the
+        slip level and the pitch that inform it carry model errors (the tyre curve, its
+        load sensitivity, the pitch model's error absorbing the build-up) that mislead it
+        (on the simulator at a true ratio of 0.6, with the ratio left free, its posterior
+        stayed 2.8 of its own sigma off). So the declared ratio's uncertainty
+        (``slip_stiffness_ratio_sd``) is carried to the outputs in full, as a Schmidt-Kalman
+        consider parameter: conservative where the ratio is the declared one, honest where
+        it is not. Zero with hub transducers (the split is measured) and in 4x2 (the brakes
+        split it).
+        """
+        if not self.model.four_by_four or self._facts.hub_torque_recent:
+            return 0.0
+        x = self._ekf.x
+        total = x.item(_F)
+        front_n, rear_n = axle_loads_n(self.model, total)
+        a = max(x.item(_CF), 0.0) / front_n
+        b = max(x.item(_CR), 0.0) / rear_n
+        if a + b <= 0.0:
+            return 0.0
+        b_f = x.item(_BF)
+        gain = (a * b_f + b * (total - b_f)) / (2.0 * (a + b))
+        return (gain * self.settings.slip_stiffness_ratio_sd) ** 2
 
     def estimate(self, t: float, ticks: int, cov_updates: int) -> Estimate:
         """

@@ -126,9 +126,21 @@ class EstimatorSettings:
     compliance_mean: float = num(0.1, '1', 'prior mean of the slip compliance 1/C '
                                  '(C: slip stiffness per unit load)', 1e-4, 10.0)
     compliance_prior: float = num(0.06, '1', 'prior of the slip compliance', 1e-6, 10.0)
-    compliance_ratio_prior: float = num(0.1, '1', 'prior of the front/rear compliance '
-                                        'difference relative to the mean (same tyre family '
-                                        'front and rear)', 1e-4, 10.0)
+    slip_stiffness_ratio: float = num(1.0, '1', 'front/rear tyre slip stiffness ratio '
+                                      'C_f/C_r (per unit load) as declared for the tyres '
+                                      'fitted: the prior compliances are in the inverse '
+                                      'ratio', 0.05, 20.0)
+    slip_stiffness_ratio_sd: float = num(0.4, '1', 'uncertainty (1 sigma, relative) of the '
+                                         'declared slip stiffness ratio, which the 4x4 split '
+                                         'without hub transducers rests on; the outputs\' '
+                                         'std carry it in full (0.4: an unknown pair of '
+                                         'tyres; 0.1 for tyres whose ratio is known)',
+                                         0.0, 10.0)
+    compliance_ratio_prior: float = num(0.1, '1', 'prior of the front/rear compliance ratio '
+                                        'relative to the declared one, within which the '
+                                        'filter learns it (the slips and the pitch mislead '
+                                        'it beyond: slip_stiffness_ratio_sd covers that)',
+                                        1e-4, 10.0)
     drive_torque_prior_nm: float = num(50.0, 'N m', 'prior of the engine torque at the '
                                        'rear axle input', 0.0, 1e5)
     force_prior_g: float = num(0.6, 'g', 'prior of the total and front force, in units of '

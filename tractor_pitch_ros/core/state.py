@@ -10,6 +10,7 @@ the order of the table is the order of the state vector.
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Optional
@@ -55,6 +56,17 @@ def _brake_torque_sd(s: EstimatorSettings, m: VehicleModel) -> float:
     return 2.0 * _weight_kn(m) * m.tau_r_rear_m
 
 
+def _compliance_scale(s: EstimatorSettings, axle: str) -> float:
+    """
+    Factor of one axle's compliance prior (mean and sd) for the declared stiffness ratio.
+
+    With r = C_f / C_r (``slip_stiffness_ratio``) the prior compliances are c_f = c / sqrt(r)
+    and c_r = c sqrt(r): their ratio is 1/r and their geometric mean ``compliance_mean``.
+    """
+    root = math.sqrt(s.slip_stiffness_ratio)
+    return 1.0 / root if axle == 'front' else root
+
+
 _CONSTANT = lambda s, m: s.constant_psd  # noqa: E731 - drift of the per-run constant errors
 
 STATE: tuple[StateSpec, ...] = (
@@ -86,10 +98,13 @@ STATE: tuple[StateSpec, ...] = (
     StateSpec('gwr', '1', 'rear hub torque transducer gain error',
               lambda s, m: s.hub_gain_prior, _CONSTANT),
     StateSpec('cf', '1', 'front slip compliance 1/C_f: kappa_f = -cf B_f / F_zf',
-              lambda s, m: s.compliance_prior, lambda s, m: s.compliance_psd,
-              lambda s, m: s.compliance_mean),
-    StateSpec('cr', '1', 'rear slip compliance 1/C_r', lambda s, m: s.compliance_prior,
-              lambda s, m: s.compliance_psd, lambda s, m: s.compliance_mean),
+              lambda s, m: s.compliance_prior * _compliance_scale(s, 'front'),
+              lambda s, m: s.compliance_psd,
+              lambda s, m: s.compliance_mean * _compliance_scale(s, 'front')),
+    StateSpec('cr', '1', 'rear slip compliance 1/C_r',
+              lambda s, m: s.compliance_prior * _compliance_scale(s, 'rear'),
+              lambda s, m: s.compliance_psd,
+              lambda s, m: s.compliance_mean * _compliance_scale(s, 'rear')),
     StateSpec('ef', '1', 'front rolling radius error: omega R_cfg = v (1 + kappa + ef)',
               lambda s, m: s.radius_prior, _CONSTANT),
     StateSpec('er', '1', 'rear rolling radius error', lambda s, m: s.radius_prior, _CONSTANT),
@@ -124,13 +139,17 @@ def prior_covariance(settings: EstimatorSettings, model: VehicleModel) -> np.nda
     """
     Prior covariance: the table's variances; front and rear compliances correlated.
 
-    Front and rear tyres of one family: their compliances differ by at most
-    ``compliance_ratio_prior`` of the mean.
+    The front/rear compliance ratio is the declared one (``slip_stiffness_ratio``) within
+    ``compliance_ratio_prior`` (1 sigma, relative): c_f/m_f - c_r/m_r has that sd, m the
+    prior means (the prior sd of each compliance where that is smaller).
     """
     p = np.diag(prior_variance(settings, model))
     s = settings
-    diff = min(s.compliance_ratio_prior * s.compliance_mean, s.compliance_prior)
-    p[X.cf, X.cr] = p[X.cr, X.cf] = s.compliance_prior ** 2 - 0.5 * diff ** 2
+    sd_f, sd_r = math.sqrt(p[X.cf, X.cf]), math.sqrt(p[X.cr, X.cr])
+    mean = prior_mean(settings, model)
+    diff_f = min(s.compliance_ratio_prior * mean[X.cf], sd_f)
+    diff_r = min(s.compliance_ratio_prior * mean[X.cr], sd_r)
+    p[X.cf, X.cr] = p[X.cr, X.cf] = sd_f * sd_r - 0.5 * diff_f * diff_r
     return p
 
 
