@@ -611,7 +611,10 @@ class EstimatorNode(Node):
             status.message = (f'degraded{only}, falling back to priors for: '
                               + ', '.join(sorted(unobservable)))
         else:
-            status.level, status.message = DiagnosticStatus.OK, 'estimating'
+            # A weakly observable share is estimated, its std says how well: OK, and named.
+            weak = getattr(health, 'weakly_observable', ())
+            status.level = DiagnosticStatus.OK
+            status.message = '; '.join(('estimating', *weak))
         return status
 
 
