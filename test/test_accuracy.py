@@ -107,7 +107,8 @@ def test_reported_std_are_consistent_with_the_errors_over_seeded_runs(ratio_sd):
     # With the slip stiffness ratio known exactly (sd 0) the std are the filter's own; the
     # default sd of an undeclared pair of tyres (0.4) adds what a ratio other than the
     # declared one would shift, so on these tyres (ratio 1, the declared one) the split's
-    # std are conservative: NEES at most the band's top (the pitch is unaffected).
+    # std are conservative: NEES at most the band's top. The pitch's std carry the pitch
+    # stiffnesses' uncertainty (conservative here too, NEES 0.76 against 0.98 without).
     settings = None if ratio_sd is None else EstimatorSettings(slip_stiffness_ratio_sd=ratio_sd)
     runs = [case('production', 'brake', -0.5, seed, settings=settings) for seed in range(1, 5)]
     summary = report.summarise('production', runs)
@@ -220,3 +221,21 @@ def test_the_imus_orientation_is_used_where_the_message_has_one(seed):
     assert e95(with_, 'pitch_deg') <= 0.7 * e95(without, 'pitch_deg')
     assert np.nanmedian(with_.stds['pitch_deg']) < np.nanmedian(without.stds['pitch_deg'])
     assert e95(with_, 'bf_share') <= REACHABLE['production']['bf_share']
+
+
+def pitch_nees(run) -> float:
+    return float(np.nanmean((run.errors['pitch_deg'] / run.stds['pitch_deg']) ** 2))
+
+
+@pytest.mark.slow
+def test_the_pitch_std_carries_the_pitch_stiffnesses_uncertainty():
+    # The filter's body pitch leans on the pitch model (Eqs. 25, 39), and with the IMU's
+    # orientation so does the orientation bias it learns: over 8 seeds the pitch NEES is
+    # 1.58 without the stiffnesses' uncertainty carried (seeds 3, 5, 6: 5.2, 3.1, 2.8) and
+    # 0.54 with it.
+    nees = {}
+    for sd in (None, 0.0):
+        settings = None if sd is None else EstimatorSettings(pitch_stiffness_sd=sd)
+        runs = [case('ahrs', 'brake', -0.5, seed, settings=settings) for seed in range(8)]
+        nees[sd] = np.mean([pitch_nees(run) for run in runs])
+    assert nees[None] <= 1.5 < nees[0.0]

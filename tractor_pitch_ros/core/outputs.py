@@ -173,6 +173,7 @@ class Outputs:
         self._q_coef = [pitch_moment_nm(params, f) for f in unit]
         self._ff_coef = [cancelling_front_force_n(params, f) for f in unit]
         self._pred_coef = [predicted_pitch_rad(params, f) for f in unit]
+        self._tyre_pitch_per_n = tyre_pitch_rad(params, 1.0)
         self._tyre_ff_coef = [tyre_levelling_force_n(params, f.total_n) for f in unit]
         # Steady suspension pitch per newton of actuator force: -l / (k_f l^2) (Eq. 25).
         self._pred_per_actuator_n = -params.wheelbase_m / pitch_stiffness_nm_per_rad(params)
@@ -348,6 +349,14 @@ class Outputs:
         # Table 4; with an actuator's force F_a the suspension's is (Q - l F_a) / (k_f l^2)),
         # the pitch moment and the feedforward forces: linear in (B_f, B_r, M_f').
         pred = _dot(self._pred_coef, mean) + self._pred_per_actuator_n * facts.suspension_force_n
+        # The pitch stiffnesses' uncertainty, carried in full (a consider term) into the
+        # prediction and the body pitch: the filter's body pitch leans on the pitch model
+        # (its p_e prior covers the model's form, not its stiffnesses), and so does the
+        # bias of an IMU orientation it learns through it.
+        tyre = self._tyre_pitch_per_n * total
+        stiffness_sd = math.degrees(s.pitch_stiffness_sd * math.hypot(pred - tyre, tyre))
+        pred_sd = math.hypot(pred_sd, stiffness_sd)
+        pitch_sd = math.hypot(pitch_sd, stiffness_sd)
         # The body pitch now: the model's (Eqs. 25 and 39, with its dynamics) fused with the
         # strapdown gyro pitch; named as the true pitch of truth.csv.
         return Estimate(

@@ -142,6 +142,10 @@ class EstimatorSettings:
                                          'std carry it in full (0.4: an unknown pair of '
                                          'tyres; 0.1 for tyres whose ratio is known)',
                                          0.0, 10.0)
+    pitch_stiffness_sd: float = num(0.1, '1', 'uncertainty (1 sigma, relative) of the pitch '
+                                    'stiffnesses of the suspension (k_f l^2, Eq. 25) and the '
+                                    'tyres (Eq. 39): the pitch outputs\' std carry it in full '
+                                    '(spring and tyre rates, tyre pressure)', 0.0, 10.0)
     compliance_ratio_prior: float = num(0.1, '1', 'prior of the front/rear compliance ratio '
                                         'relative to the declared one, within which the '
                                         'filter learns it (the slips and the pitch mislead '
