@@ -108,7 +108,7 @@ def test_reported_std_are_consistent_with_the_errors_over_seeded_runs(ratio_sd):
     # default sd of an undeclared pair of tyres (0.4) adds what a ratio other than the
     # declared one would shift, so on these tyres (ratio 1, the declared one) the split's
     # std are conservative: NEES at most the band's top. The pitch's std carry the pitch
-    # stiffnesses' uncertainty (conservative here too, NEES 0.76 against 0.98 without).
+    # stiffnesses' uncertainty (seeds 1-4: pitch NEES 0.76, 1.66 without it).
     settings = None if ratio_sd is None else EstimatorSettings(slip_stiffness_ratio_sd=ratio_sd)
     runs = [case('production', 'brake', -0.5, seed, settings=settings) for seed in range(1, 5)]
     summary = report.summarise('production', runs)
