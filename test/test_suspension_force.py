@@ -27,7 +27,7 @@ from tractor_pitch_ros.core.outputs import tyre_levelling_force_n
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_nm, \
     steady_pitch_rad, tyre_pitch_rad
-from tractor_pitch_ros.core.state import MRAD
+from tractor_pitch_ros.core.state import MRAD, X
 from tractor_pitch_ros.core.vehicle import VehicleModel
 from tractor_pitch_ros.sim.run import run_scenario
 
@@ -68,6 +68,73 @@ def test_a_held_actuator_force_settles_at_minus_l_f_over_k_f_l_squared():
     np.testing.assert_allclose(phi * MRAD, -MODEL.wheelbase_m / MODEL.pitch_stiffness_nm_rad,
                                rtol=1e-9)
     assert abs(rate) < 1e-12
+
+
+def ode_pitch_piecewise(segments: list[tuple[float, float]], sub_s: float = 1e-5
+                        ) -> tuple[float, float]:
+    """(phi, phi') in rad from rest after the (force N, duration s) segments, RK4."""
+    j, k, c, arm = (MODEL.inertia_kg_m2, MODEL.pitch_stiffness_nm_rad,
+                    MODEL.pitch_damping_nms_rad, MODEL.wheelbase_m)
+    y = np.zeros(2)
+    for force_n, duration_s in segments:
+        def f(state):
+            return np.array([state[1], (-arm * force_n - c * state[1] - k * state[0]) / j])
+
+        steps = round(duration_s / sub_s)
+        h = duration_s / steps
+        for _ in range(steps):
+            k1 = f(y)
+            k2 = f(y + 0.5 * h * k1)
+            k3 = f(y + 0.5 * h * k2)
+            k4 = f(y + h * k3)
+            y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return float(y[0]), float(y[1])
+
+
+@pytest.mark.parametrize('offsets_ms, forces_n', [
+    ((0.0,), (1500.0,)),                            # with the IMU sample, after it
+    ((0.0, 0.5, 1.2), (1500.0, -400.0, 2500.0)),    # a faster force sensor between ticks
+    ((0.7, 1.9), (800.0, 3000.0)),                  # the force before the first: held
+])
+def test_each_force_sample_drives_the_pitch_from_its_stamp_to_the_next(offsets_ms, forces_n):
+    """
+    Over a tick without a covariance update the mean moves by the sampled force's response.
+
+    Two filters see the same IMU samples and a 0 N force with each; one also sees the force
+    samples after the tick t1 = a covariance update (as the simulator publishes each after
+    its IMU sample). At the next tick t1 + 2 ms the difference of their suspension pitch is
+    the response of Eq. (25) to the force held from each sample's stamp to the next one's.
+    (The filter used to apply a sample only from the covariance update after it: up to
+    12 ms behind the force that acted.)
+    """
+    informed, passive = PitchEstimator(PARAMS), PitchEstimator(PARAMS)
+    ns = 1_000_000_000
+    while True:
+        ns += 2_000_000
+        updates = informed.covariance_updates
+        for est in (informed, passive):
+            est.process(ImuSample(ns * 1e-9, -0.3 * GRAVITY_M_S2, 0.0, math.nan, ns))
+            est.process(SuspensionForceSample(ns * 1e-9, 0.0, ns))
+        if informed.covariance_updates > updates and ns > 1_100_000_000:
+            break
+    for offset, force in zip(offsets_ms, forces_n):
+        stamp = ns + round(offset * 1e6)
+        informed.process(SuspensionForceSample(stamp * 1e-9, force, stamp))
+    np.testing.assert_array_equal(informed.x, passive.x)
+    ns += 2_000_000
+    updates = informed.covariance_updates
+    for est in (informed, passive):
+        est.process(ImuSample(ns * 1e-9, -0.3 * GRAVITY_M_S2, 0.0, math.nan, ns))
+    assert informed.covariance_updates == updates          # the mean only moved
+    edges = [0.0, *offsets_ms, 2.0]
+    held = [0.0, *forces_n]                                # 0 N held up to the first sample
+    segments = [(f, (b - a) * 1e-3) for f, a, b in zip(held, edges, edges[1:]) if b > a]
+    expected = np.array(ode_pitch_piecewise(segments)) / MRAD
+    moved = (informed.x - passive.x)[[X.phi, X.dphi]]
+    np.testing.assert_allclose(moved, expected, rtol=1e-6)
+    others = np.delete(informed.x - passive.x, [X.phi, X.dphi])
+    np.testing.assert_array_equal(others, 0.0)
+    assert informed.facts.suspension_force_n == forces_n[-1]
 
 
 @pytest.fixture
@@ -231,13 +298,13 @@ def test_the_pitch_prediction_follows_the_actuator_force(actuated_runs):
     passive_part = np.degrees(_column(informed, 'pitch_moment_nm') / MODEL.pitch_stiffness_nm_rad
                               + MODEL.tyre_pitch_rad_per_n * total_n)
     shift = (_column(informed, 'pitch_pred_deg') - passive_part)[steady]
-    # The steady pitch of the held force, -l F_a / (k_f l^2): the force of one of the 100 Hz
-    # samples of the last 25 ms (it waits for a covariance update, every 10 ms).
+    # The steady pitch of the held force, -l F_a / (k_f l^2): the force of the last of the
+    # 100 Hz samples at or before the tick (not one held until a covariance update).
     per_n = math.degrees(-MODEL.wheelbase_m / MODEL.pitch_stiffness_nm_rad)
     samples = actuated_runs['force_stamps']
     for when, value in zip(t[steady], shift):
-        recent = samples[(samples < when) & (samples > when - 0.025)]
-        assert np.abs(per_n * actuator_force_n(recent) - value).min() < 1e-9, when
+        last = samples[samples <= when][-1:]
+        np.testing.assert_allclose(per_n * actuator_force_n(last), value, rtol=0, atol=1e-9)
     assert np.ptp(shift) > 0.15                    # the 600 N swing: 0.17 deg
     # The body pitch of the filter tracks the actuated body as well as the passive one.
     err = {k: np.percentile(np.abs(_column(actuated_runs[k], 'pitch_deg')[steady]

@@ -34,6 +34,7 @@ Rejection reasons are snake_case, as ``/diagnostics`` shows them beside the cont
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -47,7 +48,8 @@ from tractor_pitch_ros.core.models import ROLE_ORDER, InputModel
 from tractor_pitch_ros.core.models.base import Prior, SensorFacts
 from tractor_pitch_ros.core.models.imu import ImuModel, strapdown_rate
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
-from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel
+from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel, \
+    SuspensionForceSample
 from tractor_pitch_ros.core.outputs import (  # noqa: F401 - the estimator's public names
     CSV_COLUMNS, EXTRA_COLUMNS, JACOBIAN_TICKS, Estimate, Outputs)
 from tractor_pitch_ros.core.params import TractorParams
@@ -169,6 +171,7 @@ class PitchEstimator:
         self._pseudo = PseudoMeasurements(self.model, s)
         self._suspension: Optional[SuspensionForceModel] = self._models.get(  # type: ignore
             SuspensionForceModel.sample_type)
+        self._force_role = self._suspension.role if self._suspension is not None else None
         self._force_responses: dict[int, tuple[float, float]] = {}
         self.facts = SensorFacts()
         a = self.model.continuous()
@@ -218,6 +221,10 @@ class PitchEstimator:
         self._tick_period = 0.002
         self._gyro_rate = 0.0
         self._suspension_live = False
+        # Actuator force samples (stamp ns, N) not yet reached by a tick, in stamp order;
+        # the stamp up to which the mean has been predicted.
+        self._force_queue: list[tuple[int, float]] = []
+        self._mean_ns: Optional[int] = None
         self._last_estimate: Optional[Estimate] = None
         self._cov_due = -math.inf
 
@@ -254,6 +261,9 @@ class PitchEstimator:
                 return None
             if last_ns is not None and ns < last_ns:
                 inp.late += 1
+            if role == self._force_role:
+                self._queue_suspension_force(sample, ns)  # type: ignore[arg-type]
+                return None
             self._buffer.append((stamp, self._order[role], sample))
             if len(self._buffer) > BACKLOG_LIMIT:
                 self._thin_backlog()
@@ -375,6 +385,8 @@ class PitchEstimator:
         """Propagate the mean to ``t`` (every tick); the gyro rate drives the body pitch."""
         if self._t is None:
             self._t = self._t_cov = t
+            self._mean_ns = self._t_ns
+            self._suspension_force_step(self._t_ns)  # type: ignore[arg-type]
             return
         dt = t - self._t
         if dt <= 0.0:
@@ -382,12 +394,12 @@ class PitchEstimator:
         ekf = self._ekf
         self._fd_sum += abs(ekf.x.item(_FD)) * dt
         ekf.predict_mean(self._disc(dt)[0])
-        force = self.facts.suspension_force_n
-        if force:
-            # The actuator's force, held over the interval, drives the suspension pitch.
-            d_phi, d_rate = self._suspension_force_response(dt)
-            ekf.x[_PHI] += d_phi * force
-            ekf.x[_DPHI] += d_rate * force
+        if self._force_queue or self.facts.suspension_force_n:
+            # The actuator's force, as sampled over the interval, drives the suspension pitch.
+            d_phi, d_rate = self._suspension_force_step(self._t_ns)  # type: ignore[arg-type]
+            ekf.x[_PHI] += d_phi
+            ekf.x[_DPHI] += d_rate
+        self._mean_ns = self._t_ns
         # Strapdown: the gyro rate of this tick interval drives the body pitch.
         ekf.x[_TH] += self._gyro_rate * dt
         self._t = t
@@ -427,8 +439,60 @@ class PitchEstimator:
         ekf.cap()
         self._t_cov = self._t
 
+    def _queue_suspension_force(self, sample: SuspensionForceSample, ns: int) -> None:
+        """Check an actuator force sample and queue it for the mean prediction of the ticks."""
+        inp = self._inputs[self._force_role]  # type: ignore[index]
+        reason = self._suspension.check(sample)  # type: ignore[union-attr]
+        if reason is not None:
+            inp.reject(reason)
+            return
+        inp.accepted += 1
+        inp.last_stamp_s = max(inp.last_stamp_s, sample.stamp_s)
+        bisect.insort(self._force_queue, (ns, sample.force_n))
+        if len(self._force_queue) > BACKLOG_LIMIT:
+            del self._force_queue[0]
+            inp.reject('thinned')
+
+    def _suspension_force_step(self, t_ns: int) -> tuple[float, float]:
+        """
+        (phi, phi') the actuator's force adds over the interval up to the tick ``t_ns``.
+
+        mrad and mrad/s. Each sample holds its force from its stamp to the next sample's
+        (the zero-order hold of the sampled force, as the truth applied it between the
+        samples); the force held at the interval's start (0 while the input is stale) acts
+        until the first sample inside the interval. A force f held over [a, b] adds
+        f (G(t - a) - G(t - b)) at t, G the response to a force held from rest
+        (:meth:`_suspension_force_response`). The samples up to ``t_ns`` are consumed; the
+        last of them is the force measured now.
+        """
+        start_ns = self._mean_ns if self._mean_ns is not None else t_ns
+        force = self.facts.suspension_force_n
+        response = self._suspension_force_response
+        d_phi = d_rate = 0.0
+        held_from = start_ns
+        used = 0
+        for ns, value in self._force_queue:
+            if ns > t_ns:
+                break
+            used += 1
+            if ns > held_from:
+                if force:
+                    g_a, g_b = response((t_ns - held_from) * 1e-9), response((t_ns - ns) * 1e-9)
+                    d_phi += force * (g_a[0] - g_b[0])
+                    d_rate += force * (g_a[1] - g_b[1])
+                held_from = ns
+            force = value
+            self.facts.suspension_force_measured_n = value
+        if used:
+            del self._force_queue[:used]
+        if force and held_from < t_ns:
+            g_a = response((t_ns - held_from) * 1e-9)
+            d_phi += force * g_a[0]
+            d_rate += force * g_a[1]
+        return d_phi, d_rate
+
     def _suspension_force_response(self, dt: float) -> tuple[float, float]:
-        """(phi, phi') per N of actuator force over ``dt`` (cached per microsecond step)."""
+        """(phi, phi') per N of actuator force held over ``dt`` from rest (cached per us)."""
         key = int(round(dt * 1e6))
         response = self._force_responses.get(key)
         if response is None:

@@ -45,8 +45,12 @@ class SuspensionForceModel(InputModel):
     """
     The actuator force as the input of the suspension pitch (Eq. 25 with Q - l F_a).
 
-    A sample adds no row: it sets the force the prediction applies from then on (the last
-    sample in stamp order, held until the next, dropped to 0 when the input goes stale).
+    A sample adds no row: it sets the force the prediction applies from its stamp on, held
+    until the next sample's stamp (the zero-order hold of a sampled force), dropped to 0
+    when the input goes stale. The estimator takes each sample at the tick that follows it
+    (:meth:`~tractor_pitch_ros.core.estimator.PitchEstimator.process`), not at the
+    covariance updates: a force held for a covariance period (10 ms) behind its stamp
+    would lag the force that acted by 2-12 ms.
     """
 
     role = 'front_suspension_force'
@@ -59,16 +63,22 @@ class SuspensionForceModel(InputModel):
     absolute_error_n = 50.0
     """Its absolute part, N."""
 
-    def assimilate(self, sample: SuspensionForceSample, age_s: float, prior: Prior,
-                   facts: SensorFacts, rows: Rows) -> Optional[str]:
-        """Take the force for the prediction; refuse a non-finite or out-of-range one."""
+    def check(self, sample: SuspensionForceSample) -> Optional[str]:
+        """Return why a sample is refused (non-finite, out of range), or None."""
         force = sample.force_n
         if not math.isfinite(force):
             return 'not_finite'
         if abs(force) > self.max_force_n:
             return 'out_of_range'
-        facts.suspension_force_measured_n = force
         return None
+
+    def assimilate(self, sample: SuspensionForceSample, age_s: float, prior: Prior,
+                   facts: SensorFacts, rows: Rows) -> Optional[str]:
+        """Take the force as the last one measured (no row); refuse a bad one."""
+        reason = self.check(sample)
+        if reason is None:
+            facts.suspension_force_measured_n = sample.force_n
+        return reason
 
     def rate_psd(self, vehicle: VehicleModel, force_n: float) -> float:
         """
