@@ -70,7 +70,7 @@ _NO_EFFORT = np.full(4, math.nan)
 
 
 def core_sample(live: LiveSample) -> Sample:
-    """The estimator's sample of one simulator sample (what the node decodes from it)."""
+    """Return the estimator's sample of one simulator sample (what the node decodes)."""
     ns = live.stamp_ns
     t, v = ns * 1e-9, live.values
     if live.role == 'imu':
@@ -163,7 +163,7 @@ def seeds_table(args: argparse.Namespace) -> None:
 
 
 def rerun_recorded(out: Path) -> None:
-    """The estimator over each recorded run of ``bench_closed_loop.py``, with/without F_a."""
+    """Rerun the estimator over each recorded run of ``bench_closed_loop.py``, with and without F_a."""
     from tractor_pitch_ros.bag.writer import read_truth_csv
     from tractor_pitch_ros.cli.analyze import Origin, bag_samples, filter_origin_ns
 

@@ -59,7 +59,13 @@ class SuspensionForceModel(InputModel):
     max_force_n = 1.0e5
     """Forces beyond this are out of range, N (four times the paper tractor's weight)."""
     relative_error = 0.05
-    """Error of the force as the pitch sees it, relative (a command's lag, a load cell's gain)."""
+    """
+    Error of the force as the pitch sees it, relative: a command's lag, a load cell's gain,
+    and the tyres' part of the body's response, which the rigid-tyre Eq. (25) lacks (on the
+    simulator's compliant tyres a 1 kN step's pitch differs from Eq. (25)'s by up to 5 %;
+    at 1 % or 0 % here the closed loop's share error grows to 1.3-1.5 times the passive one,
+    ``docs/closed_loop.md``).
+    """
     absolute_error_n = 50.0
     """Its absolute part, N."""
 
