@@ -163,7 +163,7 @@ def seeds_table(args: argparse.Namespace) -> None:
 
 
 def rerun_recorded(out: Path) -> None:
-    """Rerun the estimator over each recorded run of ``bench_closed_loop.py``, with and without F_a."""
+    """Rerun the estimator over the runs of ``bench_closed_loop.py``, with and without F_a."""
     from tractor_pitch_ros.bag.writer import read_truth_csv
     from tractor_pitch_ros.cli.analyze import Origin, bag_samples, filter_origin_ns
 
