@@ -20,7 +20,10 @@ Determinism: the filter is driven by the IMU tick. Other samples are buffered; a
 with stamp t predicts the mean to t and emits the estimate for t; the first IMU tick at least
 ``covariance_period_s`` after the last covariance update (a time, so the same at every IMU
 rate) first assimilates every buffered sample with stamp < t (stamp order, ties in
-:data:`ROLE_ORDER`) and the IMU samples of the light ticks before it.
+:data:`ROLE_ORDER`) and the IMU samples of the light ticks before it. The actuator's force
+(``front_suspension_force``), an input of the mean and not a row, drives every tick's mean
+prediction instead, each sample from its stamp to the next one's; one that arrives after
+the tick that covered its stamp acts from the next tick on.
 At most :data:`BACKLOG_LIMIT` samples wait for a tick (beyond, the oldest of the input with
 most waiting is dropped as ``thinned``). Order, duplicates and staleness compare the stamps
 as integer nanoseconds (``stamp_ns`` of the samples).
