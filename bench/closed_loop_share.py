@@ -36,24 +36,19 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.core.control import ControllerSettings, SuspensionController
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
-from tractor_pitch_ros.core.measurements import (
-    BrakeTorqueSample, GroundSpeedSample, ImuSample, Sample, WheelSlipSample,
-    WheelTorqueSample)
+from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel, \
     SuspensionForceSample
-from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.core.vehicle import VehicleModel
-from tractor_pitch_ros.sim.manoeuvres import paper_braking, traction
-from tractor_pitch_ros.sim.run import Trajectory, build_model, truth_table
-from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
-from tractor_pitch_ros.sim.stepper import LIVE_STEP_S, LiveSample, LiveSensors, Stepper
+from tractor_pitch_ros.sim.inprocess_loop import in_process_loop
+from tractor_pitch_ros.sim.manoeuvres import paper_braking
+from tractor_pitch_ros.sim.run import build_model
+from tractor_pitch_ros.sim.stepper import Stepper
 
 CASES = {
     '4x2 body -0.5 g': ('brake', -0.5, {'driveline': '4x2', 'brake_location': 'body'}),
@@ -66,63 +61,6 @@ FOLDERS = {'4x2 body -0.5 g': '4x2_body_-0.5_g', '4x4 hub -0.5 g, h_sf 350 mm': 
            '4x4 traction +0.2 g': '4x4_traction_+0.2_g'}
 STEADY_START_S = 3.0
 STEADY_END_MARGIN_S = 0.3
-_NO_EFFORT = np.full(4, math.nan)
-
-
-def core_sample(live: LiveSample) -> Sample:
-    """Return the estimator's sample of one simulator sample (what the node decodes)."""
-    ns = live.stamp_ns
-    t, v = ns * 1e-9, live.values
-    if live.role == 'imu':
-        return ImuSample(t, v[0], v[2], v[3], ns)
-    if live.role == 'wheel_torque':
-        return WheelTorqueSample(t, _NO_EFFORT, np.array(v), ns)
-    if live.role == 'brake_torque':
-        return BrakeTorqueSample(t, np.array(v), ns)
-    if live.role == 'ground_speed':
-        return GroundSpeedSample(t, v[0], ns)
-    return WheelSlipSample(t, np.array(v), ns)
-
-
-def in_process_loop(params: TractorParams, controller: str, manoeuvre: str, accel_g: float,
-                    seed: int, rigid_tyres: bool = False
-                    ) -> tuple[dict[str, np.ndarray], list[Any]]:
-    """Run the loop in this process; return the truth table and the estimates."""
-    profile = PROFILES['standard']
-    rng = np.random.default_rng(seed)
-    errors = draw_errors(profile, rng)
-    model = build_model(params, 'standard', errors, rigid_tyres=rigid_tyres)
-    make = paper_braking if manoeuvre == 'brake' else traction
-    stepper = Stepper(model, make(params, model.effective_mass_kg, accel_g), LIVE_STEP_S)
-    sensors = LiveSensors(params, profile, errors, rng, LIVE_STEP_S)
-    estimator = PitchEstimator(params, EstimatorSettings())
-    estimator.wheel_torque_ticks = False
-    control = SuspensionController(ControllerSettings(mode=controller))
-    rows, estimates = [], []
-    while True:
-        rows.append((stepper.y, stepper.aux, stepper.torques, stepper.actuator.force_n))
-        if stepper.finished:
-            break
-        stepper.step()
-        for live in sensors.samples(stepper):
-            estimate = estimator.process(core_sample(live))
-            if live.role != 'imu':
-                continue
-            estimator.process(SuspensionForceSample(live.stamp_ns * 1e-9,
-                                                    stepper.actuator.force_n, live.stamp_ns))
-            if estimate is not None:
-                estimates.append(estimate)
-                control.set_feedforward(estimate.stamp_s, estimate.level_front_force_n)
-                stepper.command(control.update(estimate.stamp_s,
-                                               math.radians(estimate.pitch_deg),
-                                               live.values[2]))
-    traj = Trajectory(t_s=np.arange(len(rows)) * stepper.step_s,
-                      states=np.array([r[0] for r in rows]),
-                      aux=np.array([r[1] for r in rows]),
-                      torques=np.array([r[2] for r in rows]))
-    truth = truth_table(params, traj)
-    truth['actuator_force_n'] = np.array([r[3] for r in rows])
-    return truth, estimates
 
 
 def share_p95_error(truth: dict[str, np.ndarray], t_s: np.ndarray, share: np.ndarray) -> float:

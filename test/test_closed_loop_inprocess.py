@@ -1,0 +1,55 @@
+"""
+The closed loop in one process (``sim/inprocess_loop.py``): the actuator's force as an input.
+
+With the truth's tyres rigid the filter's pitch model (Eq. 25 with Q - l F_a) is the truth's
+own, so the actuator acting must leave the estimator's front share as accurate as passive
+(issue #14: at most 1.2x); read as a passive suspension, the actuator's work moves the
+split. On the compliant tyres the same holds on the median of the seeds only
+(``bench/closed_loop_share.py``, ``docs/closed_loop.md``).
+"""
+
+import numpy as np
+import pytest
+
+from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.sim.inprocess_loop import in_process_loop
+
+PARAMS = load_params().replace(driveline='4x4', brake_location='hub', pole_height_m=0.35)
+
+
+def share_p95(truth, estimates):
+    """p95 |front share error| from 3 s to 0.3 s before the stop (the closed loop's)."""
+    t_est = np.array([e.stamp_s for e in estimates])
+    t = truth['time_s']
+    steady = (t_est >= 3.0) & (t_est <= t[-1] - 0.3)
+    err = np.abs(np.array([e.bf_share for e in estimates])
+                 - np.interp(t_est, t, truth['bf_share']))[steady]
+    return np.percentile(err[np.isfinite(err)], 95)
+
+
+@pytest.fixture(scope='module')
+def runs():
+    """Passive, both, and both with the force unread: 4x4 hub brakes, -0.5 g, rigid tyres."""
+    return {name: in_process_loop(PARAMS, controller, 'brake', -0.5, seed=0, rigid_tyres=True,
+                                  force_input=read)
+            for name, controller, read in (('passive', 'passive', True),
+                                           ('both', 'both', True),
+                                           ('unread', 'both', False))}
+
+
+def test_the_share_error_with_the_actuator_acting_is_within_1_2_times_passive(runs):
+    # The actuator acts (1.7 kN in the build-up: with the pole at 350 mm and rigid tyres
+    # the passive body pitches by 0.05 deg only).
+    assert runs['both'][0]['actuator_force_n'].max() > 1000.0
+    passive, both = share_p95(*runs['passive']), share_p95(*runs['both'])
+    assert both <= 1.2 * passive
+    # Without the force input the pitch relation reads the actuator's work as a split
+    # change (the test can fail).
+    assert share_p95(*runs['unread']) > 1.6 * passive
+
+
+def test_the_loop_is_deterministic(runs):
+    truth, estimates = in_process_loop(PARAMS, 'both', 'brake', -0.5, seed=0,
+                                       rigid_tyres=True)
+    np.testing.assert_array_equal(truth['pitch_deg'], runs['both'][0]['pitch_deg'])
+    assert [e.bf_share for e in estimates] == [e.bf_share for e in runs['both'][1]]
