@@ -40,12 +40,13 @@ from pathlib import Path
 import numpy as np
 
 from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.control import ControllerSettings
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel, \
     SuspensionForceSample
 from tractor_pitch_ros.core.vehicle import VehicleModel
-from tractor_pitch_ros.sim.inprocess_loop import in_process_loop
+from tractor_pitch_ros.sim.loop import run_loop
 from tractor_pitch_ros.sim.manoeuvres import paper_braking
 from tractor_pitch_ros.sim.run import build_model
 from tractor_pitch_ros.sim.stepper import Stepper
@@ -86,11 +87,12 @@ def seeds_table(args: argparse.Namespace) -> None:
         for seed in range(args.seeds):
             e95 = {}
             for controller in controllers:
-                truth, est = in_process_loop(params, controller, manoeuvre, accel, seed,
-                                             args.rigid_tyres)
+                run = run_loop(params, ControllerSettings(mode=controller),
+                               manoeuvre=manoeuvre, accel_g=accel, seed=seed,
+                               rigid_tyres=args.rigid_tyres)
                 e95[controller] = share_p95_error(
-                    truth, np.array([e.stamp_s for e in est]),
-                    np.array([e.bf_share for e in est]))
+                    run.truth, np.array([e.stamp_s for e in run.estimates]),
+                    np.array([e.bf_share for e in run.estimates]))
             ratios.append(e95['both'] / e95['passive'])
             cells = '  '.join(f'{c} {v:.4f}' for c, v in e95.items())
             print(f'{name:28s} seed {seed:2d}  {cells}  both/passive {ratios[-1]:.2f}',

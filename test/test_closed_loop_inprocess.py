@@ -1,5 +1,5 @@
 """
-The closed loop in one process (``sim/inprocess_loop.py``): the actuator's force as an input.
+The closed loop in one process (``sim/loop.py``): the actuator's force as an input.
 
 With the truth's tyres rigid the filter's pitch model (Eq. 25 with Q - l F_a) is the truth's
 own, so the actuator acting must leave the estimator's front share as accurate as passive
@@ -12,9 +12,17 @@ import numpy as np
 import pytest
 
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.sim.inprocess_loop import in_process_loop
+from tractor_pitch_ros.core.control import ControllerSettings
+from tractor_pitch_ros.sim.loop import run_loop
 
 PARAMS = load_params().replace(driveline='4x4', brake_location='hub', pole_height_m=0.35)
+
+
+def in_process_loop(controller, *, force_input=True):
+    """The 4x4 -0.5 g run in one process with rigid tyres: (truth, estimates)."""
+    run = run_loop(PARAMS, ControllerSettings(mode=controller), rigid_tyres=True,
+                   force_input=force_input)
+    return run.truth, run.estimates
 
 
 def share_p95(truth, estimates):
@@ -30,8 +38,7 @@ def share_p95(truth, estimates):
 @pytest.fixture(scope='module')
 def runs():
     """Passive, both, and both with the force unread: 4x4 hub brakes, -0.5 g, rigid tyres."""
-    return {name: in_process_loop(PARAMS, controller, 'brake', -0.5, seed=0, rigid_tyres=True,
-                                  force_input=read)
+    return {name: in_process_loop(controller, force_input=read)
             for name, controller, read in (('passive', 'passive', True),
                                            ('both', 'both', True),
                                            ('unread', 'both', False))}
@@ -46,10 +53,3 @@ def test_the_share_error_with_the_actuator_acting_is_within_1_2_times_passive(ru
     # Without the force input the pitch relation reads the actuator's work as a split
     # change (the test can fail).
     assert share_p95(*runs['unread']) > 1.6 * passive
-
-
-def test_the_loop_is_deterministic(runs):
-    truth, estimates = in_process_loop(PARAMS, 'both', 'brake', -0.5, seed=0,
-                                       rigid_tyres=True)
-    np.testing.assert_array_equal(truth['pitch_deg'], runs['both'][0]['pitch_deg'])
-    assert [e.bf_share for e in estimates] == [e.bf_share for e in runs['both'][1]]

@@ -66,12 +66,14 @@ class LoopRun:
 
 
 def live_run(params: TractorParams, manoeuvre: str = 'brake', accel_g: float = 0.0,
-             profile: str = 'standard', seed: int = 0) -> tuple[str, Stepper, LiveSensors]:
+             profile: str = 'standard', seed: int = 0, rigid_tyres: bool = False
+             ) -> tuple[str, Stepper, LiveSensors]:
     """
     Build the stepper and live sensors of one run (``tractor_sim``'s too); return its name too.
 
     ``accel_g`` 0 takes the manoeuvre's default (-0.5 g braking, +0.2 g traction); the seed
-    draws the sensors' constant errors and then their noise.
+    draws the sensors' constant errors and then their noise; ``rigid_tyres``: the truth's
+    tyres rigid (the pitch dynamics the filter's Eq. 25 assumes).
     """
     if manoeuvre not in MANOEUVRES:
         raise ParameterError(f'manoeuvre {manoeuvre!r}: choose {", ".join(MANOEUVRES)}')
@@ -80,7 +82,7 @@ def live_run(params: TractorParams, manoeuvre: str = 'brake', accel_g: float = 0
         raise ParameterError(f'profile {profile!r}: choose {", ".join(PROFILES)}')
     rng = np.random.default_rng(int(seed))
     errors = draw_errors(sensor_profile, rng)
-    model = build_model(params, profile, errors)
+    model = build_model(params, profile, errors, rigid_tyres=rigid_tyres)
     if manoeuvre == 'brake':
         run = paper_braking(params, model.effective_mass_kg, accel_g or -0.5)
     else:
@@ -107,11 +109,17 @@ def core_sample(sample: LiveSample) -> Sample:
 def run_loop(params: TractorParams, controller: ControllerSettings, *,
              manoeuvre: str = 'brake', accel_g: float = 0.0, profile: str = 'standard',
              seed: int = 0, latency_steps: int = 1,
-             estimator: Optional[EstimatorSettings] = None) -> LoopRun:
-    """Run one manoeuvre in closed loop; see the module docstring."""
+             estimator: Optional[EstimatorSettings] = None, rigid_tyres: bool = False,
+             force_input: bool = True) -> LoopRun:
+    """
+    Run one manoeuvre in closed loop; see the module docstring.
+
+    ``force_input``: whether the estimator reads the actuator's force
+    (``front_suspension_force``); without it the pitch model assumes a passive suspension.
+    """
     if latency_steps < 1:
         raise ParameterError(f'latency_steps {latency_steps}: must be at least 1')
-    name, st, sensors = live_run(params, manoeuvre, accel_g, profile, seed)
+    name, st, sensors = live_run(params, manoeuvre, accel_g, profile, seed, rigid_tyres)
     filt = PitchEstimator(params, estimator)
     ctl = SuspensionController(controller)
     due: deque[tuple[int, float]] = deque()
@@ -144,7 +152,7 @@ def run_loop(params: TractorParams, controller: ControllerSettings, *,
             if estimate is not None:
                 estimates.append(estimate)
                 last = estimate
-            if isinstance(sample, ImuSample):
+            if force_input and isinstance(sample, ImuSample):
                 filt.process(SuspensionForceSample(sample.stamp_s, st.actuator.force_n,
                                                    sample.stamp_ns))
     return LoopRun(name, live_truth(params, rows, st.step_s), estimates, commands,
