@@ -30,10 +30,11 @@ import numpy as np
 from tractor_pitch_ros.demo import simulate
 from tractor_pitch_ros.nodes import fault_injection
 from tractor_pitch_ros.nodes.overload import Overload
+from tractor_pitch_ros.nodes.recorder import (
+    HOLD_S, LIVE_S, RATE_TOLERANCE, RATE_WINDOW_S, SEARCH_S, recovery_s)
 
 IMU_HZ = 500.0
 BAND = 0.05  # of the front share, as the fault table's
-LIVE_S = 0.02  # an estimate received later than this after its IMU sample was due lags
 
 
 def _steady_from(times: np.ndarray, ok: np.ndarray, after: float, hold_s: float = 0.5) -> float:
@@ -45,28 +46,40 @@ def _steady_from(times: np.ndarray, ok: np.ndarray, after: float, hold_s: float 
     return float('nan')
 
 
+def _ms(values: np.ndarray) -> str:
+    """Median, 99th percentile and largest of ``values`` (s), in ms."""
+    if not values.size:
+        return 'none'
+    p50, p99 = np.percentile(values, [50, 99]) * 1e3
+    return f'{p50:.1f} / {p99:.1f} / {values.max() * 1e3:.0f} ms'
+
+
+def _recovery(due: np.ndarray, times: np.ndarray, end: float) -> str:
+    found = recovery_s(due, times, end, 1.0 / IMU_HZ)
+    return f'{found:.3f} s' if np.isfinite(found) else f'not within {SEARCH_S:.0f} s'
+
+
 def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
                      overload: Overload, loop_s: float) -> list[str]:
     """Return the overload's figures (module docstring), one line each."""
     start, end = fault.start_s, fault.start_s + fault.duration_s
-    times, share = run.estimates[:, 0], run.estimates[:, 1]
+    rec, due = run.records, run.due
+    times, published, share = rec.arrival, rec.published, rec.share
     during = (times >= start) & (times < end)
-    near = during | ((times >= end) & (times < end + 0.5))
-    gaps = np.diff(np.concatenate([[start], times[near]]))
     injected = overload.injected_hz(fault.duration_s)
     lines = ['injected (messages/s over the window): ' + ', '.join(
         f'{role} {hz:.0f}' for role, hz in sorted(injected.items()))
         + f'; last message {max(r["lag_s"] for r in overload.reports) * 1e3:.0f} ms late']
     received: dict[str, list[float]] = {}
     rejected: dict[str, dict[str, int]] = {}
-    published: list[tuple[float, int]] = []  # (node clock s, estimates published so far)
+    published_count: list[tuple[float, int]] = []  # (node clock s, estimates published)
     before: dict[str, dict[str, int]] = {}
     for t, array in run.diagnostics:
         stamp_s = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
         for status in array.status:
             values = {kv.key: kv.value for kv in status.values}
             if status.name.endswith(': filter') and start <= t <= end:
-                published.append((stamp_s, int(values['estimates_published'])))
+                published_count.append((stamp_s, int(values['estimates_published'])))
             if ': input ' not in status.name:
                 continue
             role = status.name.rsplit(' ', 1)[-1]
@@ -81,38 +94,46 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
             elif t <= end + 1.0:
                 rejected[role] = {k: v - before.get(role, {}).get(k, 0)
                                   for k, v in counts.items()}
-    lines.append('received at the node (rate_hz, median of its windows): ' + ', '.join(
+    lines.append('taken by the node (rate_hz, median of its windows): ' + ', '.join(
         f'{role} {np.median(hz):.0f}' for role, hz in sorted(received.items())))
     lines.append('lost (estimated by the node) and rejected, from its start to 1 s after: '
                  + '; '.join(f'{role} ' + ', '.join(f'{k} {v}' for k, v in sorted(c.items())
                                                     if v)
                              for role, c in sorted(rejected.items()) if any(c.values())))
-    (t_a, n_a), (t_b, n_b) = (published[0], published[-1]) if published else ((0, 0), (1, 0))
-    lines.append(f'published by the node (estimates_published over its diagnostics\' stamps): '
-                 f'{(n_b - n_a) / max(t_b - t_a, 1e-9):.0f} /s')
-    lines.append(f'received during it: {during.sum() / fault.duration_s:.0f} estimates/s '
-                 f'(IMU rate {IMU_HZ:.0f} Hz standard, {IMU_HZ * overload.factor:.0f} Hz '
-                 f'injected); longest gap {gaps.max():.3f} s (to 0.5 s after)')
-    # Output back at the IMU rate: every 0.1 s from then on holds 500 +- 10 % estimates.
-    counts = np.array([((times >= t) & (times < t + 0.1)).sum() for t in times])
-    at_rate = np.abs(counts - 0.1 * IMU_HZ) <= 0.1 * 0.1 * IMU_HZ
-    rate_back = _steady_from(times, at_rate, end) - end
-    # Output live again: each estimate received within 20 ms of its input's stamp being due
-    # (Injector.run publishes bag time t of loop L at t + L span, stamped t - L span).
-    stamps = run.estimates[:, 2]
-    loops = np.round((times - stamps) / (2.0 * loop_s))
-    delay = times - stamps - 2.0 * loops * loop_s
-    live_back = _steady_from(times, delay < LIVE_S, end) - end
-    lines.append(f'output delay (receipt - due time of its IMU sample): median before '
-                 f'{np.median(delay[times < start]) * 1e3:.1f} ms, longest during it '
-                 f'{delay[during].max():.3f} s')
+    (t_a, n_a), (t_b, n_b) = (published_count[0], published_count[-1]) if published_count \
+        else ((0, 0), (1, 0))
+    by_stamp = ((published >= start) & (published < end)).sum() / fault.duration_s
+    lines.append(f'published by the node during it: {by_stamp:.0f} estimates/s by their '
+                 f'publish times ({(n_b - n_a) / max(t_b - t_a, 1e-9):.0f} /s by '
+                 f'estimates_published over its diagnostics\' stamps); received '
+                 f'{during.sum() / fault.duration_s:.0f} /s (IMU rate {IMU_HZ:.0f} Hz, '
+                 f'{IMU_HZ * overload.factor:.0f} Hz injected)')
+    near = (published >= start) & (published < end + 0.5)
+    gaps = np.diff(np.concatenate([[start], np.sort(published[near])]))
+    near_rx = (times >= start) & (times < end + 0.5)
+    gaps_rx = np.diff(np.concatenate([[start], times[near_rx]]))
+    lines.append(f'longest output gap (start to 0.5 s after): {gaps.max():.3f} s published, '
+                 f'{gaps_rx.max():.3f} s received')
+    quiet = (due > start - loop_s) & (due < start - 0.1)  # the loop before the overload
+    lines.append(f'before it (median / p99 / max): node due -> publish '
+                 f'{_ms(published[quiet] - due[quiet])}; publish -> recorder '
+                 f'{_ms(times[quiet] - published[quiet])}; due -> recorder '
+                 f'{_ms(times[quiet] - due[quiet])}; the definition below applied from '
+                 f'{start - 1.5:.1f} s: live after {_recovery(due, times, start - 1.5)}')
+    lines.append(f'during it (median / p99 / max): node due -> publish '
+                 f'{_ms(published[during] - due[during])}; publish -> recorder '
+                 f'{_ms(times[during] - published[during])}')
     # Front share back in its band: within 0.05 of the first loop's at the same bag phase.
     first = times < loop_s
     reference = np.interp(times % loop_s, times[first], share[first])
     in_band = ~(np.abs(share - reference) > BAND)  # nan (share undefined) counts as in band
     band_back = _steady_from(times, in_band, end) - end
-    lines.append(f'recovery after its end (target <= 0.2 s): output live ({LIVE_S * 1e3:.0f} ms) '
-                 f'after {live_back:.3f} s, at the IMU rate after {rate_back:.3f} s, '
+    lines.append(f'recovery after its end (target <= 0.2 s; live: every estimate within '
+                 f'{LIVE_S * 1e3:.0f} ms of its IMU sample\'s due time and every '
+                 f'{RATE_WINDOW_S:.1f} s of IMU samples answered at its rate '
+                 f'+-{RATE_TOLERANCE:.0%}, '
+                 f'for {HOLD_S:.1f} s): at the recorder {_recovery(due, times, end)}, '
+                 f'by the node\'s publish times {_recovery(due, published, end)}; '
                  f'front share in its band ({BAND}) after {band_back:.3f} s')
     lines.append(f'longest callback {fault.name}: ' + next(
         f'{o.longest_callback_ms:.2f} ms wall ({o.longest_callback_cpu_ms:.2f} ms CPU)'

@@ -3,8 +3,9 @@ Fault injection against a running ``pitch_estimator`` (``test/faults``, ``bench/
 
 An :class:`Injector` in this process publishes the five inputs of a simulated bag at their
 recorded rates over loopback DDS (the bag looped, its stamps shifted to the wall clock), and
-applies scripted :class:`Fault`s in their time windows; a recorder notes each estimate and
-``/diagnostics`` array with its arrival time. :func:`judge` then checks, for each fault: the
+applies scripted :class:`Fault`s in their time windows; a recorder in a process of its own
+(:mod:`~tractor_pitch_ros.nodes.recorder`) notes each estimate and ``/diagnostics`` array with
+its arrival and publish times. :func:`judge` then checks, for each fault: the
 node alive, its output going on (or resuming within the fault's stated time once the fault
 ends), ``/diagnostics`` naming the fault at the expected level, the front share back within
 its band (0.05 of the undisturbed share at the same bag phase, in the next braking phase
@@ -30,20 +31,19 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from tractor_pitch_ros.bag.contract import INPUT_TOPICS
 from tractor_pitch_ros.bag.reader import open_bag
 from tractor_pitch_ros.nodes import processes
 from tractor_pitch_ros.nodes.estimator_node import NODE_NAME, message_class
-from tractor_pitch_ros.nodes.outputs import OUTPUT_NAMES, OUTPUT_TOPIC
+from tractor_pitch_ros.nodes.outputs import OUTPUT_TOPIC
+from tractor_pitch_ros.nodes.recorder import Recorder, Records
 
 NS = 1_000_000_000
 OK, WARN, ERROR = (int.from_bytes(level, 'little') for level in (
     DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR))
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
-_SHARE = OUTPUT_NAMES.index('bf_share')
 _STAMP = struct.Struct('<iI')
 
 Message = tuple[str, bytes]
@@ -267,7 +267,7 @@ class Outcome:
 
 
 class Injector:
-    """The publisher of the inputs and the recorder of the node's outputs, in one node."""
+    """The publisher of the inputs (and the client of the node's parameters)."""
 
     def __init__(self, messages: list[tuple[int, str, bytes]], context: Any) -> None:
         self.messages = messages
@@ -287,32 +287,6 @@ class Injector:
         self.latest: dict[str, bytes] = {}
         self.t0, self.wall0_ns = 0.0, 0  # of the run: its monotonic start, wall stamp base
         self.rejected_replies: list[str] = []
-        self._estimates: list[tuple[float, float, int]] = []  # (receive time, share, stamp)
-        self._raw_estimates: list[tuple[float, bytes]] = []
-        self.diagnostics: list[tuple[float, DiagnosticArray]] = []
-        self.node.create_subscription(JointState, OUTPUT_TOPIC, self._on_estimate, QoSProfile(
-            depth=5000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
-
-    def _on_estimate(self, raw: bytes) -> None:
-        # Raw: a recorder that deserialised each estimate would lag at an overload's rates.
-        self._raw_estimates.append((time.monotonic(), raw))
-
-    @property
-    def estimates(self) -> list[tuple[float, float, int]]:
-        """Return the estimates so far: (receive time, front share, stamp ns)."""
-        count = len(self._raw_estimates)  # the recorder may append meanwhile
-        new = self._raw_estimates[:count]
-        del self._raw_estimates[:count]
-        for received, raw in new:
-            msg = deserialize_message(raw, JointState)
-            stamp = msg.header.stamp
-            self._estimates.append((received, msg.position[_SHARE],
-                                    stamp.sec * NS + stamp.nanosec))
-        return self._estimates
-
-    def _on_diag(self, msg: DiagnosticArray) -> None:
-        self.diagnostics.append((time.monotonic(), msg))
 
     def publish(self, role: str, raw: bytes) -> None:
         """Publish CDR bytes on the input topic of ``role``."""
@@ -460,25 +434,30 @@ def _band_error(times: np.ndarray, share: np.ndarray, window: tuple[float, float
     return float(max(np.median(np.abs(observed[both] - reference[both])) - band, 0.0))
 
 
-def judge(injector: Injector, faults: list[Fault], t0: float, alive: bool, loop_s: float,
-          braking: tuple[float, float], band: float = 0.05) -> list[Outcome]:
-    """Check each fault against what the injector recorded (module docstring)."""
-    estimates = np.array(injector.estimates)
-    times, share = estimates[:, 0] - t0, estimates[:, 1]
+def judge(records: Records, diagnostics: list[tuple[float, DiagnosticArray]],
+          faults: list[Fault], alive: bool, loop_s: float, braking: tuple[float, float],
+          band: float = 0.05) -> list[Outcome]:
+    """
+    Check each fault against what the recorder took (module docstring).
+
+    ``diagnostics``: (arrival, array) of each ``/diagnostics`` array; every time in s from the
+    run's start.
+    """
+    times, share = records.arrival, records.share
     outcomes = []
     for fault in faults:
         start, end = fault.start_s, fault.start_s + fault.duration_s
         close = end + fault.resume_s + 1.0
         inside = (times >= start - 0.05) & (times <= close)
         # From the fault's start to its window's close (an output that never resumes counts).
-        last_s = injector.diagnostics[-1][0] - t0 if injector.diagnostics else close
+        last_s = diagnostics[-1][0] if diagnostics else close
         tail = min(close, last_s)
         resumed = bool(((times > end) & (times <= close)).any())
         gaps = np.diff(np.concatenate([[start], times[inside], [tail]]))
         longest_gap = float(gaps.max()) if gaps.size else math.inf
         named, diagnosis, longest_cb, longest_cpu = False, '', 0.0, 0.0
-        for received, array in injector.diagnostics:
-            if not start <= received - t0 <= end + 1.0:
+        for received, array in diagnostics:
+            if not start <= received <= end + 1.0:
                 continue
             for status in array.status:
                 values = {kv.key: kv.value for kv in status.values}
@@ -517,18 +496,30 @@ class Run:
     """
     One run of the suite: the outcomes, the node's log and its exit status.
 
-    And what the injector recorded, its times in s from the run's start: ``estimates``
-    (time, front share, stamp from the wall clock at the start: :meth:`Injector.run` maps
-    bag time t of loop L to t + L span, stamped t - L span) and ``diagnostics`` (time,
-    array).
+    And what the recorder took, its times in s from the run's start: ``records`` (each
+    estimate's arrival, publish time, stamp, front share), ``due`` (the time each estimate's
+    IMU sample was due: :func:`due_times`) and ``diagnostics`` (arrival, array).
     """
 
     outcomes: list[Outcome]
     log: str
     exit_status: int
     replies: list[str]
-    estimates: np.ndarray
+    records: Records
+    due: np.ndarray
     diagnostics: list[tuple[float, DiagnosticArray]]
+
+
+def due_times(stamp: np.ndarray, published: np.ndarray, span_s: float) -> np.ndarray:
+    """
+    Return the time each IMU sample stamped ``stamp`` was due for publishing (s, run's clock).
+
+    :meth:`Injector.run` (and the overload's processes) publish bag time t of loop L at
+    t + L span, stamped t - L span: due = stamp + 2 L span, L the nearest whole number of
+    (``published`` - stamp) / (2 span) (publish time of the estimate answering it).
+    """
+    loops = np.round((published - stamp) / (2.0 * span_s))
+    return stamp + 2.0 * loops * span_s
 
 
 def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
@@ -554,35 +545,43 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
     executor.add_node(injector.node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
+    recorder = Recorder()
+    recorder.start()
     node = processes.start_estimator(env, parameters=['diagnostics_period_s:=0.2', *parameters],
                                      log=log)
     workers = [f.workers for f in faults if f.workers is not None]
     try:
         for w in workers:
             w.start()
-        if not injector.wait_ready() or not all(w.wait_ready() for w in workers):
+        if not (injector.wait_ready() and recorder.wait_ready()
+                and all(w.wait_ready() for w in workers)):
             raise RuntimeError(f'pitch_estimator did not come up; see {log}')
         time.sleep(0.5)
         window = (lambda f: share_window(f, loop_s, braking)) if spaced else None
         t0 = injector.run(faults, lead_s=loop_s + 0.5, gap_s=gap_s, window=window)
         time.sleep(0.5)
         alive = node.poll() is None
-        outcomes = judge(injector, faults, t0, alive, loop_s, braking)
-        estimates = np.array(injector.estimates, dtype=float)
-        estimates[:, 0] -= t0
-        estimates[:, 2] = (estimates[:, 2] - injector.wall0_ns) * 1e-9
-        np.save(out / 'front_share.npy', estimates)
+        records = recorder.stop(t0, injector.wall0_ns)
+        if records is None:
+            raise RuntimeError('the recorder of the estimates did not report')
+        diagnostics = [(t, deserialize_message(raw, DiagnosticArray))
+                       for t, _, raw in records.diagnostics]
+        outcomes = judge(records, diagnostics, faults, alive, loop_s, braking)
+        due = due_times(records.stamp, records.published, injector.span_ns * 1e-9)
+        np.save(out / 'estimates.npy', np.stack([records.arrival, records.published,
+                                                 records.received, records.stamp, due,
+                                                 records.share]))
     finally:
         for w in workers:
             w.close()
+        recorder.close()
         status = processes.stop(node)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
         injector.close()
         rclpy.try_shutdown(context=context)
     return Run(outcomes, log.read_text(encoding='utf-8', errors='replace'), status,
-               injector.rejected_replies, estimates,
-               [(t - t0, array) for t, array in injector.diagnostics])
+               injector.rejected_replies, records, due, diagnostics)
 
 
 def bad_parameter_files(out: Path) -> list[tuple[str, str, str, bool]]:
