@@ -13,7 +13,8 @@ received per input, the node's output rate and longest gap during it, the time f
 until the output is back at the IMU rate and the front share back in its band
 (``--overload``: that scenario alone)::
 
-    python bench/faults.py [--short | --overload] [--qos-depth N] [--out DIR]
+    python bench/faults.py [--short | --overload] [--qos-depth N] [--realtime-priority P]
+                           [--out DIR]
 """
 
 from __future__ import annotations
@@ -113,7 +114,8 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
     near_rx = (times >= start) & (times < end + 0.5)
     gaps_rx = np.diff(np.concatenate([[start], times[near_rx]]))
     lines.append(f'longest output gap (start to 0.5 s after): {gaps.max():.3f} s published, '
-                 f'{gaps_rx.max():.3f} s received')
+                 f'{gaps_rx.max():.3f} s received; estimates published and not received by '
+                 f'the recorder over the run: {rec.missed}')
     quiet = (due > start - loop_s) & (due < start - 0.1)  # the loop before the overload
     lines.append(f'before it (median / p99 / max): node due -> publish '
                  f'{_ms(published[quiet] - due[quiet])}; publish -> recorder '
@@ -146,7 +148,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--short', action='store_true', help='the fast cases only')
     parser.add_argument('--overload', action='store_true', help='the 10x overload only')
     parser.add_argument('--qos-depth', type=int, default=None,
-                        help="the node's qos_depth (default: the shipped 1000)")
+                        help="the node's qos_depth (default: the shipped 100)")
+    parser.add_argument('--realtime-priority', type=int, default=None,
+                        help="the node's realtime_priority (SCHED_FIFO; default: the shipped 0)")
     parser.add_argument('--out', type=Path, default=None, help='keep files here')
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
@@ -159,7 +163,9 @@ def main(argv: list[str] | None = None) -> int:
         faults = [] if args.overload else fault_injection.standard_faults(long=not args.short)
         if not args.short:
             faults.append(overload.fault(3.0))
-        extra = () if args.qos_depth is None else (f'qos_depth:={args.qos_depth}',)
+        extra = tuple(f'{name}:={value}' for name, value in (
+            ('qos_depth', args.qos_depth), ('realtime_priority', args.realtime_priority))
+            if value is not None)
         run = fault_injection.run_faults(bag, out, faults, gap_s=0.5, spaced=True,
                                          parameters=extra)
         print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')

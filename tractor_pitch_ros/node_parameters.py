@@ -56,8 +56,12 @@ ESTIMATOR_NODE_PARAMETERS: tuple[
     ('input_reliability', 'best_effort', 'QoS reliability of the input subscriptions: '
      'best_effort (sensor-data QoS, for live sensors) or reliable (a lossless replay, with '
      'a reliable publisher)', True, None),
-    ('qos_depth', 1000, 'history depth of the input subscriptions (sensor-data QoS) and the '
-     'numeric output [messages]', True, (1, 100000)),
+    ('qos_depth', 100, 'history depth of the input subscriptions (sensor-data QoS): 0.2 s of '
+     'IMU at its standard rate, so that no older backlog waits for the node [messages]', True,
+     (1, 100000)),
+    ('output_qos_depth', 1000, 'history depth of the numeric output and pitch_feedforward '
+     '(reliable): how far a subscriber may fall behind without losing estimates [messages]',
+     True, (1, 100000)),
     ('executor', 'events', 'rclpy executor that serves the node: events (rclpy.experimental.'
      'EventsExecutor, C++ event queue, the lower latency) or single_threaded '
      '(SingleThreadedExecutor)', True, None),

@@ -201,10 +201,11 @@ class EstimatorNode(Node):
         sensor_qos = QoSProfile(depth=depth, reliability=reliability,
                                 durability=qos_profile_sensor_data.durability,
                                 history=qos_profile_sensor_data.history)
-        self._out = self.create_publisher(JointState, OUTPUT_TOPIC, depth)
+        output_depth = int(self._config.node['output_qos_depth'])
+        self._out = self.create_publisher(JointState, OUTPUT_TOPIC, output_depth)
         self._numeric = outputs.NumericOutput(self._config.node['frame_id'])
         self._feedforward_out = self.create_publisher(WrenchStamped, outputs.FEEDFORWARD_TOPIC,
-                                                      depth)
+                                                      output_depth)
         self._feedforward = outputs.FeedforwardOutput(self._config.node['feedforward_frame_id'])
         self._markers = self.create_publisher(MarkerArray, MARKER_TOPIC, 10)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)

@@ -87,8 +87,9 @@ class Fault:
     the fault (``input imu``, ``filter``) at ``level`` with ``keyword`` in its message or
     values; ``resume_s`` is the longest the output may stop after the window closes (or
     during it, when ``stops_output`` is false). ``workers`` (as
-    :class:`~tractor_pitch_ros.nodes.overload.Overload`) are started before the run and
-    closed after it.
+    :class:`~tractor_pitch_ros.nodes.overload.Overload`) are started before the run, told
+    its schedule when it begins (``go(injector)``: they wait for the window themselves, so
+    that they publish from its first instant) and closed after it.
     """
 
     name: str
@@ -101,7 +102,7 @@ class Fault:
     stops_output: bool = False
     resume_s: float = 0.2
     settle_s: float = 1.0
-    workers: Any = None  # publishers of its own: start(), wait_ready(), close()
+    workers: Any = None  # publishers of its own: start(), wait_ready(), go(), close()
     start_s: float = 0.0  # set by the schedule
 
 
@@ -332,6 +333,9 @@ class Injector:
         total_s = start
         t0 = self.t0 = time.monotonic()
         wall0_ns = self.wall0_ns = time.time_ns()
+        for fault in faults:
+            if fault.workers is not None:
+                fault.workers.go(self)
         first = self.messages[0][0]
         loop, index, active = 0, 0, None
         begun: set[int] = set()

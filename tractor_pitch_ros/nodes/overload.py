@@ -4,13 +4,14 @@ A real 10x overload of every input, from several publisher processes (``bench/fa
 One Python process re-sending each message ten times reaches about 2.5x of the standard
 rates and sends copies (same stamps). :class:`Overload` starts one publisher process per
 group of inputs (each its own rclpy context and node, same loopback domain: the IMU alone,
-since its stamps must arrive in order) before the fault run; when the overload's window
-opens (:meth:`Overload.fault`'s ``at_start``) the in-process injector falls silent and each
-process publishes its inputs' messages of the window at ``factor`` times their density:
-each message re-sent ``factor`` times, its stamp shifted by ``k * period / factor``
-(k = 0 .. factor - 1), so every message has a new distinct stamp, paced on the shared
-monotonic clock. The CDR bytes are the bag's, re-stamped in place (no serialisation).
-Each process reports how many messages it published per input and how late its last one was.
+since its stamps must arrive in order) before the fault run, and sends them the schedule as
+the run begins (:meth:`Overload.go`). When the overload's window opens the in-process
+injector falls silent and each process, which has slept until then, publishes its inputs'
+messages of the window at ``factor`` times their density: each message re-sent ``factor``
+times, its stamp shifted by ``k * period / factor`` (k = 0 .. factor - 1), so every message
+has a new distinct stamp, paced on the shared monotonic clock. The CDR bytes are the bag's,
+re-stamped in place (no serialisation). Each process reports how many messages it published
+per input and how late its last one was.
 """
 
 from __future__ import annotations
@@ -112,8 +113,7 @@ class Overload:
         """Return the scripted fault: the injector silent, the processes publishing."""
         self._fault = fi.Fault(
             f'{self.factor}x overload, distinct stamps, {duration_s:.0f} s', duration_s,
-            'filter', fi.OK, '', lambda _inj, _role, _raw: [], at_start=self._go,
-            settle_s=1.0, workers=self)
+            'filter', fi.OK, '', lambda _inj, _role, _raw: [], settle_s=1.0, workers=self)
         return self._fault
 
     def start(self) -> None:
@@ -133,7 +133,8 @@ class Overload:
         return all(c.poll(max(deadline - time.monotonic(), 0.0)) and c.recv() == 'ready'
                    for c in self._conns)
 
-    def _go(self, injector: fi.Injector) -> None:
+    def go(self, injector: fi.Injector) -> None:
+        """Send the processes the window and the run's clocks (as the run begins)."""
         fault = self._fault
         plan = {'t0': injector.t0, 'wall0_ns': injector.wall0_ns, 'span_ns': injector.span_ns,
                 'start_s': fault.start_s, 'end_s': fault.start_s + fault.duration_s,

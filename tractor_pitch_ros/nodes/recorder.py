@@ -55,8 +55,9 @@ class Records:
     recorder took it), ``published`` (the node's writer's ``source_timestamp``),
     ``received`` (this reader's ``received_timestamp``; both wall clock), ``stamp`` (its
     header stamp: the stamp of the IMU sample it answers, wall clock) and ``share`` (front
-    share, nan when undefined). ``diagnostics``: (arrival, ``published``, CDR bytes) of
-    each ``/diagnostics`` array.
+    share, nan when undefined). ``missed``: estimates the node's writer published that
+    never reached the recorder (the gaps in their publication sequence numbers).
+    ``diagnostics``: (arrival, ``published``, CDR bytes) of each ``/diagnostics`` array.
     """
 
     arrival: np.ndarray
@@ -64,6 +65,7 @@ class Records:
     received: np.ndarray
     stamp: np.ndarray
     share: np.ndarray
+    missed: int
     diagnostics: list[tuple[float, float, bytes]]
 
 
@@ -105,8 +107,9 @@ def _record(conn: Any) -> None:
                         break
                     into.append((time.monotonic_ns(), item[1], item[0]))
         t0_ns, wall0_ns = conn.recv()
-        rows = []
+        rows, sequence = [], []
         for mono, info, raw in taken[0]:
+            sequence.append(info['publication_sequence_number'])
             msg = deserialize_message(raw, JointState)
             share = msg.position[_SHARE] if len(msg.position) > _SHARE else math.nan
             rows.append((mono - t0_ns, info['source_timestamp'] - wall0_ns,
@@ -117,7 +120,9 @@ def _record(conn: Any) -> None:
         table[:, :4] *= 1e-9
         diag = [((mono - t0_ns) * 1e-9, (info['source_timestamp'] - wall0_ns) * 1e-9, raw)
                 for mono, info, raw in taken[1]]
-        conn.send(Records(*table.T, diag))
+        # One writer (the node's numeric output): its numbers count up by one, from 1.
+        missed = (max(sequence) - min(sequence) + 1 - len(set(sequence))) if sequence else 0
+        conn.send(Records(*table.T, missed, diag))
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
