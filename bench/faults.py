@@ -9,9 +9,13 @@ table (scenario, expected, observed, the longest callback the node reported in t
 windows), then the bad parameter files. ``long`` also runs a real 10x overload of every input
 for 3 s with distinct stamps, from publisher processes of its own
 (:mod:`~tractor_pitch_ros.nodes.overload`), and prints its figures: the rates injected and
-received per input, the node's output rate and longest gap during it, the time from its end
-until the output is back at the IMU rate and the front share back in its band
-(``--overload``: that scenario alone)::
+taken per input, the node's output rate and longest gap during it (by its publish times and
+at the recorder, a process of its own: :mod:`~tractor_pitch_ros.nodes.recorder`), the
+delays from an IMU sample's due time to its estimate's publishing and arrival, before and
+during it, the time from its end until the output is live again
+(:func:`~tractor_pitch_ros.nodes.recorder.recovery_s`, at the recorder and by the node's
+publish times) and the front share back in its band (``--overload``: that scenario
+alone)::
 
     python bench/faults.py [--short | --overload] [--qos-depth N] [--realtime-priority P]
                            [--out DIR]
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the node runs; before numpy
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -71,23 +76,24 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
     lines = ['injected (messages/s over the window): ' + ', '.join(
         f'{role} {hz:.0f}' for role, hz in sorted(injected.items()))
         + f'; last message {max(r["lag_s"] for r in overload.reports) * 1e3:.0f} ms late']
-    received: dict[str, list[float]] = {}
+    # What the node took: its inputs' received counters over the diagnostics windows that end
+    # inside the overload (the node's timer fires late under it: windows up to 2 s).
+    taken: dict[str, list[int]] = {}  # role: received counter of each report
+    stamps: list[float] = []  # node clock s of each report, arrivals in (start - 0.25, end]
     rejected: dict[str, dict[str, int]] = {}
-    published_count: list[tuple[float, int]] = []  # (node clock s, estimates published)
     before: dict[str, dict[str, int]] = {}
+    arrivals = [t for t, _ in run.diagnostics if start < t <= end]
     for t, array in run.diagnostics:
-        stamp_s = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
+        inside = start - 0.25 < t <= end
+        if inside:
+            stamps.append(array.header.stamp.sec + array.header.stamp.nanosec * 1e-9)
         for status in array.status:
             values = {kv.key: kv.value for kv in status.values}
-            if status.name.endswith(': filter') and start <= t <= end:
-                published_count.append((stamp_s, int(values['estimates_published'])))
-            if ': input ' not in status.name:
-                continue
             role = status.name.rsplit(' ', 1)[-1]
-            if role not in injected:
+            if ': input ' not in status.name or role not in injected:
                 continue
-            if start + 0.4 <= t <= end:  # a diagnostics window (0.2 s) inside the overload
-                received.setdefault(role, []).append(float(values['rate_hz']))
+            if inside:
+                taken.setdefault(role, []).append(int(values['received']))
             counts = {k[9:]: int(v) for k, v in values.items() if k.startswith('rejected.')}
             counts['lost'] = int(values['lost_estimated'])
             if t < start:
@@ -95,27 +101,26 @@ def overload_figures(run: fault_injection.Run, fault: fault_injection.Fault,
             elif t <= end + 1.0:
                 rejected[role] = {k: v - before.get(role, {}).get(k, 0)
                                   for k, v in counts.items()}
-    lines.append('taken by the node (rate_hz, median of its windows): ' + ', '.join(
-        f'{role} {np.median(hz):.0f}' for role, hz in sorted(received.items())))
+    span = stamps[-1] - stamps[0] if len(stamps) > 1 else math.nan
+    lines.append(f'taken by the node (its received counters over {span:.2f} s of its '
+                 f'diagnostics windows; reports during it: {len(arrivals)}, longest interval '
+                 f'{np.diff([start, *arrivals, end]).max():.2f} s for 0.2 s): ' + ', '.join(
+                     f'{role} {(c[-1] - c[0]) / span:.0f}' for role, c in sorted(taken.items())))
     lines.append('lost (estimated by the node) and rejected, from its start to 1 s after: '
                  + '; '.join(f'{role} ' + ', '.join(f'{k} {v}' for k, v in sorted(c.items())
                                                     if v)
                              for role, c in sorted(rejected.items()) if any(c.values())))
-    (t_a, n_a), (t_b, n_b) = (published_count[0], published_count[-1]) if published_count \
-        else ((0, 0), (1, 0))
     by_stamp = ((published >= start) & (published < end)).sum() / fault.duration_s
     lines.append(f'published by the node during it: {by_stamp:.0f} estimates/s by their '
-                 f'publish times ({(n_b - n_a) / max(t_b - t_a, 1e-9):.0f} /s by '
-                 f'estimates_published over its diagnostics\' stamps); received '
-                 f'{during.sum() / fault.duration_s:.0f} /s (IMU rate {IMU_HZ:.0f} Hz, '
-                 f'{IMU_HZ * overload.factor:.0f} Hz injected)')
+                 f'publish times, received {during.sum() / fault.duration_s:.0f} /s (IMU rate '
+                 f'{IMU_HZ:.0f} Hz, {IMU_HZ * overload.factor:.0f} Hz injected); estimates '
+                 f'published and never received by the recorder over the run: {rec.missed}')
     near = (published >= start) & (published < end + 0.5)
     gaps = np.diff(np.concatenate([[start], np.sort(published[near])]))
     near_rx = (times >= start) & (times < end + 0.5)
     gaps_rx = np.diff(np.concatenate([[start], times[near_rx]]))
     lines.append(f'longest output gap (start to 0.5 s after): {gaps.max():.3f} s published, '
-                 f'{gaps_rx.max():.3f} s received; estimates published and not received by '
-                 f'the recorder over the run: {rec.missed}')
+                 f'{gaps_rx.max():.3f} s received')
     quiet = (due > start - loop_s) & (due < start - 0.1)  # the loop before the overload
     lines.append(f'before it (median / p99 / max): node due -> publish '
                  f'{_ms(published[quiet] - due[quiet])}; publish -> recorder '

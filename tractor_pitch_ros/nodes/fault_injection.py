@@ -444,20 +444,22 @@ def judge(records: Records, diagnostics: list[tuple[float, DiagnosticArray]],
     """
     Check each fault against what the recorder took (module docstring).
 
-    ``diagnostics``: (arrival, array) of each ``/diagnostics`` array; every time in s from the
-    run's start.
+    The output's gaps are those of the node's publish times (the recorder's scheduling
+    aside). ``diagnostics``: (arrival, array) of each ``/diagnostics`` array; every time in
+    s from the run's start.
     """
     times, share = records.arrival, records.share
+    published = np.sort(records.published)
     outcomes = []
     for fault in faults:
         start, end = fault.start_s, fault.start_s + fault.duration_s
         close = end + fault.resume_s + 1.0
-        inside = (times >= start - 0.05) & (times <= close)
+        inside = (published >= start - 0.05) & (published <= close)
         # From the fault's start to its window's close (an output that never resumes counts).
         last_s = diagnostics[-1][0] if diagnostics else close
         tail = min(close, last_s)
-        resumed = bool(((times > end) & (times <= close)).any())
-        gaps = np.diff(np.concatenate([[start], times[inside], [tail]]))
+        resumed = bool(((published > end) & (published <= close)).any())
+        gaps = np.diff(np.concatenate([[start], published[inside], [tail]]))
         longest_gap = float(gaps.max()) if gaps.size else math.inf
         named, diagnosis, longest_cb, longest_cpu = False, '', 0.0, 0.0
         for received, array in diagnostics:
