@@ -537,7 +537,8 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
     and the shipped parameters otherwise (``parameters``: more ``name:=value``). ``spaced``:
     each fault starts after the previous one's front share was judged (its band judged
     clean; a loop of the bag per fault), else ``gap_s`` after the previous one ends (the
-    band judged where no other fault overlaps).
+    band judged where no other fault overlaps). The estimates are kept in
+    ``out/estimates.npy`` (rows: arrival, publish time, stamp, due time, front share).
     """
     messages = bag_messages(bag)
     loop_s = (messages[-1][0] - messages[0][0]) * 1e-9 + 0.002
@@ -571,12 +572,11 @@ def run_faults(bag: Path, out: Path, faults: list[Fault], gap_s: float = 1.5,
         if records is None:
             raise RuntimeError('the recorder of the estimates did not report')
         diagnostics = [(t, deserialize_message(raw, DiagnosticArray))
-                       for t, _, raw in records.diagnostics]
+                       for t, raw in records.diagnostics]
         outcomes = judge(records, diagnostics, faults, alive, loop_s, braking)
         due = due_times(records.stamp, records.published, injector.span_ns * 1e-9)
         np.save(out / 'estimates.npy', np.stack([records.arrival, records.published,
-                                                 records.received, records.stamp, due,
-                                                 records.share]))
+                                                 records.stamp, due, records.share]))
     finally:
         for w in workers:
             w.close()

@@ -9,11 +9,10 @@ estimates and ``/diagnostics`` arrays: it waits on a wait set of its two subscri
 at each wake, drains every message waiting (raw CDR, no executor, one wait per batch rather
 than per message). Per message it notes the arrival on the monotonic clock (shared by every
 process of the machine) and the middleware's message info: ``source_timestamp``, the wall
-time at which the node's writer published it, and ``received_timestamp``, the wall time at
-which this process's reader received it, so that the node's publish times are known
-whatever the recorder's own lag. At the end it decodes what the judging needs (the stamp of
-the IMU sample an estimate answers, its front share) and hands the records back through a
-pipe.
+time at which the node's writer published it (so that the node's publish times are known
+whatever the recorder's own lag), and the publication sequence number. At the end it
+decodes what the judging needs (the stamp of the IMU sample an estimate answers, its front
+share) and hands the records back through a pipe.
 
 :func:`recovery_s` is the definition of "the output is live again" after a fault.
 """
@@ -52,21 +51,20 @@ class Records:
     What the recorder took, times in s from the run's start (``t0``, ``wall0_ns``).
 
     Estimates, one entry each, in arrival order: ``arrival`` (monotonic clock, when the
-    recorder took it), ``published`` (the node's writer's ``source_timestamp``),
-    ``received`` (this reader's ``received_timestamp``; both wall clock), ``stamp`` (its
-    header stamp: the stamp of the IMU sample it answers, wall clock) and ``share`` (front
-    share, nan when undefined). ``missed``: estimates the node's writer published that
-    never reached the recorder (the gaps in their publication sequence numbers).
-    ``diagnostics``: (arrival, ``published``, CDR bytes) of each ``/diagnostics`` array.
+    recorder took it), ``published`` (the node's writer's ``source_timestamp``, wall
+    clock), ``stamp`` (its header stamp: the stamp of the IMU sample it answers, wall clock)
+    and ``share`` (front share, nan when undefined). ``missed``: estimates the node's writer
+    published that never reached the recorder (the gaps in their publication sequence
+    numbers).
+    ``diagnostics``: (arrival, CDR bytes) of each ``/diagnostics`` array.
     """
 
     arrival: np.ndarray
     published: np.ndarray
-    received: np.ndarray
     stamp: np.ndarray
     share: np.ndarray
     missed: int
-    diagnostics: list[tuple[float, float, bytes]]
+    diagnostics: list[tuple[float, bytes]]
 
 
 def _record(conn: Any) -> None:
@@ -113,13 +111,11 @@ def _record(conn: Any) -> None:
             msg = deserialize_message(raw, JointState)
             share = msg.position[_SHARE] if len(msg.position) > _SHARE else math.nan
             rows.append((mono - t0_ns, info['source_timestamp'] - wall0_ns,
-                         info['received_timestamp'] - wall0_ns,
                          msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                          - wall0_ns, share))
-        table = np.array(rows, dtype=float).reshape(-1, 5)
-        table[:, :4] *= 1e-9
-        diag = [((mono - t0_ns) * 1e-9, (info['source_timestamp'] - wall0_ns) * 1e-9, raw)
-                for mono, info, raw in taken[1]]
+        table = np.array(rows, dtype=float).reshape(-1, 4)
+        table[:, :3] *= 1e-9
+        diag = [((mono - t0_ns) * 1e-9, raw) for mono, _, raw in taken[1]]
         # One writer (the node's numeric output): its numbers count up by one, from 1.
         missed = (max(sequence) - min(sequence) + 1 - len(set(sequence))) if sequence else 0
         conn.send(Records(*table.T, missed, diag))
