@@ -1,10 +1,11 @@
-"""The definition of "the output is live again" after a fault (``recorder.recovery_s``)."""
+"""The definition of "the output is live again" after a fault, and the due times it uses."""
 
 import math
 
 import numpy as np
 import pytest
 
+from tractor_pitch_ros.nodes import fault_injection
 from tractor_pitch_ros.nodes.recorder import HOLD_S, LIVE_S, SEARCH_S, recovery_s
 
 PERIOD_S = 0.002  # the IMU's standard 500 Hz
@@ -65,3 +66,13 @@ def test_the_pairs_may_come_in_any_order_and_the_record_must_cover_the_hold():
     short = arrival < END_S + 0.4  # the record ends before a hold from the recovery
     assert math.isinf(recovery_s(due[short], arrival[short], END_S, PERIOD_S))
     assert math.isinf(recovery_s([], [], END_S, PERIOD_S))
+
+
+@pytest.mark.parametrize('loop', [0, 1, 3])
+@pytest.mark.parametrize('delay_s', [0.0005, 0.4])
+def test_the_due_time_undoes_the_injectors_loop_mapping(loop, delay_s):
+    # Injector.run publishes bag time t of loop L at t + L span, stamped t - L span.
+    span_s, t = 5.016, np.array([0.0, 1.25, 5.0])
+    stamp, due = t - loop * span_s, t + loop * span_s
+    found = fault_injection.due_times(stamp, due + delay_s, span_s)
+    np.testing.assert_allclose(found, due, atol=1e-12)
