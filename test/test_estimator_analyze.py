@@ -56,6 +56,23 @@ def test_analyze_writes_one_row_per_imu_sample_with_the_shared_columns_and_a_plo
     assert 'x real time' in capsys.readouterr().out
 
 
+def test_a_truth_with_a_text_column_is_overlaid(short_run, tmp_path, monkeypatch):
+    # A validation truth carries a text column (phase): the plot reads the columns it draws.
+    from tractor_pitch_ros.cli import analyze
+    folder, _, result = short_run
+    lines = (folder / 'truth.csv').read_text().splitlines()
+    (tmp_path / 'truth.csv').write_text('\n'.join(
+        [lines[0] + ',phase'] + [line + ',cruise' for line in lines[1:]]) + '\n')
+    (tmp_path / 'bag').symlink_to(folder / 'bag', target_is_directory=True)
+    summary = analyze._truth_beside(tmp_path / 'bag')
+    assert summary is not None and 'phase' not in summary
+    assert np.nanmax(summary['B_f_n']) > 1000.0
+    png = tmp_path / 'e.png'
+    assert main(['analyze', str(tmp_path / 'bag'), '--out', str(tmp_path / 'e.csv'),
+                 '--plot', str(png)]) == 0
+    assert png.stat().st_size > 10000
+
+
 def test_remapped_topics_give_the_same_estimates_from_sqlite3(short_run, tmp_path):
     folder, renamed, _ = short_run
     default, remapped = tmp_path / 'a.csv', tmp_path / 'b.csv'

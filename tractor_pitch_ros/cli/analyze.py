@@ -431,20 +431,24 @@ def _truth_beside(bag_path: Path) -> Optional[dict[str, np.ndarray]]:
 
 
 def _summarise_csv(path: Path) -> dict[str, np.ndarray]:
+    """Read the plotted columns of a truth CSV (others, such as a text ``phase``, skipped)."""
     summary = Decimated(PLOTTED_COLUMNS)
     try:
         with path.open(encoding='utf-8') as handle:
             keys = handle.readline().strip().split(',')
+            if 'time_s' not in keys:
+                raise ValueError('no time_s column')
+            wanted = [(i, k) for i, k in enumerate(keys) if k in PLOTTED_COLUMNS or k == 'time_s']
             while True:
                 lines = list(itertools.islice(handle, 8192))
                 if not lines:
                     break
-                table = np.array([[float(c) if c else np.nan for c in line.split(',')]
-                                  for line in lines if line.strip()], dtype=float)
-                table = table.reshape(-1, len(keys))
-                summary.add(table[:, keys.index('time_s')],
-                            {k: table[:, i] for i, k in enumerate(keys)})
-    except (OSError, ValueError) as err:
+                rows = [line.rstrip('\n').split(',') for line in lines if line.strip()]
+                table = np.array([[float(row[i]) if row[i] else np.nan for i, _ in wanted]
+                                  for row in rows], dtype=float).reshape(-1, len(wanted))
+                columns = {k: table[:, j] for j, (_, k) in enumerate(wanted)}
+                summary.add(columns['time_s'], columns)
+    except (OSError, ValueError, IndexError) as err:
         raise BagError(f'cannot read the truth {path}: {err}') from err
     return summary.summary()
 
