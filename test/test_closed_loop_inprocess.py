@@ -19,7 +19,7 @@ PARAMS = load_params().replace(driveline='4x4', brake_location='hub', pole_heigh
 
 
 def in_process_loop(controller, *, force_input=True):
-    """The 4x4 -0.5 g run in one process with rigid tyres: (truth, estimates)."""
+    """Run the 4x4 -0.5 g loop in one process with rigid tyres; return (truth, estimates)."""
     run = run_loop(PARAMS, ControllerSettings(mode=controller), rigid_tyres=True,
                    force_input=force_input)
     return run.truth, run.estimates
