@@ -38,21 +38,7 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 def ode_pitch(force_n: float, dt_s: float, steps: int = 4000) -> tuple[float, float]:
     """Integrate J phi'' + c phi' + k phi = -l F from rest (RK4): (phi, phi') after dt_s."""
-    j, k, c, arm = (MODEL.inertia_kg_m2, MODEL.pitch_stiffness_nm_rad,
-                    MODEL.pitch_damping_nms_rad, MODEL.wheelbase_m)
-
-    def f(y):
-        return np.array([y[1], (-arm * force_n - c * y[1] - k * y[0]) / j])
-
-    y = np.zeros(2)
-    h = dt_s / steps
-    for _ in range(steps):
-        k1 = f(y)
-        k2 = f(y + 0.5 * h * k1)
-        k3 = f(y + 0.5 * h * k2)
-        k4 = f(y + h * k3)
-        y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return float(y[0]), float(y[1])
+    return ode_pitch_piecewise([(force_n, dt_s)], sub_s=dt_s / steps)
 
 
 @pytest.mark.parametrize('dt_s', [0.002, 0.01, 0.1, 1.0])
