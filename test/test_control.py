@@ -22,7 +22,7 @@ def test_passive_commands_nothing():
 
 
 def test_pd_terms_add_up_below_saturation():
-    s = ControllerSettings(mode='feedback', pitch_integral_gain_n_rad_s=0.0)
+    s = ControllerSettings(mode='feedback', pitch_integral_gain_n_rad_s=0.0, pitch_settle_s=0.0)
     ctl = SuspensionController(s)
     u = ctl.update(0.0, 0.001, 0.01)
     assert u == pytest.approx(s.pitch_gain_n_rad * 0.001 + s.pitch_rate_gain_n_s_rad * 0.01)
@@ -46,7 +46,8 @@ def test_saturation_and_anti_windup(sign):
 
 def test_integral_removes_a_steady_error_and_is_limited():
     s = ControllerSettings(mode='feedback', pitch_gain_n_rad=0.0, pitch_rate_gain_n_s_rad=0.0,
-                           pitch_integral_gain_n_rad_s=1e6, force_limit_n=1000.0)
+                           pitch_integral_gain_n_rad_s=1e6, force_limit_n=1000.0,
+                           pitch_settle_s=0.0)
     ctl = SuspensionController(s)
     u = run(ctl, np.arange(0, 101) * DT, 0.001)
     # The command uses the integral up to the previous tick: 99 ticks after 100 samples.
@@ -111,7 +112,7 @@ def test_settings_are_validated(field, value):
                                        (math.nan, False)])
 def test_a_pitch_too_uncertain_to_act_on_drops_the_p_and_i_terms(std, acts):
     # A converging filter (after a start or a reset) reports its pitch with a large std.
-    s = ControllerSettings(mode='feedback', max_pitch_std_rad=0.005)
+    s = ControllerSettings(mode='feedback', max_pitch_std_rad=0.005, pitch_settle_s=0.0)
     ctl = SuspensionController(s)
     u = [ctl.update(k * DT, 0.01, 0.02, std) for k in range(10)]
     rate_only = s.pitch_rate_gain_n_s_rad * 0.02
@@ -148,3 +149,18 @@ def test_the_feedforward_leads_by_its_rate_while_it_changes(lead_s):
         ctl.set_feedforward(k * DT, 5000.0)
         u = ctl.update(k * DT, 0.0, 0.0)
     assert u == pytest.approx(5000.0, abs=1e-6)
+
+
+def test_the_pitch_is_acted_on_only_once_it_has_settled():
+    # After a start or a reset the filter's pitch converges: its std falls through the limit
+    # before the estimate is right. The P term waits pitch_settle_s; a std above the limit
+    # starts the wait again.
+    s = ControllerSettings(mode='feedback', pitch_rate_gain_n_s_rad=0.0,
+                           pitch_integral_gain_n_rad_s=0.0, pitch_settle_s=0.2)
+    ctl = SuspensionController(s)
+    u = [ctl.update(k * DT, 0.01, 0.0, 0.001) for k in range(150)]      # 0 - 0.298 s
+    first = next(k for k, v in enumerate(u) if v)
+    assert first * DT == pytest.approx(0.2)
+    assert u[-1] == pytest.approx(s.pitch_gain_n_rad * 0.01)
+    assert ctl.update(150 * DT, 0.01, 0.0, 0.02) == 0.0                  # too uncertain
+    assert ctl.update(151 * DT, 0.01, 0.0, 0.001) == 0.0                 # waits again

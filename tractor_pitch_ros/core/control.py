@@ -30,8 +30,9 @@ holds the integral, a NaN rate drops the D term.
 
 Confidence: an estimate whose std says it is not yet worth acting on (the filter converging
 after a start or a reset) is treated as undefined: a body pitch with a std above
-``max_pitch_std_rad`` as a NaN pitch, a feedforward with a std above ``max_feedforward_std_n``
-as a NaN feedforward (it does not fade in, or fades out).
+``max_pitch_std_rad``, or within it for less than ``pitch_settle_s`` yet, as a NaN pitch; a
+feedforward with a std above ``max_feedforward_std_n`` as a NaN feedforward (it does not
+fade in, or fades out).
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ class ControllerSettings:
     max_pitch_std_rad: float = num(0.005, 'rad', 'the estimated body pitch is used (P and I '
                                    'terms) only while its std is at most this', 0.0, 10.0,
                                    low_open=True)
+    pitch_settle_s: float = num(0.2, 's', 'the estimated body pitch is used only once its std '
+                                'has been within max_pitch_std_rad this long', 0.0, 60.0)
     max_feedforward_std_n: float = num(1000.0, 'N', 'the feedforward is taken only while its '
                                        'std is at most this', 0.0, 1.0e7, low_open=True)
 
@@ -98,6 +101,7 @@ class SuspensionController:
         self.feedforward_n = 0.0
         self.feedforward_rate_n_s = 0.0
         self._ff_time_s = -math.inf
+        self._pitch_good_since_s = math.inf
         self._last_s: float | None = None
         self._feedback = settings.mode in ('feedback', 'both')
         self._feedforward = settings.mode in ('feedforward', 'both')
@@ -121,7 +125,11 @@ class SuspensionController:
                pitch_std_rad: float = 0.0) -> float:
         """Return the command at ``t_s`` (always finite, within the force limit), N."""
         s = self.settings
-        if not pitch_std_rad <= s.max_pitch_std_rad:      # nan std: not known to be good
+        if not (math.isfinite(pitch_rad) and pitch_std_rad <= s.max_pitch_std_rad):
+            self._pitch_good_since_s = math.inf           # nan std: not known to be good
+        elif self._pitch_good_since_s == math.inf:
+            self._pitch_good_since_s = t_s
+        if not t_s - self._pitch_good_since_s >= s.pitch_settle_s:
             pitch_rad = math.nan
         dt = 0.0 if self._last_s is None else max(0.0, t_s - self._last_s)
         self._last_s = t_s
