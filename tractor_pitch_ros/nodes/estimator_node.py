@@ -217,9 +217,10 @@ class EstimatorNode(Node):
             sub = self.create_subscription(message_class(spec.msgtype), spec.name,
                                            self._callback(role), sensor_qos, raw=True)
             self._stats[role] = InputStats(topic=sub.topic_name)
-        self._timer = self.create_timer(
-            float(self._config.node['diagnostics_period_s']), self._publish_diagnostics,
-            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        period_s = float(self._config.node['diagnostics_period_s'])
+        self._diagnostics_period_ns = round(period_s * 1e9)
+        self._timer = self.create_timer(period_s, self._on_diagnostics_timer,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_pre_set_parameters_callback(self._check_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -350,6 +351,10 @@ class EstimatorNode(Node):
         finally:
             stats.longest_ns = max(stats.longest_ns, time.monotonic_ns() - receipt_ns)
             stats.longest_cpu_ns = max(stats.longest_cpu_ns, time.thread_time_ns() - cpu_ns)
+        if receipt_ns - self._window_start_ns >= self._diagnostics_period_ns:
+            # A report due while messages keep the executor busy goes out from here: under an
+            # overload the timer's event waits behind them (4 reports in 3 s instead of 15).
+            self._publish_diagnostics()
 
     def _handle(self, role: str, raw: bytes, stats: InputStats, receipt_ns: int) -> None:
         """Do the work of :meth:`_on_message`."""
@@ -466,6 +471,11 @@ class EstimatorNode(Node):
                                                   frame_id, node['marker_pitch_scale']))
 
     # --- diagnostics ----------------------------------------------------------------------
+
+    def _on_diagnostics_timer(self) -> None:
+        """Publish the report unless a message callback published one half a period ago."""
+        if time.monotonic_ns() - self._window_start_ns >= self._diagnostics_period_ns // 2:
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         now_ns = time.monotonic_ns()
