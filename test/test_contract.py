@@ -98,6 +98,17 @@ def test_imu_pitch_is_read_only_when_orientation_is_provided():
     assert imu_sample(imu()).accel_x_m_s2 == -4.9
 
 
+def test_a_driver_that_leaves_the_orientation_at_its_defaults_gives_none():
+    # Identity quaternion, all-zero covariance: what Imu() holds when a driver fills nothing.
+    from sensor_msgs.msg import Imu
+    untouched = Imu()
+    untouched.header.stamp.sec = 3
+    assert math.isnan(imu_sample(untouched).pitch_rad)
+    level = imu(0.0)                       # a level AHRS reading with its covariance given
+    level.orientation_covariance[0] = level.orientation_covariance[4] = 1e-6
+    assert imu_sample(level).pitch_rad == 0.0
+
+
 def test_every_role_of_the_contract_has_a_model_for_its_sample_type_in_the_same_order():
     from tractor_pitch_ros.bag.contract import INPUT_TOPICS
     from tractor_pitch_ros.core.models import INPUT_MODELS

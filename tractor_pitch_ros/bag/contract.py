@@ -198,7 +198,13 @@ def pitch_from_quaternion(x: float, y: float, z: float, w: float) -> float:
 
 
 def imu_sample(msg: Any, role: str = 'imu', origin_ns: int = 0) -> ImuSample:
-    """Decode an ``imu`` message; orientation counts only when its covariance says it exists."""
+    """
+    Decode an ``imu`` message; orientation counts only when its covariance says it exists.
+
+    REP-145 marks a missing orientation with ``orientation_covariance[0] = -1``; a driver
+    that leaves the message's defaults instead (the identity quaternion with an all-zero
+    covariance) is taken as having none too, and so is a quaternion that is not a unit one.
+    """
     ns = _check_stamp(role, msg) - origin_ns
     stamp = ns * 1e-9
     accel = float(msg.linear_acceleration.x)
@@ -208,7 +214,9 @@ def imu_sample(msg: Any, role: str = 'imu', origin_ns: int = 0) -> ImuSample:
                          reason='infinite_value')
     q = msg.orientation
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-    has_orientation = msg.orientation_covariance[0] != -1.0 and abs(norm - 1.0) < 1e-3
+    cov = msg.orientation_covariance
+    defaults = (q.w == 1.0 and q.x == q.y == q.z == 0.0 and not any(cov))
+    has_orientation = cov[0] != -1.0 and abs(norm - 1.0) < 1e-3 and not defaults
     pitch = pitch_from_quaternion(q.x, q.y, q.z, q.w) if has_orientation else math.nan
     return ImuSample(stamp, accel, gyro, pitch, ns)
 
