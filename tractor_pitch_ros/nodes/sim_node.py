@@ -43,12 +43,10 @@ from sensor_msgs.msg import Imu, JointState
 
 from tractor_pitch_ros.bag.contract import DEFAULT_JOINT_NAMES
 from tractor_pitch_ros.bag.writer import FRAME_ID, write_bag, write_truth_csv
-from tractor_pitch_ros.console import EXIT_USAGE
-from tractor_pitch_ros.core.errors import TractorPitchError
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.node_parameters import SIM_NODE, SIM_NODE_PARAMETERS
 from tractor_pitch_ros.nodes.ros_params import (
-    apply_realtime_priority, current_values, declare_fields, declare_table,
+    apply_realtime_priority, current_values, declare_fields, declare_table, run_node,
     warn_undeclared_overrides)
 from tractor_pitch_ros.sim.loop import LiveRow, live_run, live_truth
 from tractor_pitch_ros.sim.sensors import ImuStream, JointStream, SensorData, SpeedStream
@@ -251,40 +249,29 @@ def _sleep_until(deadline: float) -> None:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of the ``tractor_sim`` console script."""
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as err:
-        print(f'{SIM_NODE}: error: {str(err).split(", at ")[0]}', file=sys.stderr)
-        return EXIT_USAGE
     # The stepping thread and the executor's share the GIL: hand it over within 0.5 ms, so
     # that a command waits for the next step, not for Python's 5 ms switch interval.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    node = None
+    return run_node(SIM_NODE, SimNode, _serve, args)
+
+
+def _serve(node: SimNode) -> None:
+    """Serve the command subscription in a thread while :meth:`SimNode.run` steps the run."""
     # The events executor's queue is C++: a command costs the stepping thread less of the GIL
     # than the SingleThreadedExecutor's Python wait loop (the step falls behind less).
     executor = EventsExecutor()
+    executor.add_node(node)
     spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
+    spinner.start()
     try:
-        node = SimNode()
-        executor.add_node(node)
-        spinner.start()
         apply_realtime_priority(node)
         node.run()
         while not node.cfg['exit_when_done'] and rclpy.ok():
             time.sleep(0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except TractorPitchError as err:
-        print(f'{SIM_NODE}: error: {err}', file=sys.stderr)
-        return EXIT_USAGE
     finally:
         rclpy.try_shutdown()
-        if spinner.is_alive():
-            spinner.join(timeout=2.0)
+        spinner.join(timeout=2.0)
         executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-    return 0
 
 
 def _spin(executor: EventsExecutor) -> None:
