@@ -33,9 +33,12 @@ class EstimatorSettings:
     accel_noise_m_s2: float = num(0.03, 'm/s^2', 'accelerometer x white noise plus '
                                   'unmodelled vibration', 1e-5, 10.0)
     gyro_noise_rad_s: float = num(0.002, 'rad/s', 'gyro y white noise', 1e-6, 1.0)
-    orientation_noise_rad: float = num(5e-4, 'rad', 'white noise of the IMU\'s orientation '
-                                       'pitch (where its covariance marks it valid)',
-                                       1e-7, 1.0)
+    orientation_noise_rad: float = num(5e-4, 'rad', 'noise of the IMU\'s orientation pitch '
+                                       '(where its covariance marks it valid)', 1e-7, 1.0)
+    orientation_error_time_s: float = num(0.02, 's', 'correlation time of that noise (an '
+                                          'AHRS filters its output): each sample counts for '
+                                          'its interval of it, whatever the IMU rate',
+                                          1e-4, 10.0)
     radar_noise_m_s: float = num(0.02, 'm/s', 'radar ground speed white noise', 1e-5, 10.0)
     brake_noise_rel: float = num(0.01, '1', 'brake torque noise, share of the reading',
                                  0.0, 1.0)

@@ -5,7 +5,9 @@ The gyro's pitch rate drives the body pitch th in the prediction, th' = gyro - b
 trapezoid of the rates at the ends of the tick interval); the accelerometer's specific force
 is a row of the update, and so is the IMU's orientation pitch where the message has one
 (``orientation_covariance[0] != -1``, REP-145): theta_m = th + b_o, b_o the orientation's
-constant bias (mounting and alignment). Through the accelerometer's gravity term
+constant bias (mounting and alignment), its noise correlated over ``orientation_error_time_s``
+(each sample counts for its interval, so the information per second is the same at every
+IMU rate). Through the accelerometer's gravity term
 (-g sin th) the absolute pitch separates the accelerometer bias from the body pitch.
 """
 
@@ -16,13 +18,16 @@ from typing import Optional, Sequence
 
 from tractor_pitch_ros.core.ekf import Rows
 from tractor_pitch_ros.core.measurements import ImuSample
-from tractor_pitch_ros.core.models.base import InputModel, Prior, SensorFacts
+from tractor_pitch_ros.core.models.base import InputModel, Prior, SampleInterval, SensorFacts
+from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.core.state import KN, MRAD, X
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
 ACCEL_IDX = (X.F, X.th, X.ba, X.Fd)
 ORIENTATION_IDX = (X.th, X.bo)
+RATE_HZ = 500.0
+"""Standard-profile IMU rate (the orientation's correlated noise, see SampleInterval)."""
 MAX_ORIENTATION_PITCH_RAD = 0.5
 """An orientation pitch beyond this (29 deg) is not a tractor's body pitch: not used."""
 _F, _FD, _TH, _BA, _BO = X.F, X.Fd, X.th, X.ba, X.bo
@@ -77,6 +82,11 @@ class ImuModel(InputModel):
     sample_type = ImuSample
     stale_setting = 'stale_imu_s'
 
+    def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
+        """Bind the constants; the orientation noise's correlation by the samples' intervals."""
+        super().__init__(vehicle, settings)
+        self._orientation_interval = SampleInterval(settings.orientation_error_time_s, RATE_HZ)
+
     def check(self, sample: ImuSample) -> Optional[str]:
         """Refuse a sample whose acceleration or rate is not finite or out of range."""
         s = self.settings
@@ -98,6 +108,6 @@ class ImuModel(InputModel):
         facts.orientation_recent = abs(pitch) <= MAX_ORIENTATION_PITCH_RAD  # nan: false
         if facts.orientation_recent:
             value, idx, jac = orientation_model(prior.x, age_s, prior.gyro_rate_mrad_s)
-            rows.add(idx, jac, pitch / MRAD - value, (s.orientation_noise_rad / MRAD) ** 2,
-                     self.role)
+            rows.add(idx, jac, pitch / MRAD - value, (s.orientation_noise_rad / MRAD) ** 2
+                     * self._orientation_interval.factor(sample.stamp_s), self.role)
         return None
