@@ -107,14 +107,15 @@ def test_reported_std_are_consistent_with_the_errors_over_seeded_runs(ratio_sd):
     # With the slip stiffness ratio known exactly (sd 0) the std are the filter's own; the
     # default sd of an undeclared pair of tyres (0.4) adds what a ratio other than the
     # declared one would shift, so on these tyres (ratio 1, the declared one) the split's
-    # std are conservative: NEES at most the band's top. The pitch's std carry the pitch
-    # stiffnesses' uncertainty (seeds 1-4: pitch NEES 0.76, 1.66 without it).
+    # std are conservative: NEES at most the band's top (the body pitch's too: it leans on
+    # the split through the pitch model). The pitch's std carry the pitch stiffnesses'
+    # uncertainty (seeds 1-4: pitch NEES 0.76, 1.66 without it).
     settings = None if ratio_sd is None else EstimatorSettings(slip_stiffness_ratio_sd=ratio_sd)
     runs = [case('production', 'brake', -0.5, seed, settings=settings) for seed in range(1, 5)]
     summary = report.summarise('production', runs)
     for name in ('bf_share', 'hsf_100_m', 'pitch_deg', 'pitch_pred_deg'):
         q = summary[name]
-        low = q['nees_low'] if settings is not None or name == 'pitch_deg' else 0.0
+        low = q['nees_low'] if settings is not None else 0.0
         assert low <= q['nees'] <= q['nees_high'], f'{name}: NEES {q["nees"]:.2f}'
         assert q['cover2'] >= 0.75, f'{name}: 2-std coverage {q["cover2"]:.2f}'
     assert 0.02 < summary['nis']['per_dof'] < 2.0
@@ -137,6 +138,20 @@ def test_the_share_std_covers_a_front_rear_slip_stiffness_ratio_nobody_declared(
     assert share_nees(run) <= 1.5
     assert run.health.weakly_observable
     assert 'front/rear slip stiffness ratio unknown' in run.health.weakly_observable[0]
+
+
+@pytest.mark.slow
+def test_the_body_pitch_std_carries_the_split_an_undeclared_ratio_moves():
+    # The body pitch leans on the pitch model, fed by the split, which rests on the
+    # front/rear slip stiffness ratio: the ratio's B_f term reaches the pitch along their
+    # posterior correlation. Ratio 0.6, seeds 0-3: pitch NEES 0.40, 1.26 without it.
+    nees = {}
+    for sd in (None, 0.0):
+        settings = None if sd is None else EstimatorSettings(slip_stiffness_ratio_sd=sd)
+        runs = [report.run_case('production', 'brake', -0.5, seed, slip_stiffness_ratio=0.6,
+                                settings=settings) for seed in range(4)]
+        nees[sd] = np.mean([pitch_nees(run) for run in runs])
+    assert nees[None] <= 0.6 and nees[0.0] >= 1.0
 
 
 @pytest.mark.slow
@@ -232,10 +247,10 @@ def test_the_pitch_std_carries_the_pitch_stiffnesses_uncertainty():
     # The filter's body pitch leans on the pitch model (Eqs. 25, 39), and with the IMU's
     # orientation so does the orientation bias it learns: over 8 seeds the pitch NEES is
     # 1.58 without the stiffnesses' uncertainty carried (seeds 3, 5, 6: 5.2, 3.1, 2.8) and
-    # 0.54 with it.
+    # 0.54 with it (the slip stiffness ratio's term left out, as where the ratio is known).
     nees = {}
-    for sd in (None, 0.0):
-        settings = None if sd is None else EstimatorSettings(pitch_stiffness_sd=sd)
+    for sd in (0.1, 0.0):
+        settings = EstimatorSettings(pitch_stiffness_sd=sd, slip_stiffness_ratio_sd=0.0)
         runs = [case('ahrs', 'brake', -0.5, seed, settings=settings) for seed in range(8)]
         nees[sd] = np.mean([pitch_nees(run) for run in runs])
-    assert nees[None] <= 1.5 < nees[0.0]
+    assert nees[0.1] <= 1.5 < nees[0.0]

@@ -227,12 +227,13 @@ class Outputs:
         cache = self._std_cache
         zi = FORCE_IDX
         amat = self._force_rows
+        ratio_var = self._ratio_variance_kn2()
         if cache is not None and cache[0] == cov_updates:
             sub, cov = cache[1], cache[2]
         else:
             # (B_f, B_r, M_f') = A z with z = (F, Bf, Mbf): covariance A S A'.
             sub = [[p.item(i, j) for j in zi] for i in zi]
-            sub[1][1] += self._ratio_variance_kn2()
+            sub[1][1] += ratio_var
             s0, s1, s2 = sub
             asub = [[a0 * s0[j] + a1 * s1[j] + a2 * s2[j] for j in range(3)]
                     for a0, a1, a2 in amat]
@@ -247,7 +248,8 @@ class Outputs:
             cov_updates, sub, cov, line_std,
             math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
             math.sqrt(max(cov[2][2], 0.0)),
-            math.degrees(math.sqrt(max(p.item(_TH, _TH), 0.0)) * MRAD),
+            math.degrees(math.sqrt(max(p.item(_TH, _TH), 0.0) + ratio_var * (
+                p.item(_TH, _BF) / p.item(_BF, _BF)) ** 2) * MRAD),
             # The prediction's error against the body pitch: its forces' and the pitch
             # model's own (the state p_e).
             math.degrees(math.hypot(_quad_sd(self._pred_coef, cov),
