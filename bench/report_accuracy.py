@@ -21,8 +21,8 @@ Usage: ``python bench/report_accuracy.py [SEEDS]`` (default 50; the test suite u
 settings ``--set`` changes), one markdown row per cell (beside
 ``bench/report_blind.py``, the same cells on the blind truth): median / 90th percentile over
 the seeds of the steady-phase p95 |error| of bf_share, alpha, hsf_100_m (mm) and pitch_deg,
-the 2-sigma coverage of the share and the pitch, the share's NEES (mean over seeds) and its
-reported std (median over the seeds of the steady phase's median).
+the 2-sigma coverage of the share and the pitch, and for each of the two its NEES (mean over
+seeds) and its reported std (median over the seeds of the steady phase's median).
 Rates ``bus`` are IMU 100 Hz, wheel speeds and brake torque 50 Hz, radar 20 Hz; ``iso``
 is that with 10 Hz wheel-based and radar speeds. Corner cells fix one constant error at
 +-2 sigma of the standard profile (the others drawn from the seed).
@@ -57,6 +57,10 @@ for _name, _rates in (('bus', dict(imu_rate_hz=100.0, brake_rate_hz=50.0, wheel_
                                    hub_rate_hz=100.0, radar_rate_hz=10.0))):
     PROFILES.setdefault(_name, dataclasses.replace(PROFILES['standard'], **_rates))
     sim_run.SURFACES.setdefault(_name, sim_run.SURFACES['standard'])
+    # The same rates with the wheel speeds' pulses counted over each sample interval.
+    PROFILES.setdefault(f'{_name}-window',
+                        dataclasses.replace(PROFILES[_name], encoder_window=1.0))
+    sim_run.SURFACES.setdefault(f'{_name}-window', sim_run.SURFACES['standard'])
 
 QUANTITIES = (('bf_share', 'bf_share'), ('alpha', 'alpha'), ('hsf_100_m', 'hsf_100_m'),
               ('pitch_deg', 'pitch_deg'), ('pitch_pred_deg', 'pitch_deg'))
@@ -213,6 +217,10 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     '-0.5g bus': dict(accel_g=-0.5, profile='bus'),
     '-0.3g bus': dict(accel_g=-0.3, profile='bus'),
     '-0.5g iso': dict(accel_g=-0.5, profile='iso'),
+    **{f'-0.5g {rates} counted{declared}': dict(
+        accel_g=-0.5, profile=f'{rates}-window',
+        declared=dict(wheel_speed_window=1.0) if declared else {})
+       for rates in ('bus', 'iso') for declared in ('', ' declared')},
     '-0.15g standard': dict(accel_g=-0.15),
     '-0.6g standard': dict(accel_g=-0.6),
     '-0.5g instrumented': dict(accel_g=-0.5, sensors='instrumented'),
@@ -239,7 +247,11 @@ ENVELOPE: dict[str, dict[str, Any]] = {
 def envelope_cell(cell: dict[str, Any], seeds: int,
                   settings: Optional[EstimatorSettings] = None) -> str:
     """One markdown row: median / 90th pct of e95 over seeds, 2-sigma coverage, share NEES."""
-    cell = dict(cell, settings=settings)
+    cell = dict(cell)
+    declared = cell.pop('declared', {})
+    if declared:
+        settings = dataclasses.replace(settings or EstimatorSettings(), **declared)
+    cell['settings'] = settings
     sensors = cell.pop('sensors', 'production')
     accel = cell.pop('accel_g')
     manoeuvre = cell.pop('manoeuvre', 'brake')
@@ -259,12 +271,12 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
         z = np.concatenate([r.errors[name] / r.stds[name] for r in runs])
         z = z[np.isfinite(z)]
         cells.append(f'{np.mean(np.abs(z) <= 2.0):.2f}' if z.size else '-')
-    nees = [np.nanmean((r.errors['bf_share'] / r.stds['bf_share']) ** 2) for r in runs
-            if np.isfinite(r.errors['bf_share']).any()]
-    cells.append(f'{np.mean(nees):.2f}' if nees else '-')
-    stds = [np.nanmedian(r.stds['bf_share']) for r in runs
-            if np.isfinite(r.stds['bf_share']).any()]
-    cells.append(f'{np.median(stds):.3f}' if stds else '-')
+    for name in ('bf_share', 'pitch_deg'):
+        nees = [np.nanmean((r.errors[name] / r.stds[name]) ** 2) for r in runs
+                if np.isfinite(r.errors[name]).any()]
+        cells.append(f'{np.mean(nees):.2f}' if nees else '-')
+        stds = [np.nanmedian(r.stds[name]) for r in runs if np.isfinite(r.stds[name]).any()]
+        cells.append(f'{np.median(stds):.3f}' if stds else '-')
     return ' | '.join(cells)
 
 
@@ -279,8 +291,8 @@ def envelope(seeds: int, only: Optional[list[str]],
                    if getattr(settings, f.name) != f.default}
         print(f'estimator settings changed: {changed}\n')
     print('| cell | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov pitch | '
-          'NEES share | std share |')
-    print('|---|---|---|---|---|---|---|---|---|')
+          'NEES share | std share | NEES pitch | std pitch deg |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
     for name, cell in ENVELOPE.items():
         if only and name not in only:
             continue

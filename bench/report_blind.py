@@ -15,6 +15,7 @@ time, because analyze's ``time_s`` is absolute and rounded to the second on thes
 
     python bench/report_blind.py --seeds 6 --cases core
     python bench/report_blind.py --seeds 6 --cases all --workers 2 --keep /tmp/blind_runs
+    python bench/report_blind.py --seeds 6 --only '-0.5g iso' --set wheel_speed_window=1
 """
 
 from __future__ import annotations
@@ -75,7 +76,19 @@ def environment() -> dict[str, str]:
     return env
 
 
-def run_case(args: list[str], seed: int, work: Path) -> dict[str, object] | str:
+def declare(config: Path, settings: dict[str, float]) -> Path:
+    """Write ``config`` with estimator ``settings`` added to its parameters; its path."""
+    import yaml
+    data = yaml.safe_load(config.read_text(encoding='utf-8'))
+    section = next(iter(data.values()))['ros__parameters']
+    section.update(settings)
+    out = config.with_name('config_declared.yaml')
+    out.write_text(yaml.safe_dump(data, sort_keys=False), encoding='utf-8')
+    return out
+
+
+def run_case(args: list[str], seed: int, work: Path,
+             settings: dict[str, float] | None = None) -> dict[str, object] | str:
     """Generate, analyze and score one run; a string is the failure message."""
     out = work / f'seed{seed}'
     env = environment()
@@ -84,9 +97,10 @@ def run_case(args: list[str], seed: int, work: Path) -> dict[str, object] | str:
                          env=env, capture_output=True, text=True, check=False)
     if gen.returncode != 0:
         return f'blind_truth failed: {gen.stderr.strip().splitlines()[-1:]}'
+    config = declare(out / 'config.yaml', settings) if settings else out / 'config.yaml'
     est = out / 'est.csv'
     ana = subprocess.run([sys.executable, '-m', 'tractor_pitch_ros.cli', 'analyze',
-                          str(out / 'bag'), '--config', str(out / 'config.yaml'), '--out',
+                          str(out / 'bag'), '--config', str(config), '--out',
                           str(est), '--no-progress'],
                          env=env, capture_output=True, text=True, check=False)
     if ana.returncode != 0:
@@ -169,7 +183,13 @@ def main() -> int:
     p.add_argument('--only', nargs='*', default=None, help='case names to run')
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
+    p.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
+                   help='estimator settings the configuration declares beside the truth\'s')
     args = p.parse_args()
+    try:
+        settings = {k: float(v) for k, v in (item.split('=', 1) for item in args.set)}
+    except ValueError:
+        p.error(f'--set takes NAME=VALUE with a number, got {" ".join(args.set)}')
     cases = dict(CORE, **(MORE if args.cases == 'all' or args.only else {}))
     if args.only:
         unknown = sorted(set(args.only) - set(cases))
@@ -183,9 +203,12 @@ def main() -> int:
             work = base / f'case{ci:02d}'
             jobs.append((name, cargs, seed, work))
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        results = list(pool.map(lambda j: (j[0], j[2], run_case(j[1], j[2], j[3])), jobs))
+        results = list(pool.map(lambda j: (j[0], j[2], run_case(j[1], j[2], j[3], settings)),
+                                jobs))
     print(f'{args.seeds} seeds per case; steady-phase p95 |error|, median / 90th percentile '
           'over seeds; cov = 2-sigma coverage (median over seeds)\n')
+    if settings:
+        print(f'declared beside the truth\'s configuration: {settings}\n')
     print('| case | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov alpha | '
           'cov hsf | cov pitch |')
     print('|---|---|---|---|---|---|---|---|---|')

@@ -1,5 +1,6 @@
 """Each measurement model's Jacobian against central finite differences over a grid of states."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,6 +14,7 @@ from tractor_pitch_ros.core.models import INPUT_MODELS, ROLE_ORDER
 from tractor_pitch_ros.core.models.base import Prior, SensorFacts
 from tractor_pitch_ros.core.models.pseudo import PseudoMeasurements
 from tractor_pitch_ros.core.models.suspension_force import SuspensionForceSample
+from tractor_pitch_ros.core.models.wheel_torque import WheelTorqueModel
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import (
     N_STATES, STATE, STATE_NAMES, X, prior_covariance, prior_mean)
@@ -168,3 +170,26 @@ def test_the_compliance_prior_follows_the_declared_slip_stiffness_ratio(ratio):
     relative[X.cf], relative[X.cr] = 1.0 / mean[X.cf], -1.0 / mean[X.cr]
     assert math.sqrt(relative @ cov @ relative) == pytest.approx(0.2)
     assert np.all(np.linalg.eigvalsh(cov) > 0.0)
+
+
+@pytest.mark.parametrize('window', [0.5, 1.0])
+def test_a_counted_wheel_speed_stands_for_the_middle_of_its_span(window):
+    # Pulses counted over a share of the 0.1 s since the previous sample give the mean
+    # speed over that span: the rows are those of an instant sample half the span older.
+    vehicle = VehicleModel.from_params(load_params())
+    previous = dataclasses.replace(SAMPLES['wheel_torque'], stamp_s=0.9)
+
+    def rows_of(settings: EstimatorSettings, age_s: float):
+        def add(prior: Prior, rows: Rows) -> None:
+            model = WheelTorqueModel(vehicle, settings)
+            assert model.assimilate(previous, 0.0, prior, SensorFacts(), Rows()) is None
+            assert model.assimilate(SAMPLES['wheel_torque'], age_s, prior, SensorFacts(),
+                                    rows) is None
+        return add
+
+    counted = rows_of(EstimatorSettings(wheel_speed_window=window), 0.0)
+    aged = rows_of(EstimatorSettings(), 0.05 * window)
+    for x in grid_of_states(6, seed=3):
+        for got, expected in zip(model_rows(counted, x), model_rows(aged, x)):
+            np.testing.assert_allclose(got, expected, rtol=1e-12)
+        assert_jacobian_matches(counted, x, AGED_TOLERANCE['wheel_torque'])

@@ -14,6 +14,7 @@ from tractor_pitch_ros.sim.manoeuvres import (
     Manoeuvre, manoeuvre_from_mapping, paper_braking, traction)
 from tractor_pitch_ros.sim.run import build_model, simulate, truth_table
 from tractor_pitch_ros.sim.tractor import SimParams, TractorModel
+from tractor_pitch_ros.sim.sensors import _EncoderTrack, _encoder_speed
 from tractor_pitch_ros.sim.tyres import ASPHALT, FIELD_SOIL, TyreParams, longitudinal_force_n
 
 
@@ -230,3 +231,17 @@ def test_a_softer_front_tyre_takes_a_smaller_share_of_the_braking():
         steady = (truth['time_s'] > 3.0) & (truth['time_s'] < 4.0)
         shares[ratio] = float(np.mean(truth['bf_share'][steady]))
     assert shares[0.6] < shares[1.0] - 0.05 < shares[1.6] - 0.05
+
+
+@pytest.mark.parametrize('window_s', [0.0, 0.1])
+def test_an_encoder_counting_over_its_window_reads_the_speed_of_the_window_middle(window_s):
+    # A wheel decelerating at 5 rad/s^2, 100 pulses a turn, sampled at 10 Hz: the speed of
+    # the last pulse interval lags by 0.5-1.5 pulses (up to ~6 ms); the pulses counted over the
+    # 0.1 s before each sample give its middle's speed (0.05 s back: 0.25 rad/s higher).
+    t = np.arange(0.0, 2.0, 1e-3)
+    spin = 20.0 - 5.0 * t
+    track = _EncoderTrack()
+    track.extend(t, 20.0 * t - 2.5 * t ** 2)
+    t_samples = np.arange(0.5, 1.55, 0.1)
+    speed = _encoder_speed(t, track, spin, t_samples, 100.0, 0.3, window_s)
+    np.testing.assert_allclose(speed, 20.0 - 5.0 * (t_samples - 0.5 * window_s), atol=0.04)

@@ -39,11 +39,16 @@ def scenario(sensor_set: str, seed: int = 5, profile=NO_WHITE_NOISE):
     return dataclasses.replace(setup, sensor_profile=profile)
 
 
+# Pulses counted over each 0.1 s wheel speed sample (an ISO 11783-like bus ECU).
+COUNTED = dataclasses.replace(NO_WHITE_NOISE, wheel_rate_hz=10.0, encoder_window=1.0)
+
+
 @functools.lru_cache(maxsize=None)
-def slices(sensor_set: str, slice_s: float, white_noise: bool = False) -> list:
+def slices(sensor_set: str, slice_s: float, white_noise: bool = False,
+           counted: bool = False) -> list:
     """Return the slices of the short day with seed 5 (computed once per module)."""
-    return list(scenario(sensor_set, profile=STANDARD if white_noise else NO_WHITE_NOISE)
-                .slices(slice_s))
+    profile = COUNTED if counted else STANDARD if white_noise else NO_WHITE_NOISE
+    return list(scenario(sensor_set, profile=profile).slices(slice_s))
 
 
 def streams(data) -> dict[str, np.ndarray]:
@@ -57,9 +62,11 @@ def streams(data) -> dict[str, np.ndarray]:
     return out
 
 
-@pytest.mark.parametrize('sensor_set', ['production', 'instrumented'])
-def test_slices_of_any_length_give_the_sensors_of_the_whole_run(sensor_set):
-    whole, sliced = slices(sensor_set, 600.0), slices(sensor_set, 10.0)
+@pytest.mark.parametrize('sensor_set,counted', [
+    ('production', False), ('instrumented', False), ('production', True)])
+def test_slices_of_any_length_give_the_sensors_of_the_whole_run(sensor_set, counted):
+    whole = slices(sensor_set, 600.0, counted=counted)
+    sliced = slices(sensor_set, 10.0, counted=counted)
     assert (len(whole), len(sliced)) == (1, 4)
     a, b = streams(whole[0].sensors), streams(concatenate_sensors([s.sensors for s in sliced]))
     assert a.keys() == b.keys()
@@ -67,7 +74,8 @@ def test_slices_of_any_length_give_the_sensors_of_the_whole_run(sensor_set):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     # The encoders saw the wheels stop: quantised speeds, zero at rest, across the slices.
     speeds = a['wheel_torque.velocity'][:, 0][np.isfinite(a['wheel_torque.velocity'][:, 0])]
-    assert (speeds == 0.0).sum() > 100 and np.unique(speeds).size > 100
+    least = 10 if counted else 100      # 10 Hz samples: a tenth as many
+    assert (speeds == 0.0).sum() > least and np.unique(speeds).size > 5 * least
     for key in TRUTH_COLUMNS:
         np.testing.assert_array_equal(
             whole[0].truth[key], np.concatenate([s.truth[key] for s in sliced]), err_msg=key)

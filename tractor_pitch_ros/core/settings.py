@@ -60,6 +60,12 @@ class EstimatorSettings:
                                   'part', 0.0, 1.0)
     wheel_speed_noise_rad_s: float = num(0.05, 'rad/s', 'wheel spin noise per wheel '
                                          '(encoder quantisation)', 1e-5, 100.0)
+    wheel_speed_window: float = num(0.0, '1', 'span of each wheel speed sample\'s mean, as a '
+                                    'share of the interval since the previous sample (0: '
+                                    'one pulse interval, about an instant; 1: the pulses '
+                                    'counted over the whole interval, as bus ECUs report '
+                                    'it): the sample is dated back by half its span',
+                                    0.0, 1.0)
     torque_balance_noise_nm: float = num(30.0, 'N m', 'model error of the axle torque '
                                          'balance at the hub input (wheel inertia, losses)',
                                          0.01, 1e5)

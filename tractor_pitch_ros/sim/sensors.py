@@ -85,6 +85,10 @@ class SensorProfile:
     wheel_noise_rad_s: float = num(0.01, 'rad/s', 'wheel speed white noise', 0.0, 10.0)
     encoder_pulses: float = num(100.0, '1', 'encoder pulses per wheel revolution (0: ideal)',
                                 0.0, 1.0e5)
+    encoder_window: float = num(0.0, '1', 'span over which a wheel speed sample counts the '
+                                'pulses, as a share of the sample interval (0: the last '
+                                'pulse interval; 1: every pulse since the previous sample, '
+                                'as a bus ECU reports it)', 0.0, 1.0)
     radar_rate_hz: float = num(50.0, 'Hz', 'radar ground speed rate (and wheel_slip rate)',
                                1.0, 5000.0)
     radar_noise_m_s: float = num(0.02, 'm/s', 'radar white noise', 0.0, 10.0)
@@ -237,34 +241,50 @@ class _EncoderTrack:
         self.peak, self.rows = float(running[-1]), self.rows + angle.size
         self.t, self.mono = np.concatenate([self.t, t]), np.concatenate([self.mono, mono])
 
-    def trim(self, pitch: float) -> None:
+    def trim(self, pitch: float, window_s: float = 0.0) -> None:
         """Drop the rows no later edge lookup reaches (``pitch`` 0: ideal encoder)."""
         if pitch == 0.0:
             keep = self.mono.size - 1
         else:
             keep = max(0, int(np.searchsorted(self.mono, self.mono[-1] - 3.0 * pitch)) - 1)
+            if window_s > 0.0:
+                keep = min(keep, max(0, int(np.searchsorted(
+                    self.t, self.t[-1] - window_s)) - 1))
         self.t, self.mono = self.t[keep:], self.mono[keep:]
 
 
 def _encoder_speed(t: np.ndarray, track: _EncoderTrack, spin: np.ndarray,
-                   t_samples: np.ndarray, pulses: float, phase: float) -> np.ndarray:
+                   t_samples: np.ndarray, pulses: float, phase: float,
+                   window_s: float = 0.0) -> np.ndarray:
     """
-    Mean speed over the last full pulse interval before each sample (edge timing).
+    Mean speed over the pulses of each sample's window (edge timing).
 
-    Edge instants come from the wheel angle, interpolated linearly between truth rows
-    (at 4 ms and 30 rad/s the timing error is below 1 us, the timer's resolution).
+    ``window_s`` 0: the last full pulse interval before the sample; else the pulses whose
+    edges fall within the ``window_s`` before it, over the time between the first and the
+    last of them (the last pulse interval where fewer than two). Edge instants come from the
+    wheel angle, interpolated linearly between truth rows (at 4 ms and 30 rad/s the timing
+    error is below 1 us, the timer's resolution).
     """
     true = np.interp(t_samples, t, spin)
     if pulses == 0.0:
         return true
     pitch = 2.0 * np.pi / pulses
     mono, t_mono, start = track.mono, track.t, track.start
-    counts = np.floor((np.interp(t_samples, t_mono, mono) - start) / pitch - phase)
-    edge = np.interp(start + (counts + phase) * pitch, mono, t_mono)
-    before = np.interp(start + (counts - 1.0 + phase) * pitch, mono, t_mono)
-    edge, before = np.round(edge * 1e6) * 1e-6, np.round(before * 1e6) * 1e-6
+
+    def count_at(times: np.ndarray) -> np.ndarray:
+        return np.floor((np.interp(times, t_mono, mono) - start) / pitch - phase)
+
+    def edge_of(count: np.ndarray) -> np.ndarray:
+        return np.round(np.interp(start + (count + phase) * pitch, mono, t_mono) * 1e6) * 1e-6
+
+    counts = count_at(t_samples)
+    first = counts - 1.0
+    if window_s > 0.0:
+        first = np.minimum(first, count_at(t_samples - window_s) + 1.0)
+    edge, before = edge_of(counts), edge_of(first)
     with np.errstate(divide='ignore', invalid='ignore'):
-        speed = np.where((counts >= 1.0) & (edge > before), pitch / (edge - before), true)
+        speed = np.where((first >= 0.0) & (edge > before),
+                         (counts - first) * pitch / (edge - before), true)
     # No edge for a long time means the wheel (nearly) stands still.
     return np.where(t_samples - edge > 0.25, 0.0, speed)
 
@@ -347,12 +367,14 @@ class SensorSlicer:
         pitch_rad = 2.0 * np.pi / profile.encoder_pulses if profile.encoder_pulses else 0.0
         for axle, track in enumerate(self._tracks):
             track.extend(truth['time_s'], angles[:, axle])
+        window_s = profile.encoder_window / profile.wheel_rate_hz
         for i in range(4):
             axle = 0 if i < 2 else 1
             speeds[:, i] = _encoder_speed(t, self._tracks[axle], spins[axle], t_wheel,
-                                          profile.encoder_pulses, errors.encoder_phase[i])
+                                          profile.encoder_pulses, errors.encoder_phase[i],
+                                          window_s)
         for track in self._tracks:
-            track.trim(pitch_rad)
+            track.trim(pitch_rad, window_s)
         speeds += profile.wheel_noise_rad_s * rng.standard_normal(speeds.shape)
         if self.instrumented:
             t_hub = sample_times(end, profile.hub_rate_hz, after)

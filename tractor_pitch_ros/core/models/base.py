@@ -116,13 +116,17 @@ class SampleInterval:
         self.nominal_s = min(1.0 / nominal_rate_hz, correlation_s)
         self.last_s = -math.inf
 
-    def factor(self, stamp_s: float) -> float:
-        """Correlation factor of a sample stamped ``stamp_s``: correlation / interval >= 1."""
+    def advance(self, stamp_s: float) -> float:
+        """Take the sample stamped ``stamp_s``; return the interval it stands for, s."""
         interval = stamp_s - self.last_s
         self.last_s = stamp_s           # time going backwards (a replay) starts afresh
         if not 1e-5 <= interval <= self.correlation_s:
             interval = self.nominal_s
-        return self.correlation_s / interval
+        return interval
+
+    def factor(self, stamp_s: float) -> float:
+        """Correlation factor of a sample stamped ``stamp_s``: correlation / interval >= 1."""
+        return self.correlation_s / self.advance(stamp_s)
 
 
 def four(values: Any) -> Optional[list[float]]:

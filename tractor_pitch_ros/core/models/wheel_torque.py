@@ -126,15 +126,19 @@ class WheelTorqueModel(InputModel):
         if x[_V] <= s.min_slip_speed_m_s:
             # The hub torques (if any) are used; the wheel speeds need a rolling wheel.
             return None if facts.hub_torque_recent else 'below_minimum_speed'
-        speed_per_sample = self._speed_interval.factor(sample.stamp_s)
+        interval = self._speed_interval.advance(sample.stamp_s)
+        speed_per_sample = s.model_error_time_s / interval
+        # A mean over the sample's span stands for the span's middle (first order).
+        age_s += 0.5 * s.wheel_speed_window * interval
         for axle, front in ((0, True), (1, False)):
             pair = vel[2 * axle:2 * axle + 2]
             if both_nan(pair):
                 continue
             value, idx, jac, model = self.speed_row_at_prior(prior, front)
             if age_s:
-                # The sample is older than the state by its age: the speed was higher
-                # by F/m age then (to first order; idx is (v, F, ...), d/dv = rel/R).
+                # The sample is older than the state by its age (and half its span): the
+                # speed was higher by F/m age then (first order; idx is (v, F, ...), d/dv =
+                # rel/R).
                 back = KN / self.vehicle.mass_kg * age_s
                 value += back * x[X.F] * jac[0]
                 jac = [jac[0], jac[1] + back * jac[0]] + jac[2:]
