@@ -230,6 +230,8 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     '-0.5g IMU orientation radar_scale_minus': dict(accel_g=-0.5, sensors='ahrs',
                                                     corner='radar_scale_minus'),
     '-0.5g field soil': dict(accel_g=-0.5, profile='field-soil'),
+    '-0.5g field soil declared': dict(accel_g=-0.5, profile='field-soil', declared=dict(
+        radar_scale_prior=0.02, radius_prior=0.01, radar_noise_m_s=0.05)),
     '-0.3g 4x2': dict(accel_g=-0.3, driveline='4x2'),
     '-0.5g body brakes': dict(accel_g=-0.5, brakes='body'),
     '-0.5g mass +20%': dict(accel_g=-0.5, mass_scale=1.2),
