@@ -45,6 +45,7 @@ from scipy.stats import chi2
 from tractor_pitch_ros.bag.writer import write_bag
 from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
+from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.sim import run as sim_run
 from tractor_pitch_ros.sim.run import run_scenario
@@ -240,6 +241,14 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     **{f'{accel:.1f}g slip stiffness ratio {ratio}': dict(
         accel_g=accel, slip_stiffness_ratio=ratio)
        for ratio in (0.6, 1.6) for accel in (-0.5, -0.3)},
+    # The blind truth's tyres: front/rear ratio 1.5 (docs/validation.md), undeclared or
+    # declared as a user who knows the tyres fitted would.
+    **{f'{accel:.1f}g{rates} slip stiffness ratio 1.5{declared}': dict(
+        accel_g=accel, slip_stiffness_ratio=1.5, profile=profile,
+        declared=dict(slip_stiffness_ratio=1.5, slip_stiffness_ratio_sd=0.1)
+        if declared else {})
+       for accel in (-0.5, -0.3) for rates, profile in (('', 'standard'), (' bus', 'bus'))
+       for declared in ('', ' declared')},
     **{f'-0.5g {corner}': dict(accel_g=-0.5, corner=corner) for corner in CORNERS},
     '+0.3g traction': dict(accel_g=0.3, manoeuvre='traction'),
 }
@@ -304,19 +313,29 @@ def envelope(seeds: int, only: Optional[list[str]],
 
 
 def main() -> int:
-    if '--envelope' in sys.argv:
-        parser = argparse.ArgumentParser(description='the operating envelope (issue 13)')
-        parser.add_argument('--envelope', action='store_true')
-        parser.add_argument('--seeds', type=int, default=6)
-        parser.add_argument('--only', nargs='*', default=None)
-        parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
-                            help='estimator settings other than the defaults')
-        args = parser.parse_args()
-        changes = dict(item.split('=', 1) for item in args.set)
-        settings = EstimatorSettings.from_mapping(
-            {k: float(v) for k, v in changes.items()}, strict=True) if changes else None
+    parser = argparse.ArgumentParser(description='accuracy and consistency of the estimator '
+                                     'over seeded simulated runs')
+    parser.add_argument('runs', nargs='?', type=int, default=None,
+                        help='seeds per case of the accuracy report (default 50)')
+    parser.add_argument('--envelope', action='store_true',
+                        help='the operating envelope of issue 13 instead')
+    parser.add_argument('--seeds', type=int, default=6, help='seeds per envelope cell')
+    parser.add_argument('--only', nargs='*', default=None, help='envelope cells to run')
+    parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
+                        help='estimator settings other than the defaults (envelope)')
+    args = parser.parse_args()
+    if args.envelope:
+        unknown = sorted(set(args.only or ()) - set(ENVELOPE))
+        if unknown:
+            parser.error(f'unknown cell(s): {", ".join(unknown)}')
+        try:
+            changes = {k: float(v) for k, v in (item.split('=', 1) for item in args.set)}
+            settings = (EstimatorSettings.from_mapping(changes, strict=True)
+                        if changes else None)
+        except (ValueError, ParameterError) as err:
+            parser.error(f'--set: {err}')
         return envelope(args.seeds, args.only, settings)
-    seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 50
+    seeds = 50 if args.runs is None else args.runs
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]
         summary = summarise(sensors, runs)

@@ -16,6 +16,7 @@ time, because analyze's ``time_s`` is absolute and rounded to the second on thes
     python bench/report_blind.py --seeds 6 --cases core
     python bench/report_blind.py --seeds 6 --cases all --workers 2 --keep /tmp/blind_runs
     python bench/report_blind.py --seeds 6 --only '-0.5g iso' --set wheel_speed_window=1
+    python bench/report_blind.py --seeds 6 --cases all --workers 2 --declared
 """
 
 from __future__ import annotations
@@ -66,6 +67,24 @@ MORE = {
     '-0.5g radius_front_plus': ['--accel-g', '-0.5', '--corner', 'radius_front_plus'],
     '+0.3g traction': ['--accel-g', '0.3'],
 }
+
+
+def declared(args: list[str]) -> dict[str, float]:
+    """
+    What a configuration that knows the blind truth's sensors and tyres declares (``--declared``).
+
+    From its documentation (docs/validation.md), not from its code: the encoders' pulses are
+    counted over each sample interval; the front/rear slip stiffness ratio is 1.5 unless
+    the case sets it, known to 10 %; on field soil the radar's scale error is 1.5 % and its
+    noise 0.06 m/s.
+    """
+    ratio = float(args[args.index('--slip-stiffness-ratio') + 1]) \
+        if '--slip-stiffness-ratio' in args else 1.5
+    out = {'wheel_speed_window': 1.0, 'slip_stiffness_ratio': ratio,
+           'slip_stiffness_ratio_sd': 0.1}
+    if '--soil' in args and args[args.index('--soil') + 1] == 'field':
+        out.update(radar_scale_prior=0.015, radar_noise_m_s=0.06)
+    return out
 
 
 def environment() -> dict[str, str]:
@@ -185,6 +204,9 @@ def main() -> int:
     p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
     p.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                    help='estimator settings the configuration declares beside the truth\'s')
+    p.add_argument('--declared', action='store_true',
+                   help='declare what the truth\'s documentation says of its sensors and '
+                   'tyres, per case (before --set)')
     args = p.parse_args()
     try:
         settings = {k: float(v) for k, v in (item.split('=', 1) for item in args.set)}
@@ -203,11 +225,15 @@ def main() -> int:
             work = base / f'case{ci:02d}'
             jobs.append((name, cargs, seed, work))
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        results = list(pool.map(lambda j: (j[0], j[2], run_case(j[1], j[2], j[3], settings)),
-                                jobs))
+        results = list(pool.map(lambda j: (j[0], j[2], run_case(
+            j[1], j[2], j[3], dict(declared(j[1]), **settings) if args.declared else settings)),
+            jobs))
     print(f'{args.seeds} seeds per case; steady-phase p95 |error|, median / 90th percentile '
           'over seeds; cov = 2-sigma coverage (median over seeds)\n')
-    if settings:
+    if args.declared:
+        print('declared beside the truth\'s configuration: its documented sensors and tyres '
+              f'(bench/report_blind.py, declared()){f", and {settings}" if settings else ""}\n')
+    elif settings:
         print(f'declared beside the truth\'s configuration: {settings}\n')
     print('| case | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov alpha | '
           'cov hsf | cov pitch |')
