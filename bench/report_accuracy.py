@@ -292,11 +292,20 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
 
 
 def envelope(seeds: int, only: Optional[list[str]],
-             settings: Optional[EstimatorSettings] = None) -> int:
-    """Print the envelope table on this simulator (estimator ``settings``: the defaults)."""
+             settings: Optional[EstimatorSettings] = None,
+             tyre_ratio: Optional[float] = None) -> int:
+    """
+    Print the envelope table on this simulator (estimator ``settings``: the defaults).
+
+    ``tyre_ratio``: the simulator's front/rear slip stiffness ratio in every cell that does
+    not set its own (the blind truth's tyres have 1.5).
+    """
     print(f'{seeds} seeds per cell; steady-phase p95 |error|, median / 90th percentile over '
           'seeds; cov = 2-sigma coverage over all steady rows; NEES of the share (mean over '
           'seeds)\n')
+    if tyre_ratio is not None:
+        print(f'simulated tyres: front/rear slip stiffness ratio {tyre_ratio} where a cell sets '
+              'none\n')
     if settings is not None:
         changed = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)
                    if getattr(settings, f.name) != f.default}
@@ -307,6 +316,8 @@ def envelope(seeds: int, only: Optional[list[str]],
     for name, cell in ENVELOPE.items():
         if only and name not in only:
             continue
+        if tyre_ratio is not None:
+            cell = dict(cell, slip_stiffness_ratio=cell.get('slip_stiffness_ratio', tyre_ratio))
         print(f'| {name} | {envelope_cell(cell, seeds, settings)} |')
         sys.stdout.flush()
     return 0
@@ -323,6 +334,9 @@ def main() -> int:
     parser.add_argument('--only', nargs='*', default=None, help='envelope cells to run')
     parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                         help='estimator settings other than the defaults (envelope)')
+    parser.add_argument('--tyre-ratio', type=float, default=None, metavar='R',
+                        help='front/rear slip stiffness ratio of the simulated tyres in the '
+                        'cells that set none (envelope; the blind truth\'s: 1.5)')
     args = parser.parse_args()
     if args.envelope:
         unknown = sorted(set(args.only or ()) - set(ENVELOPE))
@@ -334,7 +348,7 @@ def main() -> int:
                         if changes else None)
         except (ValueError, ParameterError) as err:
             parser.error(f'--set: {err}')
-        return envelope(args.seeds, args.only, settings)
+        return envelope(args.seeds, args.only, settings, args.tyre_ratio)
     seeds = 50 if args.runs is None else args.runs
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]
