@@ -483,11 +483,12 @@ def run(args: argparse.Namespace) -> int:
                        f'wheel_torque) sample')
     health = estimator.health()
     duration = outputs.last_time_s
-    rejected = {role: sum(h.rejected.values()) for role, h in health.inputs.items()
-                if h.rejected}
+    # By input and reason: most are by design (a wheel_slip beside the wheel speeds it was
+    # computed from is redundant; the wheel speeds need a rolling wheel).
+    rejected = {role: dict(h.rejected) for role, h in health.inputs.items() if h.rejected}
     print(f'analyze: {count} estimates over {duration:.2f} s of bag in {elapsed:.2f} s '
-          f'({duration / max(elapsed, 1e-9):.0f}x real time) -> {args.out}; sensor set: '
-          f'{health.sensor_set}; resets: {health.resets}'
+          f'({duration / max(elapsed, 1e-9):.0f}x real time) -> {args.out}; sensor set at '
+          f'the end: {health.sensor_set}; resets: {health.resets}'
           + (f'; undecodable: {bad}' if bad else '')
           + (f'; rejected: {rejected}' if rejected else '')
           + (f'; unobservable: {", ".join(health.unobservable)}' if health.unobservable
