@@ -5,8 +5,10 @@ For each case and seed: generate a bag with ``python -m tractor_pitch_ros.valida
 blind_truth``, run ``python -m tractor_pitch_ros.cli analyze DIR/bag --config
 DIR/config.yaml --out est.csv``, and take over the truth's ``steady`` phase the 95th
 percentile of |error| of bf_share, alpha, hsf_100_m (mm) and pitch_deg (the filter's body
-pitch against the true body pitch), and the 2-sigma coverage from the ``<column>_std``
-columns. Per case it prints the median and the 90th percentile over seeds.
+pitch against the true body pitch), the 2-sigma coverage from the ``<column>_std`` columns
+and the NEES (mean of (error / std)^2) of the share and the pitch. Per case it prints the
+median and the 90th percentile over seeds of the error, the median coverage and the mean
+NEES over seeds.
 
 Estimates are matched to the truth by the IMU message they were made at (analyze writes one
 row per IMU sample, in bag order, plus one initial row first when the bag does not start
@@ -16,7 +18,7 @@ time, because analyze's ``time_s`` is absolute and rounded to the second on thes
     python bench/report_blind.py --seeds 6 --cases core
     python bench/report_blind.py --seeds 6 --cases all --workers 2 --keep /tmp/blind_runs
     python bench/report_blind.py --seeds 6 --only '-0.5g iso' --set wheel_speed_window=1
-    python bench/report_blind.py --seeds 6 --cases all --workers 2 --declared
+    python bench/report_blind.py --seeds 6 --cases all --workers 2 --declare sensors
 """
 
 from __future__ import annotations
@@ -69,21 +71,22 @@ MORE = {
 }
 
 
-def declared(args: list[str]) -> dict[str, float]:
+def declared(args: list[str], what: str) -> dict[str, float]:
     """
-    What a configuration that knows the blind truth's sensors and tyres declares (``--declared``).
+    What a configuration that knows the blind truth's sensors (and tyres) declares.
 
-    From its documentation (docs/validation.md), not from its code: the encoders' pulses are
-    counted over each sample interval; the front/rear slip stiffness ratio is 1.5 unless
-    the case sets it, known to 10 %; on field soil the radar's scale error is 1.5 % and its
-    noise 0.06 m/s.
+    From its documentation (docs/validation.md), not from its code. ``sensors``: the
+    encoders' pulses are counted over each sample interval; on field soil the radar's scale
+    error is 1.5 % and its noise 0.06 m/s. ``tyres`` adds the nominal front/rear slip
+    stiffness ratio, 1.5 unless the case sets it, as known to 10 %.
     """
-    ratio = float(args[args.index('--slip-stiffness-ratio') + 1]) \
-        if '--slip-stiffness-ratio' in args else 1.5
-    out = {'wheel_speed_window': 1.0, 'slip_stiffness_ratio': ratio,
-           'slip_stiffness_ratio_sd': 0.1}
+    out = {'wheel_speed_window': 1.0}
     if '--soil' in args and args[args.index('--soil') + 1] == 'field':
         out.update(radar_scale_prior=0.015, radar_noise_m_s=0.06)
+    if what == 'tyres':
+        ratio = float(args[args.index('--slip-stiffness-ratio') + 1]) \
+            if '--slip-stiffness-ratio' in args else 1.5
+        out.update(slip_stiffness_ratio=ratio, slip_stiffness_ratio_sd=0.1)
     return out
 
 
@@ -182,10 +185,11 @@ def score(out: Path, est_path: Path) -> dict[str, object] | str:
         err = err[np.isfinite(err)]
         result[col] = float(np.percentile(err, 95)) if err.size \
             else math.nan
-        cov_ok = ok & np.isfinite(std)
-        result[f'{col}_cov'] = (float(np.mean(np.abs(est_v[cov_ok] - truth_v[cov_ok])
-                                              <= 2.0 * std[cov_ok])) if cov_ok.any()
-                                else math.nan)
+        cov_ok = ok & np.isfinite(std) & (std > 0.0)
+        z = (est_v[cov_ok] - truth_v[cov_ok]) / std[cov_ok]
+        z = z[np.isfinite(z)]
+        result[f'{col}_cov'] = float(np.mean(np.abs(z) <= 2.0)) if z.size else math.nan
+        result[f'{col}_nees'] = float(np.mean(z ** 2)) if z.size else math.nan
     return result
 
 
@@ -204,9 +208,9 @@ def main() -> int:
     p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
     p.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                    help='estimator settings the configuration declares beside the truth\'s')
-    p.add_argument('--declared', action='store_true',
-                   help='declare what the truth\'s documentation says of its sensors and '
-                   'tyres, per case (before --set)')
+    p.add_argument('--declare', choices=('sensors', 'tyres'), default=None,
+                   help='declare what the truth\'s documentation says of its sensors (and '
+                   'of its tyres too), per case, before --set')
     args = p.parse_args()
     try:
         settings = {k: float(v) for k, v in (item.split('=', 1) for item in args.set)}
@@ -226,25 +230,27 @@ def main() -> int:
             jobs.append((name, cargs, seed, work))
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
         results = list(pool.map(lambda j: (j[0], j[2], run_case(
-            j[1], j[2], j[3], dict(declared(j[1]), **settings) if args.declared else settings)),
+            j[1], j[2], j[3],
+            dict(declared(j[1], args.declare), **settings) if args.declare else settings)),
             jobs))
     print(f'{args.seeds} seeds per case; steady-phase p95 |error|, median / 90th percentile '
           'over seeds; cov = 2-sigma coverage (median over seeds)\n')
-    if args.declared:
-        print('declared beside the truth\'s configuration: its documented sensors and tyres '
-              f'(bench/report_blind.py, declared()){f", and {settings}" if settings else ""}\n')
+    if args.declare:
+        print(f'declared beside the truth\'s configuration: its documented {args.declare} '
+              '(bench/report_blind.py, declared())'
+              f'{f", and {settings}" if settings else ""}\n')
     elif settings:
         print(f'declared beside the truth\'s configuration: {settings}\n')
     print('| case | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov alpha | '
-          'cov hsf | cov pitch |')
-    print('|---|---|---|---|---|---|---|---|---|')
+          'cov hsf | cov pitch | NEES share | NEES pitch |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|')
     failures = []
     for name in cases:
         runs = [r for n, _s, r in results if n == name and isinstance(r, dict)]
         failures += [f'{name} seed {s}: {r}' for n, s, r in results
                      if n == name and isinstance(r, str)]
         if not runs:
-            print(f'| {name} | failed | | | | | | | |')
+            print(f'| {name} | failed | | | | | | | | | |')
             continue
         cells = []
         for col, _scale in COLUMNS:
@@ -257,6 +263,10 @@ def main() -> int:
             vals = np.array([r[f'{col}_cov'] for r in runs])
             vals = vals[np.isfinite(vals)]
             cells.append(fmt(float(np.median(vals)), 2) if vals.size else '-')
+        for col in ('bf_share', 'pitch_deg'):
+            vals = np.array([r[f'{col}_nees'] for r in runs])
+            vals = vals[np.isfinite(vals)]
+            cells.append(fmt(float(np.mean(vals)), 2) if vals.size else '-')
         print(f'| {name} | ' + ' | '.join(cells) + ' |')
     print('\nanalyze on the first seed of each case:')
     for name in cases:
