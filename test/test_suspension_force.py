@@ -46,11 +46,13 @@ def test_the_pitch_response_to_the_actuator_force_matches_the_ode_by_central_dif
     step_n = 500.0
     hi, lo = ode_pitch(step_n, dt_s), ode_pitch(-step_n, dt_s)
     numeric = [(a - b) / (2.0 * step_n) / MRAD for a, b in zip(hi, lo)]   # mrad(/s) per N
-    np.testing.assert_allclose(MODEL.suspension_force_response(dt_s), numeric, rtol=1e-6)
+    response = MODEL.suspension_force_response(dt_s)
+    np.testing.assert_allclose(response[:2], numeric, rtol=1e-6)
+    np.testing.assert_array_equal(response[2:], 0.0)      # rigid tyres: no deflection
 
 
 def test_a_held_actuator_force_settles_at_minus_l_f_over_k_f_l_squared():
-    phi, rate = MODEL.suspension_force_response(30.0)
+    phi, rate = MODEL.suspension_force_response(30.0)[:2]
     np.testing.assert_allclose(phi * MRAD, -MODEL.wheelbase_m / MODEL.pitch_stiffness_nm_rad,
                                rtol=1e-9)
     assert abs(rate) < 1e-12

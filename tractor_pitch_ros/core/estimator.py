@@ -60,9 +60,10 @@ from tractor_pitch_ros.core.settings import EstimatorSettings, SETTING_NAMES  # 
 from tractor_pitch_ros.core.state import (
     KN, MRAD, STATE_NAMES, X, prior_covariance, prior_mean, prior_variance,
     process_psd)
-from tractor_pitch_ros.core.vehicle import VehicleModel
+from tractor_pitch_ros.core.vehicle import PITCH_BLOCK, VehicleModel
 
-_FD, _TH, _MBR, _PHI, _DPHI = X.Fd, X.th, X.Mbr, X.phi, X.dphi
+_FD, _TH, _MBR, _DPHI = X.Fd, X.th, X.Mbr, X.dphi
+_BLOCK = list(PITCH_BLOCK)
 PASSIVE_PITCH_MODEL = 'passive suspension assumed (no front_suspension_force)'
 """``FilterHealth.pitch_model`` while no actuator force drives the pitch model."""
 
@@ -162,7 +163,8 @@ class PitchEstimator:
         self.params = params
         self.settings = settings or EstimatorSettings()
         s = self.settings
-        self.model = VehicleModel.from_params(params, s.rolling_radius_deflection_share)
+        self.model = VehicleModel.from_params(params, s.rolling_radius_deflection_share,
+                                              bool(s.tyre_dynamics), s.tyre_damping_n_s_m)
         self._models = {m.sample_type: m(self.model, s) for m in inputs}
         self._roles = tuple(m.role for m in inputs)
         self._order = {role: i for i, role in enumerate(self._roles)}
@@ -175,7 +177,7 @@ class PitchEstimator:
         self._suspension: Optional[SuspensionForceModel] = self._models.get(  # type: ignore
             SuspensionForceModel.sample_type)
         self._force_role = self._suspension.role if self._suspension is not None else None
-        self._force_responses: dict[int, tuple[float, float]] = {}
+        self._force_responses: dict[int, np.ndarray] = {}
         self.facts = SensorFacts()
         a = self.model.continuous()
         self._disc = Discretiser(a, process_psd(s, self.model), (X.Fd, X.Md))
@@ -403,9 +405,7 @@ class PitchEstimator:
         ekf.predict_mean(self._disc(dt)[0])
         if self._force_queue or self.facts.suspension_force_n:
             # The actuator's force, as sampled over the interval, drives the suspension pitch.
-            d_phi, d_rate = self._suspension_force_step(self._t_ns)  # type: ignore[arg-type]
-            ekf.x[_PHI] += d_phi
-            ekf.x[_DPHI] += d_rate
+            ekf.x[_BLOCK] += self._suspension_force_step(self._t_ns)  # type: ignore[arg-type]
         self._mean_ns = self._t_ns
         # Strapdown: the gyro rate of this tick interval drives the body pitch.
         ekf.x[_TH] += self._gyro_rate * dt
@@ -460,22 +460,22 @@ class PitchEstimator:
             del self._force_queue[0]
             inp.reject('thinned')
 
-    def _suspension_force_step(self, t_ns: int) -> tuple[float, float]:
+    def _suspension_force_step(self, t_ns: int) -> np.ndarray:
         """
-        (phi, phi') the actuator's force adds over the interval up to the tick ``t_ns``.
+        Return what the actuator's force adds to the pitch block up to the tick ``t_ns``.
 
-        mrad and mrad/s. Each sample holds its force from its stamp to the next sample's
-        (the zero-order hold of the sampled force, as the truth applied it between the
-        samples); the force held at the interval's start (0 while the input is stale) acts
-        until the first sample inside the interval. A force f held over [a, b] adds
-        f (G(t - a) - G(t - b)) at t, G the response to a force held from rest
-        (:meth:`_suspension_force_response`). The samples up to ``t_ns`` are consumed; the
-        last of them is the force measured now.
+        Internal units (:data:`~tractor_pitch_ros.core.vehicle.PITCH_BLOCK`). Each sample
+        holds its force from its stamp to the next sample's (the zero-order hold of the
+        sampled force, as the truth applied it between the samples); the force held at the
+        interval's start (0 while the input is stale) acts until the first sample inside the
+        interval. A force f held over [a, b] adds f (G(t - a) - G(t - b)) at t, G the
+        response to a force held from rest (:meth:`_suspension_force_response`). The samples
+        up to ``t_ns`` are consumed; the last of them is the force measured now.
         """
         start_ns = self._mean_ns if self._mean_ns is not None else t_ns
         force = self.facts.suspension_force_n
         response = self._suspension_force_response
-        d_phi = d_rate = 0.0
+        delta = np.zeros(len(_BLOCK))
         held_from = start_ns
         used = 0
         for ns, value in self._force_queue:
@@ -484,22 +484,19 @@ class PitchEstimator:
             used += 1
             if ns > held_from:
                 if force:
-                    g_a, g_b = response((t_ns - held_from) * 1e-9), response((t_ns - ns) * 1e-9)
-                    d_phi += force * (g_a[0] - g_b[0])
-                    d_rate += force * (g_a[1] - g_b[1])
+                    delta += force * (response((t_ns - held_from) * 1e-9)
+                                      - response((t_ns - ns) * 1e-9))
                 held_from = ns
             force = value
             self.facts.suspension_force_measured_n = value
         if used:
             del self._force_queue[:used]
         if force and held_from < t_ns:
-            g_a = response((t_ns - held_from) * 1e-9)
-            d_phi += force * g_a[0]
-            d_rate += force * g_a[1]
-        return d_phi, d_rate
+            delta += force * response((t_ns - held_from) * 1e-9)
+        return delta
 
-    def _suspension_force_response(self, dt: float) -> tuple[float, float]:
-        """(phi, phi') per N of actuator force held over ``dt`` from rest (cached per us)."""
+    def _suspension_force_response(self, dt: float) -> np.ndarray:
+        """Return the pitch block per N of actuator force held over ``dt`` (cached per us)."""
         key = int(round(dt * 1e6))
         response = self._force_responses.get(key)
         if response is None:

@@ -29,6 +29,14 @@ class EstimatorSettings:
     rolling_radius_deflection_share: float = num(
         1.0 / 3.0, '1', 'share of a tyre\'s extra radial deflection by which its effective '
         'rolling radius shrinks (Pacejka 2002, Section 8.2)', 0.0, 1.0)
+    tyre_dynamics: int = num(
+        0, '1', '1: the tyres\' radial springs (k_tf, k_tr of TractorParams) in the pitch '
+        'dynamics, body pitch and heave on the suspension in series with the front tyres and '
+        'on the rear tyres; 0: rigid tyres (Eq. 25) with the tyre pitch of Eq. (39) added '
+        'quasi-statically', 0, 1)
+    tyre_damping_n_s_m: float = num(3000.0, 'N s/m', 'radial damping of one tyre in those '
+                                    'dynamics (TractorParams declares the stiffnesses only)',
+                                    0.0, 1.0e7)
     # Measurement noise (1 sigma per sample).
     accel_noise_m_s2: float = num(0.03, 'm/s^2', 'accelerometer x white noise plus '
                                   'unmodelled vibration', 1e-5, 10.0)

@@ -2,10 +2,10 @@
 The pitch estimator's state, named: one table from which indices, names, units and priors derive.
 
 Internal units keep the covariance well conditioned: forces in kN, torques in kN m, pitch in
-mrad. Each entry names the state, its unit and meaning, its prior (mean and 1 sigma) and its
-process noise (the PSD of its random walk; ``None`` where the process model gives the state
-its dynamics or the scheduler switches the noise). Indices: ``X.<name>`` (``X.Bf`` is 3);
-the order of the table is the order of the state vector.
+mrad, tyre deflections in mm. Each entry names the state, its unit and meaning, its prior
+(mean and 1 sigma) and its process noise (the PSD of its random walk; ``None`` where the
+process model gives the state its dynamics or the scheduler switches the noise). Indices:
+``X.<name>`` (``X.Bf`` is 3); the order of the table is the order of the state vector.
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ KN = 1000.0
 """Newtons per internal force unit (and N m per internal torque unit)."""
 MRAD = 1.0e-3
 """Radians per internal pitch unit."""
+MM = 1.0e-3
+"""Metres per internal deflection unit."""
 
 _Of = Callable[['EstimatorSettings', 'VehicleModel'], float]
 
@@ -77,8 +79,10 @@ STATE: tuple[StateSpec, ...] = (
               lambda s, m: 10.0 * _weight_kn(m)),
     StateSpec('Bf', 'kN', 'front braking force B_f', lambda s, m: s.force_prior_g * _weight_kn(m),
               lambda s, m: s.front_force_psd),
-    StateSpec('phi', 'mrad', 'suspension pitch (+ nose down)', _const(20.0)),
-    StateSpec('dphi', 'mrad/s', 'suspension pitch rate', _const(20.0)),
+    StateSpec('phi', 'mrad', 'pitch of the pitch model (+ nose down): the body on the '
+              'suspension and the tyres\' springs (rigid tyres: the suspension pitch of '
+              'Eq. 25)', _const(20.0)),
+    StateSpec('dphi', 'mrad/s', 'its rate', _const(20.0)),
     StateSpec('ba', 'm/s^2', 'accelerometer bias', lambda s, m: s.accel_bias_prior_m_s2,
               lambda s, m: s.accel_bias_psd),
     StateSpec('bg', 'mrad/s', 'gyro bias', lambda s, m: s.gyro_bias_prior_rad_s / MRAD,
@@ -117,6 +121,11 @@ STATE: tuple[StateSpec, ...] = (
               lambda s, m: s.pitch_model_error_rad / MRAD),
     StateSpec('bo', 'mrad', 'bias of the IMU\'s orientation pitch (measured = th + bo)',
               lambda s, m: s.orientation_bias_prior_rad / MRAD, _CONSTANT),
+    StateSpec('zr', 'mm', 'compression of the rear tyres from the static load (the rear '
+              'axle O moves down; 0 with rigid tyres)', _const(5.0)),
+    StateSpec('dzr', 'mm/s', 'its rate', _const(20.0)),
+    StateSpec('zf', 'mm', 'compression of the front tyres from the static load (the front '
+              'wheel centre, a massless node between tyre and suspension)', _const(5.0)),
 )
 """The state table (see the module docstring)."""
 

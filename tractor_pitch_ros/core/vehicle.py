@@ -13,15 +13,20 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
 from tractor_pitch_ros.core.antidive import AxleForces
+from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.pitch import pitch_moment_nm, pitch_stiffness_nm_per_rad, \
     tyre_pitch_rad
-from tractor_pitch_ros.core.state import KN, MRAD, N_STATES, X
+from tractor_pitch_ros.core.state import KN, MM, MRAD, N_STATES, X
+
+PITCH_BLOCK = (X.phi, X.dphi, X.zr, X.dzr, X.zf)
+"""The states of the pitch dynamics (:meth:`VehicleModel.pitch_block`), in its order."""
 
 
 @dataclass(frozen=True)
@@ -64,11 +69,33 @@ class VehicleModel:
     wheelbase_m: float
     radius_shrink_front: float
     radius_shrink_rear: float
+    body_inertia_kg_m2: float
+    cg_to_front_axle_m: float
+    cg_to_rear_axle_m: float
+    pole_height_m: float
+    front_tyre_stiffness_n_m: float
+    rear_tyre_stiffness_n_m: float
+    front_tyre_damping_n_s_m: float
+    rear_tyre_damping_n_s_m: float
+    tyre_dynamics: bool
+    """The tyres' radial springs in the pitch dynamics (:meth:`pitch_block`); else rigid."""
 
     @classmethod
-    def from_params(cls, params: TractorParams, radius_deflection_share: float = 0.0
+    def from_params(cls, params: TractorParams, radius_deflection_share: float = 0.0,
+                    tyre_dynamics: bool = False, tyre_damping_n_s_m: float = 3000.0
                     ) -> VehicleModel:
-        """Constants of ``params`` (its wheel spin inertias are per wheel, two per axle)."""
+        """
+        Constants of ``params`` (its wheel spin inertias are per wheel, two per axle).
+
+        ``tyre_dynamics``: the tyres' radial springs (and ``tyre_damping_n_s_m`` per tyre) in
+        the pitch dynamics; else rigid tyres (Eq. 25). The massless front wheel node needs
+        damping between tyre and suspension (either of the two dampers).
+        """
+        if (tyre_dynamics and tyre_damping_n_s_m == 0.0
+                and params.front_suspension_damping_n_s_m == 0.0):
+            raise ParameterError('tyre_dynamics needs tyre_damping_n_s_m > 0 or '
+                                 'front_suspension_damping_n_s_m > 0 (the front wheel centre '
+                                 'is a massless node between tyre and suspension)')
         front_wheel_inertia_kg_m2 = params.front_wheel_inertia_kg_m2
         rear_wheel_inertia_kg_m2 = params.rear_wheel_inertia_kg_m2
         body = params.body()
@@ -123,6 +150,15 @@ class VehicleModel:
             # transfer deflects the two tyres of an axle, the radius loses a share of it.
             radius_shrink_front=0.0,
             radius_shrink_rear=0.0,
+            body_inertia_kg_m2=body.pitch_inertia_kg_m2,
+            cg_to_front_axle_m=body.cg_to_front_axle_m,
+            cg_to_rear_axle_m=body.cg_to_rear_axle_m,
+            pole_height_m=params.pole_height_m,
+            front_tyre_stiffness_n_m=2.0 * params.front_tyre_stiffness_n_m,
+            rear_tyre_stiffness_n_m=2.0 * params.rear_tyre_stiffness_n_m,
+            front_tyre_damping_n_s_m=2.0 * tyre_damping_n_s_m,
+            rear_tyre_damping_n_s_m=2.0 * tyre_damping_n_s_m,
+            tyre_dynamics=bool(tyre_dynamics),
         )._with_radius(params, radius_deflection_share)
 
     def _with_radius(self, params: TractorParams, share: float) -> VehicleModel:
@@ -187,42 +223,125 @@ class VehicleModel:
                      * self.front_wheel_inertia_kg_m2 * self.front_spin_per_force)
         return row
 
-    def suspension_force_response(self, dt_s: float) -> tuple[float, float]:
+    def front_arm_force_row(self) -> np.ndarray:
         """
-        (phi, phi') after ``dt_s`` from rest per newton of actuator force F_a held over it.
+        Row r with F_zf = r . x (kN), the vertical force of the front arm at the pole A.
 
-        mrad and mrad/s per N: the zero-order-hold input response of J phi'' + r_f l^2 phi'
-        + k_f l^2 phi = Q - l F_a (Eq. 25 with an active suspension, J about O), the matrix
-        exponential of [[A, b], [0, 0]] dt with A the pitch block of :meth:`continuous` and
-        b = (0, -l / J). Nothing else of the state depends on phi, so the block suffices.
+        The arm's moment balance about the front wheel centre (Eqs. 5, 15 with the wheel's
+        spin inertia): F_zf = (h_sf B_f - M_pitch - I_f w_f') / l_sf, M_pitch the driveline
+        reaction that pitches the body (M_f' for independent suspensions, 0 for a suspended
+        rigid axle: the share of M_f' in Q, ``q_driveline``, is l / l_sf or 0).
         """
-        j = self.inertia_kg_m2
-        m = np.zeros((3, 3))
-        m[0, 1] = 1.0
-        m[1, 0] = -self.pitch_stiffness_nm_rad / j
-        m[1, 1] = -self.pitch_damping_nms_rad / j
-        m[1, 2] = -self.wheelbase_m / j / MRAD
-        e = expm(m * dt_s)
-        return float(e[0, 2]), float(e[1, 2])
+        row = -self.q_driveline * self.pole_distance_m / self.wheelbase_m \
+            * self.driveline_torque_row()
+        row[X.Bf] += self.pole_height_m
+        row[X.F] -= self.front_wheel_inertia_kg_m2 * self.front_spin_per_force
+        return row / self.pole_distance_m
+
+    def _compliant_rhs(self, y: Sequence[float], actuator_n: float, arm_n: float,
+                       moment_nm: float) -> list[float]:
+        """
+        Return the derivative of the pitch block y = (phi, phi', z_r, z_r', z_f), SI.
+
+        Compliant tyres, as the simulator's body (``sim/tractor.py``): the body (mass m,
+        inertia J about G) pitches by phi and heaves on the rear tyres (both: stiffness
+        k_tr, damping c_tr; compression z_r, the rear axle O moving down) and on the front
+        suspension (k_f, r_f, actuator force F_a), which acts on the front wheel centre, a
+        massless node on the front tyres (k_tf, c_tf; compression z_f)::
+
+            s = z_r + l phi - z_f                            suspension compression
+            (r_f + c_tf) z_f' = r_f (z_r' + l phi') + k_f s + F_a + F_zf - k_tf z_f
+            F_f = k_f s + r_f s' + F_a,   dZ_r = k_tr z_r + c_tr z_r'
+            J phi'' = P_G + l_r dZ_r - l_f F_f
+            m (z_r'' + l_r phi'') = -(dZ_r + F_f + F_zf)
+
+        with F_zf the arm's vertical force (:meth:`front_arm_force_row`, ``arm_n``) and
+        P_G = Q + l_r F_zf the braking forces' moment about G (``moment_nm``, N m; Q of
+        Eq. 25 with wheel inertia, :meth:`pitch_moment_row`). With rigid tyres (z = 0) the
+        two balances give J_O phi'' + r_f l^2 phi' + k_f l^2 phi = Q - l F_a (Eq. 25); the
+        steady state is phi = (Q - l F_a) / (k_f l^2) + (z_f - z_r) / l with the static
+        load transfer dZ_f = -dZ_r = Q / l + F_zf on the tyres: the tyre pitch
+        dZ_f (1/k_tf + 1/k_tr) / l, which is Eq. (39)'s where l_f = l k_tr / (k_tf + k_tr)
+        (the shipped tractor, ``config/paper_tractor.yaml``).
+        """
+        phi, dphi, z_r, dz_r, z_f = y
+        k, c, l_len = self.pitch_stiffness_nm_rad / self.wheelbase_m ** 2, \
+            self.pitch_damping_nms_rad / self.wheelbase_m ** 2, self.wheelbase_m
+        l_f, l_r = self.cg_to_front_axle_m, self.cg_to_rear_axle_m
+        squeeze = z_r + l_len * phi - z_f
+        dz_f = ((c * (dz_r + l_len * dphi) + k * squeeze + actuator_n + arm_n
+                 - self.front_tyre_stiffness_n_m * z_f)
+                / (c + self.front_tyre_damping_n_s_m))
+        spring = k * squeeze + c * (dz_r + l_len * dphi - dz_f) + actuator_n
+        rear = self.rear_tyre_stiffness_n_m * z_r + self.rear_tyre_damping_n_s_m * dz_r
+        phi_dd = (moment_nm + l_r * rear - l_f * spring) / self.body_inertia_kg_m2
+        z_r_dd = -(rear + spring + arm_n) / self.mass_kg - l_r * phi_dd
+        return [dphi, phi_dd, dz_r, z_r_dd, dz_f]
+
+    def pitch_block(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return (A, B_x, b_a) of the pitch block, internal units: y' = A y + B_x x + b_a F_a.
+
+        y = x[PITCH_BLOCK] (mrad, mrad/s, mm, mm/s, mm); B_x (5 x N_STATES) the braking
+        forces' drive (zero on the block's own columns), b_a per newton of actuator force.
+        Compliant tyres: :meth:`_compliant_rhs` (linear, so its columns are its values at
+        the unit vectors). Rigid tyres: Eq. (25) about O, J_O phi'' + r_f l^2 phi' +
+        k_f l^2 phi = Q - l F_a; the tyre rows are zero (the deflections stay constant).
+        """
+        scale = np.array([MRAD, MRAD, MM, MM, MM])         # SI per internal unit
+        q_row = self.pitch_moment_row() * KN                # N m per internal unit of x
+        if self.tyre_dynamics:
+            rhs = self._compliant_rhs
+            a = np.array([rhs(unit, 0.0, 0.0, 0.0) for unit in np.eye(5)]).T
+            b_a = np.array(rhs((0.0,) * 5, 1.0, 0.0, 0.0))
+            arm = np.array(rhs((0.0,) * 5, 0.0, 1.0, 0.0))
+            moment = np.array(rhs((0.0,) * 5, 0.0, 0.0, 1.0))
+            arm_row = self.front_arm_force_row() * KN
+            b_x = (np.outer(arm, arm_row)
+                   + np.outer(moment, q_row + self.cg_to_rear_axle_m * arm_row))
+        else:
+            j = self.inertia_kg_m2
+            a = np.zeros((5, 5))
+            a[0, 1] = 1.0
+            a[1, 0] = -self.pitch_stiffness_nm_rad / j
+            a[1, 1] = -self.pitch_damping_nms_rad / j
+            b_a = np.array([0.0, -self.wheelbase_m / j, 0.0, 0.0, 0.0])
+            b_x = np.outer([0.0, 1.0 / j, 0.0, 0.0, 0.0], q_row)
+        a = a * scale[None, :] / scale[:, None]
+        return a, b_x / scale[:, None], b_a / scale
+
+    def suspension_force_response(self, dt_s: float) -> np.ndarray:
+        """
+        Return the pitch block's response after ``dt_s`` from rest per N of actuator force.
+
+        Internal units per N (mrad, mrad/s, mm, mm/s, mm): the zero-order-hold input response
+        of :meth:`pitch_block`, the last column of exp([[A, b_a], [0, 0]] dt). Nothing else
+        of the state depends on the block, so the block suffices.
+        """
+        a, _, b_a = self.pitch_block()
+        m = np.zeros((6, 6))
+        m[:5, :5] = a
+        m[:5, 5] = b_a
+        return expm(m * dt_s)[:5, 5]
 
     def continuous(self) -> np.ndarray:
         """
         Return A of x' = A x + w (w white noise of the filter's PSDs).
 
         v' = -F/m; F'' = white jerk; B_f' = share_0 F' + white (the front force follows the
-        total at the nominal brake split plus a random walk); pitch: J phi'' + r_f l^2 phi' +
-        k_f l^2 phi = Q (Eq. 25; an actuator's - l F_a enters as a known input,
+        total at the nominal brake split plus a random walk); pitch: the block of
+        :meth:`pitch_block` (the tyres' springs with the suspension, or Eq. 25 with rigid
+        tyres), driven by the forces (an actuator's F_a enters as a known input,
         :meth:`suspension_force_response`); biases, gains and compliances are random walks.
         """
         a = np.zeros((N_STATES, N_STATES))
         a[X.v, X.F] = -KN / self.mass_kg
         a[X.F, X.Fd] = 1.0
         a[X.Bf, X.Fd] = self.nominal_front_share
-        a[X.phi, X.dphi] = 1.0
-        a[X.dphi, X.phi] = -self.pitch_stiffness_nm_rad / self.inertia_kg_m2
-        a[X.dphi, X.dphi] = -self.pitch_damping_nms_rad / self.inertia_kg_m2
-        # Q in kN m -> N m, divided by J, in mrad/s^2.
-        a[X.dphi] += self.pitch_moment_row() * KN / self.inertia_kg_m2 / MRAD
+        block, drive, _ = self.pitch_block()
+        rows = list(PITCH_BLOCK)
+        a[rows] += drive
+        a[np.ix_(rows, rows)] += block
         # Strapdown pitch: th' = gyro - b_g (the gyro enters as the input, see gyro_input).
         a[X.th, X.bg] = -1.0
         return a

@@ -23,17 +23,20 @@ def pitch_relation_row(model: VehicleModel) -> np.ndarray:
     """
     Row r with r . x = th - phi - phi_tyres - pe (mrad), the pitch relation.
 
-    The strapdown pitch equals the suspension pitch of Eq. (25) plus the tyre pitch of
-    Eq. (39) up to the model error pe, a slowly varying state: a constant model error then
-    cannot pass for a gyro bias. An active suspension's force F_a enters through phi, whose
-    dynamics carry Q - l F_a (:mod:`~tractor_pitch_ros.core.models.suspension_force`); the
-    tyre pitch does not depend on it (the force is internal to body and axle), so the row
-    is the same with and without the actuator.
+    The strapdown pitch equals the pitch model's up to the model error pe, a slowly varying
+    state: a constant model error then cannot pass for a gyro bias. With the tyres' springs
+    in the pitch dynamics (``tyre_dynamics``) phi is the body's pitch on suspension and tyres
+    (:meth:`~tractor_pitch_ros.core.vehicle.VehicleModel.pitch_block`) and phi_tyres = 0;
+    with rigid tyres phi is the suspension pitch of Eq. (25) and phi_tyres the tyre pitch of
+    Eq. (39), quasi-static. An active suspension's force F_a enters through phi's dynamics
+    (:mod:`~tractor_pitch_ros.core.models.suspension_force`); the row is the same with and
+    without the actuator.
     """
     row = np.zeros(N_STATES)
     row[X.th] = 1.0
     row[X.phi] = -1.0
-    row[X.F] = -model.tyre_pitch_rad_per_n * KN / MRAD
+    if not model.tyre_dynamics:
+        row[X.F] = -model.tyre_pitch_rad_per_n * KN / MRAD
     row[X.pe] = -1.0
     return row
 
