@@ -142,13 +142,16 @@ def rerun_recorded(out: Path) -> None:
 
 
 def step_response() -> None:
-    """Body pitch after a 1 kN actuator step: the truth against the filter's Eq. (25)."""
+    """Body pitch after a 1 kN actuator step: the truth against Eq. (25) and the tyre model."""
     from scipy.signal import lsim
 
     params = load_params().replace(**CASES['4x4 hub -0.5 g, h_sf 350 mm'][2])
     vm = VehicleModel.from_params(params)
     rigid_eq25 = ([-vm.wheelbase_m], [vm.inertia_kg_m2, vm.pitch_damping_nms_rad,
                                       vm.pitch_stiffness_nm_rad])
+    # The filter's pitch block with the tyres' springs (tyre_dynamics), output phi in mrad.
+    a, _, b_a = VehicleModel.from_params(params, tyre_dynamics=True).pitch_block()
+    tyre_model = (a, b_a[:, None], np.eye(5)[:1], np.zeros((1, 1)))
     for rigid in (False, True):
         runs = []
         for command in (0.0, 1000.0):
@@ -167,13 +170,15 @@ def step_response() -> None:
         truth = (acted - passive) * 1e3
         _, model_mrad, _ = lsim(rigid_eq25, force, t)
         model_mrad *= 1e3
-        diff = truth - model_mrad
+        _, tyre_mrad, _ = lsim(tyre_model, force, t)
         after = t >= 0.5
-        print(f'{"rigid" if rigid else "compliant"} tyres: 1 kN step at 0.5 s; body pitch '
-              f'after 1.4 s {truth[-1]:+.3f} mrad (Eq. 25: {model_mrad[-1]:+.3f}); truth - '
-              f'Eq. (25) from {diff[after].min():+.3f} to {diff[after].max():+.3f} mrad '
-              f'(largest at {t[np.argmax(np.abs(diff))]:.3f} s), rms '
-              f'{np.sqrt(np.mean(diff[after] ** 2)):.3f} mrad')
+        for name, model in (('Eq. (25)', model_mrad), ('tyre model', tyre_mrad)):
+            diff = truth - model
+            print(f'{"rigid" if rigid else "compliant"} tyres: 1 kN step at 0.5 s; body pitch '
+                  f'after 1.4 s {truth[-1]:+.3f} mrad ({name}: {model[-1]:+.3f}); truth - '
+                  f'{name} from {diff[after].min():+.3f} to {diff[after].max():+.3f} mrad '
+                  f'(largest at {t[np.argmax(np.abs(diff))]:.3f} s), rms '
+                  f'{np.sqrt(np.mean(diff[after] ** 2)):.3f} mrad')
 
 
 def main() -> int:

@@ -1,11 +1,11 @@
 """
 The closed loop in one process (``sim/loop.py``): the actuator's force as an input.
 
-With the truth's tyres rigid the filter's pitch model (Eq. 25 with Q - l F_a) is the truth's
-own, so the actuator acting must leave the estimator's front share as accurate as passive
-(issue #14: at most 1.2x); read as a passive suspension, the actuator's work moves the
-split. On the compliant tyres the same holds on the median of the seeds only
-(``bench/closed_loop_share.py``, ``docs/closed_loop.md``).
+Where the filter's pitch model is the truth's own (rigid tyres in both: Eq. 25 with
+Q - l F_a; compliant tyres in both: ``tyre_dynamics``), the actuator acting must leave the
+estimator's front share as accurate as passive (issue #14: at most 1.2x); read as a passive
+suspension, the actuator's work moves the split. Over 8 seeds: ``bench/closed_loop_share.py``,
+``docs/closed_loop.md``.
 """
 
 import numpy as np
@@ -13,14 +13,16 @@ import pytest
 
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.control import ControllerSettings
+from tractor_pitch_ros.core.estimator import EstimatorSettings
 from tractor_pitch_ros.sim.loop import run_loop
 
 PARAMS = load_params().replace(driveline='4x4', brake_location='hub', pole_height_m=0.35)
 
 
-def in_process_loop(controller, *, force_input=True):
-    """Run the 4x4 -0.5 g loop in one process with rigid tyres; return (truth, estimates)."""
-    run = run_loop(PARAMS, ControllerSettings(mode=controller), rigid_tyres=True,
+def in_process_loop(controller, rigid, *, force_input=True):
+    """Run the 4x4 -0.5 g loop in one process; the filter's tyres as the truth's."""
+    run = run_loop(PARAMS, ControllerSettings(mode=controller), rigid_tyres=rigid,
+                   estimator=EstimatorSettings(tyre_dynamics=0 if rigid else 1),
                    force_input=force_input)
     return run.truth, run.estimates
 
@@ -35,21 +37,25 @@ def share_p95(truth, estimates):
     return np.percentile(err[np.isfinite(err)], 95)
 
 
-@pytest.fixture(scope='module')
-def runs():
-    """Passive, both, and both with the force unread: 4x4 hub brakes, -0.5 g, rigid tyres."""
-    return {name: in_process_loop(controller, force_input=read)
-            for name, controller, read in (('passive', 'passive', True),
-                                           ('both', 'both', True),
-                                           ('unread', 'both', False))}
+@pytest.fixture(scope='module', params=[True, False], ids=['rigid', 'compliant'])
+def runs(request):
+    """Passive, both, and both with the force unread: 4x4 hub brakes, -0.5 g."""
+    rigid = request.param
+    return rigid, {name: in_process_loop(controller, rigid, force_input=read)
+                   for name, controller, read in (('passive', 'passive', True),
+                                                  ('both', 'both', True),
+                                                  ('unread', 'both', False))}
 
 
 def test_the_share_error_with_the_actuator_acting_is_within_1_2_times_passive(runs):
-    # The actuator acts (1.7 kN in the build-up: with the pole at 350 mm and rigid tyres
-    # the passive body pitches by 0.05 deg only).
+    rigid, runs = runs
+    # The actuator acts (1.7 kN in the build-up: with the pole at 350 mm the passive body's
+    # suspension pitches by 0.05 deg only).
     assert runs['both'][0]['actuator_force_n'].max() > 1000.0
     passive, both = share_p95(*runs['passive']), share_p95(*runs['both'])
     assert both <= 1.2 * passive
     # Without the force input the pitch relation reads the actuator's work as a split
-    # change (the test can fail).
-    assert share_p95(*runs['unread']) > 1.6 * passive
+    # change (the test can fail). With compliant tyres the passive error (0.022, seed 0)
+    # is the build-up's, larger than what the unread actuator adds (0.016).
+    if rigid:
+        assert share_p95(*runs['unread']) > 1.6 * passive

@@ -66,6 +66,8 @@ def grid_of_states(count: int, seed: int) -> list[np.ndarray]:
         x[X.Md] = u(-0.5, 0.5)
         x[X.th], x[X.pe] = u(-20.0, 20.0), u(-2.0, 2.0)
         x[X.bo] = 1.5 * x[X.pe]         # no draw: the grid stays that of the other states
+        # Tyre deflections (mm) of the load transfer, the rear's rate with the pitch rate.
+        x[X.zf], x[X.zr], x[X.dzr] = 0.5 * x[X.F], -0.6 * x[X.F], 0.3 * x[X.dphi]
         states.append(x)
     return states
 
@@ -116,10 +118,11 @@ def assert_jacobian_matches(add, x: np.ndarray, tolerance: tuple[float, float] =
 @pytest.mark.parametrize('driveline,brakes', SETUPS)
 @pytest.mark.parametrize('model_class', ROW_MODELS, ids=[m.role for m in ROW_MODELS])
 @pytest.mark.parametrize('age_s', [0.0, 0.012])
-def test_input_model_jacobian(model_class, driveline, brakes, age_s):
+@pytest.mark.parametrize('tyres', [False, True], ids=['rigid', 'tyre_dynamics'])
+def test_input_model_jacobian(model_class, driveline, brakes, age_s, tyres):
     params = load_params().replace(driveline=driveline, brake_location=brakes)
     settings = EstimatorSettings()
-    model = model_class(VehicleModel.from_params(params, 1.0 / 3.0), settings)
+    model = model_class(VehicleModel.from_params(params, 1.0 / 3.0, tyres), settings)
     sample = SAMPLES[model.role]
 
     def add(prior: Prior, rows: Rows) -> None:
@@ -141,9 +144,11 @@ def test_every_input_has_a_sample_here_and_the_row_less_ones_add_no_row():
 
 
 @pytest.mark.parametrize('driveline,brakes', SETUPS)
-def test_pseudo_measurement_jacobian(driveline, brakes):
+@pytest.mark.parametrize('tyres', [False, True], ids=['rigid', 'tyre_dynamics'])
+def test_pseudo_measurement_jacobian(driveline, brakes, tyres):
     params = load_params().replace(driveline=driveline, brake_location=brakes)
-    pseudo = PseudoMeasurements(VehicleModel.from_params(params), EstimatorSettings())
+    pseudo = PseudoMeasurements(VehicleModel.from_params(params, 0.0, tyres),
+                                EstimatorSettings())
     for x in grid_of_states(5, seed=7):
         assert_jacobian_matches(
             lambda prior, rows: pseudo.add_rows(prior.x, 0.01, True, True, rows), x)

@@ -62,8 +62,14 @@ def test_the_covariance_updates_at_the_same_rate_in_seconds_at_every_imu_rate(im
 
 
 def test_the_same_settings_give_the_same_split_at_bus_rates():
-    standard = run(braking_run(500.0, 200.0))[1]
-    bus = run(braking_run(100.0, 50.0))[1]
+    # The synthetic body does not pitch (its gyro reads 0 while braking at 0.3 g), which the
+    # tyres' springs in the pitch dynamics explain only by B_f noise: over seeds 0-5 the bus
+    # minus standard share is -0.010 +- 0.043 with them, -0.005 +- 0.016 with rigid tyres.
+    # The scheduler's rates are what this checks: rigid tyres (on the simulator the tyre
+    # model's bus and standard cells agree, docs/estimator.md).
+    rigid = EstimatorSettings(tyre_dynamics=0)
+    standard = run(braking_run(500.0, 200.0), rigid)[1]
+    bus = run(braking_run(100.0, 50.0), rigid)[1]
     late = [e.bf_share for e in standard if e.stamp_s > 2.5]
     late_bus = [e.bf_share for e in bus if e.stamp_s > 2.5]
     assert np.mean(late_bus) == pytest.approx(np.mean(late), abs=0.01)

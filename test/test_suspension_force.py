@@ -20,7 +20,8 @@ from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.antidive import AxleForces
 from tractor_pitch_ros.core.errors import InputError
-from tractor_pitch_ros.core.estimator import PASSIVE_PITCH_MODEL, PitchEstimator
+from tractor_pitch_ros.core.estimator import PASSIVE_PITCH_MODEL, EstimatorSettings, \
+    PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.models.suspension_force import SuspensionForceSample
 from tractor_pitch_ros.core.outputs import tyre_levelling_force_n
@@ -95,7 +96,8 @@ def test_each_force_sample_drives_the_pitch_from_its_stamp_to_the_next(offsets_m
     (The filter used to apply a sample only from the covariance update after it: up to
     12 ms behind the force that acted.)
     """
-    informed, passive = PitchEstimator(PARAMS), PitchEstimator(PARAMS)
+    rigid = EstimatorSettings(tyre_dynamics=0)            # Eq. (25), as ode_pitch integrates
+    informed, passive = PitchEstimator(PARAMS, rigid), PitchEstimator(PARAMS, rigid)
     ns = 1_000_000_000
     while True:
         ns += 2_000_000

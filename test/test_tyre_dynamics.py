@@ -132,3 +132,40 @@ def test_the_massless_front_node_needs_a_damper():
     params = load_params().replace(front_suspension_damping_n_s_m=0.0)
     with pytest.raises(ParameterError, match='tyre_damping_n_s_m > 0'):
         VehicleModel.from_params(params, tyre_dynamics=True, tyre_damping_n_s_m=0.0)
+
+
+@pytest.mark.parametrize('driveline', ['4x4', '4x2'])
+def test_the_spin_reaction_drive_is_the_blocks_own_wheel_inertia_term(driveline):
+    # The block takes the wheels' spin as rolling, w' = v'/R (per kN of F): the drive per
+    # rad/s^2 of extra spin must be that term's, so a rolling extra spin reproduces it.
+    params = load_params().replace(driveline=driveline)
+    model = VehicleModel.from_params(params, tyre_dynamics=True)
+    massless = VehicleModel.from_params(params.replace(
+        front_wheel_inertia_kg_m2=0.0, rear_wheel_inertia_kg_m2=0.0), tyre_dynamics=True)
+    inertia_term = model.pitch_block()[1][:, X.F] - massless.pitch_block()[1][:, X.F]
+    front, rear = model.spin_reaction_drive()
+    np.testing.assert_allclose(
+        front * model.front_spin_per_force * KN + rear * model.rear_spin_per_force * KN,
+        inertia_term, rtol=1e-9, atol=1e-12)
+    assert VehicleModel.from_params(params).spin_reaction_drive()[0].tolist() == [0.0] * 5
+
+
+def test_a_braking_build_up_spins_the_wheels_down_faster():
+    model = VehicleModel.from_params(load_params(), tyre_dynamics=True)
+    x = np.zeros(N_STATES)
+    x[X.v], x[X.F], x[X.cf], x[X.cr] = 15.0, 8.0, 0.1, 0.1
+    x[X.Fd] = 50.0                                      # kN/s
+    front, rear = model.spin_reaction_rates(x.tolist())
+    # 4x4: one slip change for the geared axles, kappa' = -F' / (F_zf/c_f + F_zr/c_r).
+    expected = -15.0 * 50e3 / (10.0 * params_weight_n()) / model.rear_radius_m
+    np.testing.assert_allclose(rear, expected, rtol=1e-9)
+    np.testing.assert_allclose(front / rear, model.front_spin_per_force
+                               / model.rear_spin_per_force, rtol=1e-12)
+    x[X.Fd] = 0.0
+    assert model.spin_reaction_rates(x.tolist()) == (0.0, 0.0)
+
+
+def params_weight_n() -> float:
+    """Return the shipped tractor's weight, N (the sum of the axle loads)."""
+    params = load_params()
+    return params.body().mass_kg * 9.80665

@@ -178,6 +178,8 @@ class PitchEstimator:
             SuspensionForceModel.sample_type)
         self._force_role = self._suspension.role if self._suspension is not None else None
         self._force_responses: dict[int, np.ndarray] = {}
+        self._spin_responses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
         self.facts = SensorFacts()
         a = self.model.continuous()
         self._disc = Discretiser(a, process_psd(s, self.model), (X.Fd, X.Md))
@@ -402,7 +404,13 @@ class PitchEstimator:
             return
         ekf = self._ekf
         self._fd_sum += abs(ekf.x.item(_FD)) * dt
+        spin = self.model.spin_reaction_rates(ekf.x.tolist()) if self.model.tyre_dynamics \
+            else None
         ekf.predict_mean(self._disc(dt)[0])
+        if spin is not None:
+            # The wheels' reaction while the slip builds up (held over the interval).
+            front, rear = self._spin_reaction_response(dt)
+            ekf.x[_BLOCK] += spin[0] * front + spin[1] * rear
         if self._force_queue or self.facts.suspension_force_n:
             # The actuator's force, as sampled over the interval, drives the suspension pitch.
             ekf.x[_BLOCK] += self._suspension_force_step(self._t_ns)  # type: ignore[arg-type]
@@ -503,6 +511,16 @@ class PitchEstimator:
             response = self.model.suspension_force_response(dt)
             if len(self._force_responses) < 1024:
                 self._force_responses[key] = response
+        return response
+
+    def _spin_reaction_response(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return the pitch block per rad/s^2 of front, rear extra spin over ``dt`` (cached)."""
+        key = int(round(dt * 1e6))
+        response = self._spin_responses.get(key)
+        if response is None:
+            response = self.model.spin_reaction_response(dt)
+            if len(self._spin_responses) < 1024:
+                self._spin_responses[key] = response
         return response
 
     def _hold_suspension_force(self, t: float) -> None:

@@ -30,7 +30,7 @@ class EstimatorSettings:
         1.0 / 3.0, '1', 'share of a tyre\'s extra radial deflection by which its effective '
         'rolling radius shrinks (Pacejka 2002, Section 8.2)', 0.0, 1.0)
     tyre_dynamics: int = num(
-        0, '1', '1: the tyres\' radial springs (k_tf, k_tr of TractorParams) in the pitch '
+        1, '1', '1: the tyres\' radial springs (k_tf, k_tr of TractorParams) in the pitch '
         'dynamics, body pitch and heave on the suspension in series with the front tyres and '
         'on the rear tyres; 0: rigid tyres (Eq. 25) with the tyre pitch of Eq. (39) added '
         'quasi-statically', 0, 1)
@@ -86,6 +86,9 @@ class EstimatorSettings:
                                          'at steady state', 0.0, 1.0)
     pitch_noise_rad: float = num(5e-5, 'rad', 'white noise of the pitch relation per tick',
                                  1e-8, 1.0)
+    standstill_pitch_noise_rad: float = num(
+        5e-3, 'rad', 'that noise at a standstill with tyre_dynamics (the held brakes keep '
+        'forces the pitch model does not know)', 1e-8, 1.0)
     transient_pitch_s: float = num(3e-4, 'rad/(kN/s)', 'further pitch model error while the '
                                    'forces change, times |dF/dt| (tyre relaxation, heave '
                                    'and wheel dynamics the filter does not model)', 0.0, 1.0)

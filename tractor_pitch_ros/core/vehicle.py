@@ -12,6 +12,7 @@ discretises it exactly.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -309,6 +310,71 @@ class VehicleModel:
             b_x = np.outer([0.0, 1.0 / j, 0.0, 0.0, 0.0], q_row)
         a = a * scale[None, :] / scale[:, None]
         return a, b_x / scale[:, None], b_a / scale
+
+    def spin_reaction_drive(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the pitch block's rate per rad/s^2 of extra front and of extra rear wheel spin.
+
+        Internal units per s per rad/s^2. The block's drive takes the wheels' spin
+        accelerations as rolling ones, w' = v'/R (in ``pitch_moment_row`` and
+        ``front_arm_force_row``); while the slip builds up the wheels decelerate faster by
+        dw' = v kappa' / R, and their reaction adds dQ = -I_r dw_r' + (l/l_sf - 1) I_f dw_f'
+        + q_d dM_f' to Q and dF_zf = -(I_f dw_f' + q_d l_sf / l dM_f') / l_sf to the arm's
+        force (P_G = Q + l_r F_zf), dM_f' = -tau_f I_f dw_f' the driveline's share in 4x4
+        (Eq. 20 with wheel inertia; q_d = ``q_driveline``).
+        Zero with rigid tyres (that path leaves it to the pitch model's error).
+        """
+        if not self.tyre_dynamics:
+            return np.zeros(5), np.zeros(5)
+        scale = np.array([MRAD, MRAD, MM, MM, MM])
+        rhs = self._compliant_rhs
+        arm = np.array(rhs((0.0,) * 5, 0.0, 1.0, 0.0)) / scale
+        moment = np.array(rhs((0.0,) * 5, 0.0, 0.0, 1.0)) / scale
+        inertia_f = self.front_wheel_inertia_kg_m2
+        d_mf = -self.front_hub_ratio * inertia_f if self.four_by_four else 0.0
+        d_arm_f = -(inertia_f + self.q_driveline * self.pole_distance_m / self.wheelbase_m
+                    * d_mf) / self.pole_distance_m
+        d_q_f = ((self.wheelbase_m / self.pole_distance_m - 1.0) * inertia_f
+                 + self.q_driveline * d_mf)
+        front = arm * d_arm_f + moment * (d_q_f + self.cg_to_rear_axle_m * d_arm_f)
+        rear = moment * -self.rear_wheel_inertia_kg_m2
+        return front, rear
+
+    def spin_reaction_rates(self, x: Sequence[float]) -> tuple[float, float]:
+        """
+        Return the extra spin accelerations (dw_f', dw_r') of a slip build-up, rad/s^2.
+
+        dw' = v kappa' / R with the linear slip-force relation kappa = -c B / F_z and B' from
+        F' = ``x[Fd]``: in 4x4 the geared wheels share one slip change, kappa' = -F' /
+        (F_zf / c_f + F_zr / c_r), and dw_f' = c dw_r' (c the kinematic coupling); in 4x2
+        each axle takes its share of F' (the nominal split s_0): kappa_f' = -c_f s_0 F' / F_zf.
+        """
+        load_f, load_r = axle_loads_n(self, x[X.F])
+        c_f, c_r = max(x[X.cf], 0.0), max(x[X.cr], 0.0)
+        rate = x[X.Fd] * KN
+        speed = max(x[X.v], 0.0)
+        if self.four_by_four:
+            stiffness = (load_f / c_f if c_f > 0.0 else math.inf) + (
+                load_r / c_r if c_r > 0.0 else math.inf)
+            rear = -speed * rate / stiffness / self.rear_radius_m
+            return self.front_spin_per_force / self.rear_spin_per_force * rear, rear
+        share = self.nominal_front_share
+        return (-speed * c_f * share * rate / load_f / self.front_radius_m,
+                -speed * c_r * (1.0 - share) * rate / load_r / self.rear_radius_m)
+
+    def spin_reaction_response(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the pitch block after ``dt_s`` from rest per rad/s^2 of held front, rear dw'.
+
+        The zero-order hold of :meth:`spin_reaction_drive`: (int_0^dt exp(A s) ds) g.
+        """
+        a, _, _ = self.pitch_block()
+        m = np.zeros((10, 10))
+        m[:5, :5] = a
+        m[:5, 5:] = np.eye(5)
+        hold = expm(m * dt_s)[:5, 5:]
+        front, rear = self.spin_reaction_drive()
+        return hold @ front, hold @ rear
 
     def suspension_force_response(self, dt_s: float) -> np.ndarray:
         """

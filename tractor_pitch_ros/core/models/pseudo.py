@@ -76,6 +76,7 @@ class PseudoMeasurements:
     def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
         """Evaluate the rows once (they are linear in the state)."""
         self.settings = settings
+        self._tyre_dynamics = vehicle.tyre_dynamics
         self._pitch_row = sparse(pitch_relation_row(vehicle))
         self._balance_rows = [sparse(row) for row in torque_balance_rows(vehicle)]
         # A 4x2's front axle is not driven: its balance (the first row) holds up to bearing
@@ -92,11 +93,18 @@ class PseudoMeasurements:
 
         The torque balance needs rolling wheels: at a standstill the brake torque reading is
         the brakes' holding capacity, which the wheels need not transmit (it would pass for
-        an engine torque and a brake gain error that outlive the stop).
+        an engine torque and a brake gain error that outlive the stop). For the same reason
+        the pitch relation is loose at a standstill with the tyres in the pitch dynamics
+        (``standstill_pitch_noise_rad``): the held brakes keep forces the stop left, which
+        the model does not know, and the tyre model would carry that error into the next
+        pull-away.
         """
         s = self.settings
         if imu_ok:
-            _add_zero_row(rows, x, self._pitch_row, (s.pitch_noise_rad / MRAD) ** 2)
+            noise = s.pitch_noise_rad
+            if self._tyre_dynamics and abs(x[X.v]) < s.standstill_speed_m_s:
+                noise = s.standstill_pitch_noise_rad
+            _add_zero_row(rows, x, self._pitch_row, (noise / MRAD) ** 2)
         if not brake_seen or abs(x[X.v]) < s.standstill_speed_m_s:
             return
         per_update = s.model_error_time_s / max(tick_dt_s, 1e-4)

@@ -28,7 +28,6 @@ from typing import Optional
 
 from tractor_pitch_ros.core.ekf import Rows
 from tractor_pitch_ros.core.models.base import InputModel, Prior, SensorFacts
-from tractor_pitch_ros.core.state import MRAD
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
 
@@ -58,16 +57,21 @@ class SuspensionForceModel(InputModel):
     stale_setting = 'stale_wheel_s'
     max_force_n = 1.0e5
     """Forces beyond this are out of range, N (four times the paper tractor's weight)."""
-    relative_error = 0.05
+    relative_error = 0.01
     """
-    Error of the force as the pitch sees it, relative: a command's lag, a load cell's gain,
-    and the tyres' part of the body's response, which the rigid-tyre Eq. (25) lacks (on the
-    simulator's compliant tyres a 1 kN step's pitch differs from Eq. (25)'s by up to 5 %;
-    at 1 % or 0 % here the closed loop's share error grows to 1.3-1.5 times the passive one,
-    ``docs/closed_loop.md``).
+    Error of the force as the pitch sees it, relative: a command's lag, a load cell's gain.
+    """
+    rigid_tyre_error = 0.04
+    """
+    Further relative error with rigid tyres in the pitch model (``tyre_dynamics`` 0): the
+    tyres' part of the body's response, which Eq. (25) lacks (on the simulator's compliant
+    tyres a 1 kN step's pitch differs from Eq. (25)'s by up to 5 %, from the tyre model's by
+    0.2 %; with rigid tyres at 1 % in all the closed loop's share error grows to 1.3-1.5
+    times the passive one, ``docs/closed_loop.md``).
     """
     absolute_error_n = 50.0
     """Its absolute part, N."""
+    _accel_per_n: Optional[float] = None
 
     def check(self, sample: SuspensionForceSample) -> Optional[str]:
         """Return why a sample is refused (non-finite, out of range), or None."""
@@ -90,9 +94,13 @@ class SuspensionForceModel(InputModel):
         """
         PSD of the white noise the force's error adds to phi', (mrad/s)^2 / s.
 
-        An error e of F_a accelerates the pitch by l e / J (Eq. 25); correlated over
-        ``model_error_time_s`` T it random-walks phi' with the PSD (l e / J)^2 T.
+        An error e of F_a accelerates the pitch by b e, b = l / J_O with rigid tyres (Eq. 25),
+        the pitch block's b_a with the tyres (``VehicleModel.pitch_block``); correlated over
+        ``model_error_time_s`` T it random-walks phi' with the PSD (b e)^2 T.
         """
-        error = self.relative_error * abs(force_n) + self.absolute_error_n
-        return ((vehicle.wheelbase_m * error / vehicle.inertia_kg_m2 / MRAD) ** 2
-                * self.settings.model_error_time_s)
+        relative = self.relative_error + (0.0 if vehicle.tyre_dynamics
+                                          else self.rigid_tyre_error)
+        error = relative * abs(force_n) + self.absolute_error_n
+        if self._accel_per_n is None:
+            self._accel_per_n = abs(float(vehicle.pitch_block()[2][1]))
+        return (self._accel_per_n * error) ** 2 * self.settings.model_error_time_s
