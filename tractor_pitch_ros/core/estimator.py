@@ -178,7 +178,7 @@ class PitchEstimator:
             SuspensionForceModel.sample_type)
         self._force_role = self._suspension.role if self._suspension is not None else None
         self._force_responses: dict[int, np.ndarray] = {}
-        self._spin_responses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._spin_responses: dict[int, np.ndarray] = {}
 
         self.facts = SensorFacts()
         a = self.model.continuous()
@@ -409,8 +409,7 @@ class PitchEstimator:
         ekf.predict_mean(self._disc(dt)[0])
         if spin is not None:
             # The wheels' reaction while the slip builds up (held over the interval).
-            front, rear = self._spin_reaction_response(dt)
-            ekf.x[_BLOCK] += spin[0] * front + spin[1] * rear
+            ekf.x += self._spin_reaction_response(dt) @ spin
         if self._force_queue or self.facts.suspension_force_n:
             # The actuator's force, as sampled over the interval, drives the suspension pitch.
             ekf.x[_BLOCK] += self._suspension_force_step(self._t_ns)  # type: ignore[arg-type]
@@ -513,12 +512,13 @@ class PitchEstimator:
                 self._force_responses[key] = response
         return response
 
-    def _spin_reaction_response(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return the pitch block per rad/s^2 of front, rear extra spin over ``dt`` (cached)."""
+    def _spin_reaction_response(self, dt: float) -> np.ndarray:
+        """Return the state per rad/s^2 of front, rear extra spin over ``dt`` (N x 2, cached)."""
         key = int(round(dt * 1e6))
         response = self._spin_responses.get(key)
         if response is None:
-            response = self.model.spin_reaction_response(dt)
+            response = np.zeros((len(self._ekf.x), 2))
+            response[_BLOCK] = np.array(self.model.spin_reaction_response(dt)).T
             if len(self._spin_responses) < 1024:
                 self._spin_responses[key] = response
         return response
