@@ -179,7 +179,6 @@ class PitchEstimator:
         self._force_role = self._suspension.role if self._suspension is not None else None
         self._force_responses: dict[int, np.ndarray] = {}
         self._spin_responses: dict[int, np.ndarray] = {}
-
         self.facts = SensorFacts()
         a = self.model.continuous()
         self._disc = Discretiser(a, process_psd(s, self.model), (X.Fd, X.Md))
@@ -513,7 +512,7 @@ class PitchEstimator:
         return response
 
     def _spin_reaction_response(self, dt: float) -> np.ndarray:
-        """Return the state per rad/s^2 of front, rear extra spin over ``dt`` (N x 2, cached)."""
+        """Return what a held extra spin (front, rear) adds over ``dt``, N x 2 per rad/s^2."""
         key = int(round(dt * 1e6))
         response = self._spin_responses.get(key)
         if response is None:

@@ -28,6 +28,8 @@ from tractor_pitch_ros.core.state import KN, MM, MRAD, N_STATES, X
 
 PITCH_BLOCK = (X.phi, X.dphi, X.zr, X.dzr, X.zf)
 """The states of the pitch dynamics (:meth:`VehicleModel.pitch_block`), in its order."""
+_BLOCK_SCALE = np.array([MRAD, MRAD, MM, MM, MM])
+"""SI units per internal unit of the pitch block's states."""
 
 
 @dataclass(frozen=True)
@@ -279,6 +281,12 @@ class VehicleModel:
         z_r_dd = -(rear + spring + arm_n) / self.mass_kg - l_r * phi_dd
         return [dphi, phi_dd, dz_r, z_r_dd, dz_f]
 
+    def _compliant_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the block's SI rate per N of F_a, per N of F_zf and per N m of P_G."""
+        rhs, zero = self._compliant_rhs, (0.0,) * 5
+        return (np.array(rhs(zero, 1.0, 0.0, 0.0)), np.array(rhs(zero, 0.0, 1.0, 0.0)),
+                np.array(rhs(zero, 0.0, 0.0, 1.0)))
+
     def pitch_block(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return (A, B_x, b_a) of the pitch block, internal units: y' = A y + B_x x + b_a F_a.
@@ -289,14 +297,12 @@ class VehicleModel:
         the unit vectors). Rigid tyres: Eq. (25) about O, J_O phi'' + r_f l^2 phi' +
         k_f l^2 phi = Q - l F_a; the tyre rows are zero (the deflections stay constant).
         """
-        scale = np.array([MRAD, MRAD, MM, MM, MM])         # SI per internal unit
+        scale = _BLOCK_SCALE
         q_row = self.pitch_moment_row() * KN                # N m per internal unit of x
         if self.tyre_dynamics:
             rhs = self._compliant_rhs
             a = np.array([rhs(unit, 0.0, 0.0, 0.0) for unit in np.eye(5)]).T
-            b_a = np.array(rhs((0.0,) * 5, 1.0, 0.0, 0.0))
-            arm = np.array(rhs((0.0,) * 5, 0.0, 1.0, 0.0))
-            moment = np.array(rhs((0.0,) * 5, 0.0, 0.0, 1.0))
+            b_a, arm, moment = self._compliant_inputs()
             arm_row = self.front_arm_force_row() * KN
             b_x = (np.outer(arm, arm_row)
                    + np.outer(moment, q_row + self.cg_to_rear_axle_m * arm_row))
@@ -326,10 +332,7 @@ class VehicleModel:
         """
         if not self.tyre_dynamics:
             return np.zeros(5), np.zeros(5)
-        scale = np.array([MRAD, MRAD, MM, MM, MM])
-        rhs = self._compliant_rhs
-        arm = np.array(rhs((0.0,) * 5, 0.0, 1.0, 0.0)) / scale
-        moment = np.array(rhs((0.0,) * 5, 0.0, 0.0, 1.0)) / scale
+        _, arm, moment = (column / _BLOCK_SCALE for column in self._compliant_inputs())
         inertia_f = self.front_wheel_inertia_kg_m2
         d_mf = -self.front_hub_ratio * inertia_f if self.four_by_four else 0.0
         d_arm_f = -(inertia_f + self.q_driveline * self.pole_distance_m / self.wheelbase_m
