@@ -78,7 +78,9 @@ def seeds_table(args: argparse.Namespace) -> None:
     controllers = (('passive', 'feedback', 'feedforward', 'both') if args.controllers == 'all'
                    else ('passive', 'both'))
     print(f'in-process loop, {"rigid" if args.rigid_tyres else "compliant"} tyres, '
+          f'filter tyre_dynamics {int(args.tyre_dynamics)}, '
           f'{args.seeds} seeds; share p95 error over the steady phase')
+    settings = EstimatorSettings(tyre_dynamics=int(args.tyre_dynamics))
     for name, (manoeuvre, accel, overrides) in CASES.items():
         if args.cases not in name:
             continue
@@ -89,7 +91,7 @@ def seeds_table(args: argparse.Namespace) -> None:
             for controller in controllers:
                 run = run_loop(params, ControllerSettings(mode=controller),
                                manoeuvre=manoeuvre, accel_g=accel, seed=seed,
-                               rigid_tyres=args.rigid_tyres)
+                               rigid_tyres=args.rigid_tyres, estimator=settings)
                 e95[controller] = share_p95_error(
                     run.truth, np.array([e.stamp_s for e in run.estimates]),
                     np.array([e.bf_share for e in run.estimates]))
@@ -188,9 +190,13 @@ def main() -> int:
     parser.add_argument('--controllers', choices=('both', 'all'), default='both')
     parser.add_argument('--cases', default='', help='only cases whose name has this text')
     parser.add_argument('--rigid-tyres', action='store_true')
+    parser.add_argument('--tyre-dynamics', action='store_true',
+                        help="the tyres' springs in the filter's pitch dynamics "
+                        '(tyre_dynamics 1)')
     parser.add_argument('--force-relative-error', type=float, default=None, metavar='REL',
                         help="the actuator force's relative error in the filter's phi' noise "
-                        f'(default {SuspensionForceModel.relative_error})')
+                        f'(default {SuspensionForceModel.relative_error}; rigid tyres in the '
+                        f'filter add {SuspensionForceModel.rigid_tyre_error})')
     parser.add_argument('--runs', type=Path, default=None, metavar='OUT')
     parser.add_argument('--step-response', action='store_true')
     args = parser.parse_args()

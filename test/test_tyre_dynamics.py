@@ -6,6 +6,9 @@ the simulator's body equations (the truth the block is written after), its stead
 against Eqs. (25) and (39), its rigid-tyre limit against Eq. (25), and the pitch relation.
 """
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,10 +17,14 @@ from tractor_pitch_ros.core.antidive import AxleForces
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.models.pseudo import pitch_relation_row
+from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.core.pitch import steady_pitch_rad, tyre_pitch_rad
 from tractor_pitch_ros.core.state import KN, MM, MRAD, N_STATES, X
 from tractor_pitch_ros.core.vehicle import PITCH_BLOCK, VehicleModel
 from tractor_pitch_ros.sim.tractor import STATE_NAMES, SimParams, TractorModel
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+import report_accuracy as report  # noqa: E402 - the bench script's evaluation
 
 SIM_BLOCK = [STATE_NAMES.index(n) for n in ('phi', 'phi_rate', 'd_r', 'd_r_rate', 'd_f')]
 SCALE = np.array([MRAD, MRAD, MM, MM, MM])                 # SI per internal unit
@@ -167,5 +174,18 @@ def test_a_braking_build_up_spins_the_wheels_down_faster():
 
 def params_weight_n() -> float:
     """Return the shipped tractor's weight, N (the sum of the axle loads)."""
-    params = load_params()
-    return params.body().mass_kg * 9.80665
+    return load_params().body().mass_kg * GRAVITY_M_S2
+
+
+def test_with_an_implement_the_split_no_longer_swings_with_the_bodys_ringing():
+    # 800 kg rear implement, -0.5 g, production sensors, seed 0: the body rings on the
+    # compliant tyres through the steady phase; rigid tyres in the model read the gyro's
+    # ringing as a B_f oscillation (p95 0.142, sd 0.050), the tyre model follows it as the
+    # body's own mode (0.056, 0.026).
+    errors = {}
+    for tyres in (0, 1):
+        run = report.run_case('production', 'brake', -0.5, 0, implement_kg=800.0,
+                              settings=EstimatorSettings(tyre_dynamics=tyres))
+        errors[tyres] = run.errors['bf_share'][np.isfinite(run.errors['bf_share'])]
+    assert np.percentile(np.abs(errors[1]), 95) < 0.6 * np.percentile(np.abs(errors[0]), 95)
+    assert errors[1].std() < 0.6 * errors[0].std()

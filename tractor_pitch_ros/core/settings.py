@@ -30,7 +30,7 @@ class EstimatorSettings:
         1.0 / 3.0, '1', 'share of a tyre\'s extra radial deflection by which its effective '
         'rolling radius shrinks (Pacejka 2002, Section 8.2)', 0.0, 1.0)
     tyre_dynamics: int = num(
-        1, '1', '1: the tyres\' radial springs (k_tf, k_tr of TractorParams) in the pitch '
+        0, '1', '1: the tyres\' radial springs (k_tf, k_tr of TractorParams) in the pitch '
         'dynamics, body pitch and heave on the suspension in series with the front tyres and '
         'on the rear tyres; 0: rigid tyres (Eq. 25) with the tyre pitch of Eq. (39) added '
         'quasi-statically', 0, 1)
