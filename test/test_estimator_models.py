@@ -66,8 +66,6 @@ def grid_of_states(count: int, seed: int) -> list[np.ndarray]:
         x[X.Md] = u(-0.5, 0.5)
         x[X.th], x[X.pe] = u(-20.0, 20.0), u(-2.0, 2.0)
         x[X.bo] = 1.5 * x[X.pe]         # no draw: the grid stays that of the other states
-        # Tyre deflections (mm) of the load transfer, the rear's rate with the pitch rate.
-        x[X.zf], x[X.zr], x[X.dzr] = 0.5 * x[X.F], -0.6 * x[X.F], 0.3 * x[X.dphi]
         states.append(x)
     return states
 
@@ -118,11 +116,10 @@ def assert_jacobian_matches(add, x: np.ndarray, tolerance: tuple[float, float] =
 @pytest.mark.parametrize('driveline,brakes', SETUPS)
 @pytest.mark.parametrize('model_class', ROW_MODELS, ids=[m.role for m in ROW_MODELS])
 @pytest.mark.parametrize('age_s', [0.0, 0.012])
-@pytest.mark.parametrize('tyres', [False, True], ids=['rigid', 'tyre_dynamics'])
-def test_input_model_jacobian(model_class, driveline, brakes, age_s, tyres):
+def test_input_model_jacobian(model_class, driveline, brakes, age_s):
     params = load_params().replace(driveline=driveline, brake_location=brakes)
     settings = EstimatorSettings()
-    model = model_class(VehicleModel.from_params(params, 1.0 / 3.0, tyres), settings)
+    model = model_class(VehicleModel.from_params(params, 1.0 / 3.0), settings)
     sample = SAMPLES[model.role]
 
     def add(prior: Prior, rows: Rows) -> None:

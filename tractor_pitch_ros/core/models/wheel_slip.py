@@ -16,20 +16,15 @@ from tractor_pitch_ros.core.measurements import WheelSlipSample
 from tractor_pitch_ros.core.models.base import (
     InputModel, Prior, SampleInterval, SensorFacts, any_above, any_inf, both_nan, four, mean2)
 from tractor_pitch_ros.core.settings import EstimatorSettings
-from tractor_pitch_ros.core.state import KN, MM, X
+from tractor_pitch_ros.core.state import KN, X
 from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n
 
 SLIP_FRONT_IDX = (X.F, X.Bf, X.cf, X.ef, X.s)
 SLIP_REAR_IDX = (X.F, X.Bf, X.cr, X.er, X.s)
-SLIP_FRONT_TYRE_IDX = (X.F, X.Bf, X.cf, X.ef, X.zf, X.s)
-SLIP_REAR_TYRE_IDX = (X.F, X.Bf, X.cr, X.er, X.zr, X.dzr, X.s)
-"""The rows' indices with the tyres' springs in the pitch dynamics (``tyre_dynamics``): the
-axle load is the tyres' force; the radar scale error is last in every row."""
 RATE_HZ = 50.0
 """Standard-profile rate of ``wheel_slip`` (its model error is correlated, see
 ``model_error_time_s``)."""
 _F, _BF, _CF, _CR, _EF, _ER, _SR = X.F, X.Bf, X.cf, X.cr, X.ef, X.er, X.s
-_ZF, _ZR, _DZR = X.zf, X.zr, X.dzr
 
 
 def slip_model(model: VehicleModel, x: Sequence[float], front: bool
@@ -38,15 +33,10 @@ def slip_model(model: VehicleModel, x: Sequence[float], front: bool
     Mean measured slip of one axle: kappa_m = -c B / F_z + e - s.
 
     Slip-force relation B = C F_z (-kappa) with the compliance c = 1/C, the load F_z with the
-    longitudinal transfer F h/l (quasi-static) or, with the tyres' springs in the pitch
-    dynamics, the tyres' force F_z = W + k_t z + c_t z' (the rear's; the front's spring
-    part k_tf z_f: its rate is not a state), which follows the body's pitch and heave; a
-    rolling radius error e adds e, a radar scale error s subtracts s (kappa_m =
-    omega R_cfg / v_m - 1). Returns (h(x), indices, Jacobian entries) as plain Python
-    numbers.
+    longitudinal transfer F h/l; a rolling radius error e adds e, a radar scale error s
+    subtracts s (kappa_m = omega R_cfg / v_m - 1). Returns (h(x), indices, Jacobian
+    entries) as plain Python numbers.
     """
-    if model.tyre_dynamics:
-        return _slip_model_tyres(model, x, front)
     load_f, load_r = axle_loads_n(model, x[_F])
     if front:
         force, comp, load, sign = x[_BF], x[_CF], load_f, 1.0
@@ -66,43 +56,11 @@ def slip_model(model: VehicleModel, x: Sequence[float], front: bool
     return value, idx, jac
 
 
-def _slip_model_tyres(model: VehicleModel, x: Sequence[float], front: bool
-                      ) -> tuple[float, tuple[int, ...], list[float]]:
-    """:func:`slip_model` with the axle loads of the tyres' springs (``tyre_dynamics``)."""
-    if front:
-        static, per_mm = model.static_load_front_n, model.front_tyre_stiffness_n_m * MM
-        load = static + per_mm * x[_ZF]
-        force, comp, radius = x[_BF], x[_CF], x[_EF]
-    else:
-        static, per_mm = model.static_load_rear_n, model.rear_tyre_stiffness_n_m * MM
-        load = static + per_mm * x[_ZR] + model.rear_tyre_damping_n_s_m * MM * x[_DZR]
-        force, comp, radius = x[_F] - x[_BF], x[_CR], x[_ER]
-    floor = 0.05 * static
-    clamped = load < floor
-    load = max(load, floor)
-    shrink = model.radius_shrink_front if front else model.radius_shrink_rear
-    value = -comp * force * KN / load + radius - x[_SR] + shrink * x[_F]
-    # d/dz through the load: -c B (-1/F_z^2) dF_z/dz (0 where the load is clamped).
-    d_load = 0.0 if clamped else comp * force * KN / load ** 2
-    if front:
-        jac = [shrink, -comp * KN / load, -force * KN / load, 1.0, d_load * per_mm, -1.0]
-        return value, SLIP_FRONT_TYRE_IDX, jac
-    jac = [-comp * KN / load + shrink, comp * KN / load, -force * KN / load, 1.0,
-           d_load * per_mm, d_load * model.rear_tyre_damping_n_s_m * MM, -1.0]
-    return value, SLIP_REAR_TYRE_IDX, jac
-
-
 def slip_model_variance(model: VehicleModel, settings: EstimatorSettings, x: Sequence[float],
                         front: bool) -> float:
     """Variance of the slip-force relation's error (nonlinear tyre, load sensitivity)."""
     s = settings
     load_f, load_r = axle_loads_n(model, x[_F])
-    if model.tyre_dynamics:
-        load_f = max(model.static_load_front_n + model.front_tyre_stiffness_n_m * MM * x[_ZF],
-                     0.05 * model.static_load_front_n)
-        load_r = max(model.static_load_rear_n + model.rear_tyre_stiffness_n_m * MM * x[_ZR]
-                     + model.rear_tyre_damping_n_s_m * MM * x[_DZR],
-                     0.05 * model.static_load_rear_n)
     if front:
         kappa = x[_CF] * x[_BF] * KN / load_f
     else:

@@ -36,17 +36,13 @@ def wheel_speed_model(model: VehicleModel, x: Sequence[float], front: bool
                       ) -> tuple[float, tuple[int, ...], list[float]]:
     """Mean wheel spin of one axle, rad/s: omega = v (1 + kappa + e) / R_cfg."""
     radius = model.front_radius_m if front else model.rear_radius_m
-    kappa, idx_k, jac_k = slip_model(model, x, front)
+    kappa, _, jac_k = slip_model(model, x, front)
     rel = 1.0 + kappa + x[_SR]           # the slip model's -s belongs to the radar only
     value = x[_V] * rel / radius
     scale = x[_V] / radius
-    if len(idx_k) == 5:                  # the quasi-static loads (the usual rows)
-        jac = [rel / radius, scale * jac_k[0], scale * jac_k[1], scale * jac_k[2],
-               scale * jac_k[3]]
-        return value, WHEEL_FRONT_IDX if front else WHEEL_REAR_IDX, jac
-    # The tyres' loads: the slip row's indices without the radar scale (last).
-    return (value, (_V,) + idx_k[:-1],
-            [rel / radius] + [scale * j for j in jac_k[:-1]])
+    jac = [rel / radius, scale * jac_k[0], scale * jac_k[1], scale * jac_k[2],
+           scale * jac_k[3]]
+    return value, WHEEL_FRONT_IDX if front else WHEEL_REAR_IDX, jac
 
 
 def hub_torque_model(x: Sequence[float], torque_row: tuple[tuple[int, ...], list[float]],
