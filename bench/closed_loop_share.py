@@ -78,7 +78,9 @@ def seeds_table(args: argparse.Namespace) -> None:
     controllers = (('passive', 'feedback', 'feedforward', 'both') if args.controllers == 'all'
                    else ('passive', 'both'))
     print(f'in-process loop, {"rigid" if args.rigid_tyres else "compliant"} tyres, '
+          f'filter tyre_dynamics {int(args.tyre_dynamics)}, '
           f'{args.seeds} seeds; share p95 error over the steady phase')
+    settings = EstimatorSettings(tyre_dynamics=int(args.tyre_dynamics))
     for name, (manoeuvre, accel, overrides) in CASES.items():
         if args.cases not in name:
             continue
@@ -89,7 +91,7 @@ def seeds_table(args: argparse.Namespace) -> None:
             for controller in controllers:
                 run = run_loop(params, ControllerSettings(mode=controller),
                                manoeuvre=manoeuvre, accel_g=accel, seed=seed,
-                               rigid_tyres=args.rigid_tyres)
+                               rigid_tyres=args.rigid_tyres, estimator=settings)
                 e95[controller] = share_p95_error(
                     run.truth, np.array([e.stamp_s for e in run.estimates]),
                     np.array([e.bf_share for e in run.estimates]))
@@ -142,13 +144,16 @@ def rerun_recorded(out: Path) -> None:
 
 
 def step_response() -> None:
-    """Body pitch after a 1 kN actuator step: the truth against the filter's Eq. (25)."""
+    """Body pitch after a 1 kN actuator step: the truth against Eq. (25) and the tyre model."""
     from scipy.signal import lsim
 
     params = load_params().replace(**CASES['4x4 hub -0.5 g, h_sf 350 mm'][2])
     vm = VehicleModel.from_params(params)
     rigid_eq25 = ([-vm.wheelbase_m], [vm.inertia_kg_m2, vm.pitch_damping_nms_rad,
                                       vm.pitch_stiffness_nm_rad])
+    # The filter's pitch block with the tyres' springs (tyre_dynamics), output phi in mrad.
+    a, _, b_a = VehicleModel.from_params(params, tyre_dynamics=True).pitch_block()
+    tyre_model = (a, b_a[:, None], np.eye(5)[:1], np.zeros((1, 1)))
     for rigid in (False, True):
         runs = []
         for command in (0.0, 1000.0):
@@ -167,13 +172,15 @@ def step_response() -> None:
         truth = (acted - passive) * 1e3
         _, model_mrad, _ = lsim(rigid_eq25, force, t)
         model_mrad *= 1e3
-        diff = truth - model_mrad
+        _, tyre_mrad, _ = lsim(tyre_model, force, t)
         after = t >= 0.5
-        print(f'{"rigid" if rigid else "compliant"} tyres: 1 kN step at 0.5 s; body pitch '
-              f'after 1.4 s {truth[-1]:+.3f} mrad (Eq. 25: {model_mrad[-1]:+.3f}); truth - '
-              f'Eq. (25) from {diff[after].min():+.3f} to {diff[after].max():+.3f} mrad '
-              f'(largest at {t[np.argmax(np.abs(diff))]:.3f} s), rms '
-              f'{np.sqrt(np.mean(diff[after] ** 2)):.3f} mrad')
+        for name, model in (('Eq. (25)', model_mrad), ('tyre model', tyre_mrad)):
+            diff = truth - model
+            print(f'{"rigid" if rigid else "compliant"} tyres: 1 kN step at 0.5 s; body pitch '
+                  f'after 1.4 s {truth[-1]:+.3f} mrad ({name}: {model[-1]:+.3f}); truth - '
+                  f'{name} from {diff[after].min():+.3f} to {diff[after].max():+.3f} mrad '
+                  f'(largest at {t[np.argmax(np.abs(diff))]:.3f} s), rms '
+                  f'{np.sqrt(np.mean(diff[after] ** 2)):.3f} mrad')
 
 
 def main() -> int:
@@ -183,9 +190,13 @@ def main() -> int:
     parser.add_argument('--controllers', choices=('both', 'all'), default='both')
     parser.add_argument('--cases', default='', help='only cases whose name has this text')
     parser.add_argument('--rigid-tyres', action='store_true')
+    parser.add_argument('--tyre-dynamics', action='store_true',
+                        help="the tyres' springs in the filter's pitch dynamics "
+                        '(tyre_dynamics 1)')
     parser.add_argument('--force-relative-error', type=float, default=None, metavar='REL',
                         help="the actuator force's relative error in the filter's phi' noise "
-                        f'(default {SuspensionForceModel.relative_error})')
+                        f'(default {SuspensionForceModel.relative_error}; rigid tyres in the '
+                        f'filter add {SuspensionForceModel.rigid_tyre_error})')
     parser.add_argument('--runs', type=Path, default=None, metavar='OUT')
     parser.add_argument('--step-response', action='store_true')
     args = parser.parse_args()

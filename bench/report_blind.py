@@ -73,7 +73,7 @@ MORE = {
 
 def declared(args: list[str], what: str) -> dict[str, float]:
     """
-    What a configuration that knows the blind truth's sensors (and tyres) declares.
+    Return what a configuration that knows the blind truth's sensors (and tyres) declares.
 
     From its documentation (docs/validation.md), not from its code. ``sensors``: the
     encoders' pulses are counted over each sample interval; on field soil the radar's scale

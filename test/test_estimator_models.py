@@ -143,9 +143,11 @@ def test_every_input_has_a_sample_here_and_the_row_less_ones_add_no_row():
 
 
 @pytest.mark.parametrize('driveline,brakes', SETUPS)
-def test_pseudo_measurement_jacobian(driveline, brakes):
+@pytest.mark.parametrize('tyres', [False, True], ids=['rigid', 'tyre_dynamics'])
+def test_pseudo_measurement_jacobian(driveline, brakes, tyres):
     params = load_params().replace(driveline=driveline, brake_location=brakes)
-    pseudo = PseudoMeasurements(VehicleModel.from_params(params), EstimatorSettings())
+    pseudo = PseudoMeasurements(VehicleModel.from_params(params, 0.0, tyres),
+                                EstimatorSettings())
     for x in grid_of_states(5, seed=7):
         assert_jacobian_matches(
             lambda prior, rows: pseudo.add_rows(prior.x, 0.01, True, True, rows), x)

@@ -20,7 +20,8 @@ from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.antidive import AxleForces
 from tractor_pitch_ros.core.errors import InputError
-from tractor_pitch_ros.core.estimator import PASSIVE_PITCH_MODEL, PitchEstimator
+from tractor_pitch_ros.core.estimator import PASSIVE_PITCH_MODEL, EstimatorSettings, \
+    PitchEstimator
 from tractor_pitch_ros.core.measurements import ImuSample
 from tractor_pitch_ros.core.models.suspension_force import SuspensionForceSample
 from tractor_pitch_ros.core.outputs import tyre_levelling_force_n
@@ -46,11 +47,13 @@ def test_the_pitch_response_to_the_actuator_force_matches_the_ode_by_central_dif
     step_n = 500.0
     hi, lo = ode_pitch(step_n, dt_s), ode_pitch(-step_n, dt_s)
     numeric = [(a - b) / (2.0 * step_n) / MRAD for a, b in zip(hi, lo)]   # mrad(/s) per N
-    np.testing.assert_allclose(MODEL.suspension_force_response(dt_s), numeric, rtol=1e-6)
+    response = MODEL.suspension_force_response(dt_s)
+    np.testing.assert_allclose(response[:2], numeric, rtol=1e-6)
+    np.testing.assert_array_equal(response[2:], 0.0)      # rigid tyres: no deflection
 
 
 def test_a_held_actuator_force_settles_at_minus_l_f_over_k_f_l_squared():
-    phi, rate = MODEL.suspension_force_response(30.0)
+    phi, rate = MODEL.suspension_force_response(30.0)[:2]
     np.testing.assert_allclose(phi * MRAD, -MODEL.wheelbase_m / MODEL.pitch_stiffness_nm_rad,
                                rtol=1e-9)
     assert abs(rate) < 1e-12
@@ -93,7 +96,8 @@ def test_each_force_sample_drives_the_pitch_from_its_stamp_to_the_next(offsets_m
     (The filter used to apply a sample only from the covariance update after it: up to
     12 ms behind the force that acted.)
     """
-    informed, passive = PitchEstimator(PARAMS), PitchEstimator(PARAMS)
+    rigid = EstimatorSettings(tyre_dynamics=0)            # Eq. (25), as ode_pitch integrates
+    informed, passive = PitchEstimator(PARAMS, rigid), PitchEstimator(PARAMS, rigid)
     ns = 1_000_000_000
     while True:
         ns += 2_000_000

@@ -23,17 +23,20 @@ def pitch_relation_row(model: VehicleModel) -> np.ndarray:
     """
     Row r with r . x = th - phi - phi_tyres - pe (mrad), the pitch relation.
 
-    The strapdown pitch equals the suspension pitch of Eq. (25) plus the tyre pitch of
-    Eq. (39) up to the model error pe, a slowly varying state: a constant model error then
-    cannot pass for a gyro bias. An active suspension's force F_a enters through phi, whose
-    dynamics carry Q - l F_a (:mod:`~tractor_pitch_ros.core.models.suspension_force`); the
-    tyre pitch does not depend on it (the force is internal to body and axle), so the row
-    is the same with and without the actuator.
+    The strapdown pitch equals the pitch model's up to the model error pe, a slowly varying
+    state: a constant model error then cannot pass for a gyro bias. With the tyres' springs
+    in the pitch dynamics (``tyre_dynamics``) phi is the body's pitch on suspension and tyres
+    (:meth:`~tractor_pitch_ros.core.vehicle.VehicleModel.pitch_block`) and phi_tyres = 0;
+    with rigid tyres phi is the suspension pitch of Eq. (25) and phi_tyres the tyre pitch of
+    Eq. (39), quasi-static. An active suspension's force F_a enters through phi's dynamics
+    (:mod:`~tractor_pitch_ros.core.models.suspension_force`); the row is the same with and
+    without the actuator.
     """
     row = np.zeros(N_STATES)
     row[X.th] = 1.0
     row[X.phi] = -1.0
-    row[X.F] = -model.tyre_pitch_rad_per_n * KN / MRAD
+    if not model.tyre_dynamics:
+        row[X.F] = -model.tyre_pitch_rad_per_n * KN / MRAD
     row[X.pe] = -1.0
     return row
 
@@ -73,6 +76,7 @@ class PseudoMeasurements:
     def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
         """Evaluate the rows once (they are linear in the state)."""
         self.settings = settings
+        self._tyre_dynamics = vehicle.tyre_dynamics
         self._pitch_row = sparse(pitch_relation_row(vehicle))
         self._balance_rows = [sparse(row) for row in torque_balance_rows(vehicle)]
         # A 4x2's front axle is not driven: its balance (the first row) holds up to bearing
@@ -89,11 +93,18 @@ class PseudoMeasurements:
 
         The torque balance needs rolling wheels: at a standstill the brake torque reading is
         the brakes' holding capacity, which the wheels need not transmit (it would pass for
-        an engine torque and a brake gain error that outlive the stop).
+        an engine torque and a brake gain error that outlive the stop). For the same reason
+        the pitch relation is loose at a standstill with the tyres in the pitch dynamics
+        (``standstill_pitch_noise_rad``): the held brakes keep forces the stop left, which
+        the model does not know, and the tyre model would carry that error into the next
+        pull-away.
         """
         s = self.settings
         if imu_ok:
-            _add_zero_row(rows, x, self._pitch_row, (s.pitch_noise_rad / MRAD) ** 2)
+            noise = s.pitch_noise_rad
+            if self._tyre_dynamics and abs(x[X.v]) < s.standstill_speed_m_s:
+                noise = s.standstill_pitch_noise_rad
+            _add_zero_row(rows, x, self._pitch_row, (noise / MRAD) ** 2)
         if not brake_seen or abs(x[X.v]) < s.standstill_speed_m_s:
             return
         per_update = s.model_error_time_s / max(tick_dt_s, 1e-4)
