@@ -248,6 +248,8 @@ class Outputs:
             cov_updates, sub, cov, line_std,
             math.sqrt(max(cov[0][0], 0.0)), math.sqrt(max(cov[1][1], 0.0)),
             math.sqrt(max(cov[2][2], 0.0)),
+            # The body pitch leans on B_f through the pitch model: the ratio's B_f variance
+            # reaches it along their posterior regression P_th,Bf / P_Bf,Bf (consider term).
             math.degrees(math.sqrt(max(p.item(_TH, _TH), 0.0) + ratio_var * (
                 p.item(_TH, _BF) / p.item(_BF, _BF)) ** 2) * MRAD),
             # The prediction's error against the body pitch: its forces' and the pitch
