@@ -19,12 +19,14 @@ time, because analyze's ``time_s`` is absolute and rounded to the second on thes
     python bench/report_blind.py --seeds 6 --cases all --workers 2 --keep /tmp/blind_runs
     python bench/report_blind.py --seeds 6 --only '-0.5g iso' --set wheel_speed_window=1
     python bench/report_blind.py --seeds 6 --cases all --workers 2 --declare sensors
+    python bench/report_blind.py --seeds 12 --only '-0.5g standard' --declare sensors --per-seed
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import subprocess
@@ -132,6 +134,8 @@ def run_case(args: list[str], seed: int, work: Path,
     if isinstance(result, dict):
         said = ana.stdout.strip().splitlines() + ana.stderr.strip().splitlines()
         result['analyze'] = next((ln for ln in said if 'sensor set' in ln), '')
+        with open(out / 'errors.json', encoding='utf-8') as stream:
+            result['errors'] = json.load(stream)
     return result
 
 
@@ -181,10 +185,12 @@ def score(out: Path, est_path: Path) -> dict[str, object] | str:
         std = (_floats(est, f'{col}_std') if f'{col}_std' in est[0]
                else np.full(te.size, math.nan))
         ok = steady & np.isfinite(truth_v)
-        err = np.abs(est_v[ok] - truth_v[ok]) * scale
-        err = err[np.isfinite(err)]
+        signed = (est_v[ok] - truth_v[ok]) * scale
+        signed = signed[np.isfinite(signed)]
+        err = np.abs(signed)
         result[col] = float(np.percentile(err, 95)) if err.size \
             else math.nan
+        result[f'{col}_mean'] = float(np.mean(signed)) if signed.size else math.nan
         cov_ok = ok & np.isfinite(std) & (std > 0.0)
         z = (est_v[cov_ok] - truth_v[cov_ok]) / std[cov_ok]
         z = z[np.isfinite(z)]
@@ -198,6 +204,22 @@ def fmt(x: float, digits: int) -> str:
     return '-' if not math.isfinite(x) else f'{x:.{digits}f}'
 
 
+def print_per_seed(cases: dict[str, list[str]], results: list[tuple]) -> None:
+    """Per case and seed: the share's p95 and mean signed error, the truth's constant errors."""
+    print('\n| case | seed | share p95 | share mean error | radar scale % | radius front / '
+          'rear % | accel bias m/s^2 | brake gain front / rear % |')
+    print('|---|---|---|---|---|---|---|---|')
+    for name in cases:
+        for n, seed, r in results:
+            if n != name or not isinstance(r, dict):
+                continue
+            e = r['errors']
+            print(f'| {name} | {seed} | {r["bf_share"]:.3f} | {r["bf_share_mean"]:+.3f} | '
+                  f'{100 * e["radar_scale"]:+.2f} | {100 * e["radius_front"]:+.2f} / '
+                  f'{100 * e["radius_rear"]:+.2f} | {e["accel_bias"]:+.3f} | '
+                  f'{100 * e["brake_gain_front"]:+.1f} / {100 * e["brake_gain_rear"]:+.1f} |')
+
+
 def main() -> int:
     """Run the cases and print one markdown table."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[1])
@@ -208,6 +230,9 @@ def main() -> int:
     p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
     p.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                    help='estimator settings the configuration declares beside the truth\'s')
+    p.add_argument('--per-seed', action='store_true',
+                   help='also print each seed\'s share error beside the truth\'s constant '
+                   'sensor errors (its errors.json)')
     p.add_argument('--declare', choices=('sensors', 'tyres'), default=None,
                    help='declare what the truth\'s documentation says of its sensors (and '
                    'of its tyres too), per case, before --set')
@@ -268,6 +293,8 @@ def main() -> int:
             vals = vals[np.isfinite(vals)]
             cells.append(fmt(float(np.mean(vals)), 2) if vals.size else '-')
         print(f'| {name} | ' + ' | '.join(cells) + ' |')
+    if args.per_seed:
+        print_per_seed(cases, results)
     print('\nanalyze on the first seed of each case:')
     for name in cases:
         said = next((r['analyze'] for n, _s, r in results if n == name and isinstance(r, dict)),
