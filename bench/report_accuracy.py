@@ -89,6 +89,8 @@ class RunResult:
     nis_per_dof: float
     health: Any = None
     """The estimator's ``FilterHealth`` at the end of the run."""
+    drawn: Any = None
+    """The simulator's constant sensor errors of the run (``RunErrors``)."""
 
 
 def steady_window(truth: dict[str, np.ndarray], manoeuvre: str) -> tuple[float, float]:
@@ -172,7 +174,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
         errors[name] = value - true
         stds[name] = np.array([getattr(r, name + '_std') for r in rows])[inside]
         means[name] = float(np.nanmean(true))
-    return RunResult(errors, stds, means, nis / max(dof, 1), estimator.health())
+    return RunResult(errors, stds, means, nis / max(dof, 1), estimator.health(), result.errors)
 
 
 def band_of(sensors: str, name: str, truth_mean: float) -> float:
@@ -255,9 +257,28 @@ ENVELOPE: dict[str, dict[str, Any]] = {
 """The cells of the operating envelope (names as in bench/report_blind.py)."""
 
 
+def per_seed_rows(name: str, runs: list[RunResult]) -> list[str]:
+    """Per seed: the share's p95 and mean signed error beside the run's constant errors."""
+    rows = []
+    for seed, r in enumerate(runs):
+        e = r.drawn
+        err = r.errors['bf_share']
+        rows.append(f'| {name} | {seed} | {np.nanpercentile(np.abs(err), 95):.3f} | '
+                    f'{np.nanmean(err):+.3f} | {100 * (e.radar_scale - 1):+.2f} | '
+                    f'{100 * (e.radius_scale[0] - 1):+.2f} / {100 * (e.radius_scale[1] - 1):+.2f}'
+                    f' | {e.accel_bias_m_s2:+.3f} | {100 * (e.brake_gain[0] - 1):+.1f} / '
+                    f'{100 * (e.brake_gain[1] - 1):+.1f} |')
+    return rows
+
+
 def envelope_cell(cell: dict[str, Any], seeds: int,
-                  settings: Optional[EstimatorSettings] = None) -> str:
-    """One markdown row: median / 90th pct of e95 over seeds, 2-sigma coverage, share NEES."""
+                  settings: Optional[EstimatorSettings] = None,
+                  per_seed: Optional[list[str]] = None, name: str = '') -> str:
+    """
+    One markdown row: median / 90th pct of e95 over seeds, 2-sigma coverage, share NEES.
+
+    ``per_seed``, a list, gets the cell's :func:`per_seed_rows`.
+    """
     cell = dict(cell)
     declared = cell.pop('declared', {})
     if declared:
@@ -269,6 +290,8 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
     driveline = cell.pop('driveline', '4x4')
     runs = [run_case(sensors, manoeuvre, accel, seed, driveline, **cell)
             for seed in range(seeds)]
+    if per_seed is not None:
+        per_seed += per_seed_rows(name, runs)
     cells = []
     for name, scale in (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1e3),
                         ('pitch_deg', 1.0)):
@@ -293,7 +316,7 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
 
 def envelope(seeds: int, only: Optional[list[str]],
              settings: Optional[EstimatorSettings] = None,
-             tyre_ratio: Optional[float] = None) -> int:
+             tyre_ratio: Optional[float] = None, per_seed: bool = False) -> int:
     """
     Print the envelope table on this simulator (estimator ``settings``: the defaults).
 
@@ -310,6 +333,7 @@ def envelope(seeds: int, only: Optional[list[str]],
         changed = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)
                    if getattr(settings, f.name) != f.default}
         print(f'estimator settings changed: {changed}\n')
+    rows: Optional[list[str]] = [] if per_seed else None
     print('| cell | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov pitch | '
           'NEES share | std share | NEES pitch | std pitch deg |')
     print('|---|---|---|---|---|---|---|---|---|---|---|')
@@ -318,8 +342,13 @@ def envelope(seeds: int, only: Optional[list[str]],
             continue
         if tyre_ratio is not None:
             cell = dict(cell, slip_stiffness_ratio=cell.get('slip_stiffness_ratio', tyre_ratio))
-        print(f'| {name} | {envelope_cell(cell, seeds, settings)} |')
+        print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name)} |')
         sys.stdout.flush()
+    if per_seed:
+        print('\n| cell | seed | share p95 | share mean error | radar scale % | radius front / '
+              'rear % | accel bias m/s^2 | brake gain front / rear % |')
+        print('|---|---|---|---|---|---|---|---|')
+        print('\n'.join(rows))
     return 0
 
 
@@ -334,6 +363,9 @@ def main() -> int:
     parser.add_argument('--only', nargs='*', default=None, help='envelope cells to run')
     parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                         help='estimator settings other than the defaults (envelope)')
+    parser.add_argument('--per-seed', action='store_true',
+                        help='also print each seed\'s share error beside the run\'s '
+                        'constant sensor errors (envelope)')
     parser.add_argument('--tyre-ratio', type=float, default=None, metavar='R',
                         help='front/rear slip stiffness ratio of the simulated tyres in the '
                         'cells that set none (envelope; the blind truth\'s: 1.5)')
@@ -348,7 +380,7 @@ def main() -> int:
                         if changes else None)
         except (ValueError, ParameterError) as err:
             parser.error(f'--set: {err}')
-        return envelope(args.seeds, args.only, settings, args.tyre_ratio)
+        return envelope(args.seeds, args.only, settings, args.tyre_ratio, args.per_seed)
     seeds = 50 if args.runs is None else args.runs
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]
