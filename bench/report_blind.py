@@ -73,7 +73,7 @@ MORE = {
 }
 
 
-def declared(args: list[str], what: str) -> dict[str, float]:
+def documented_settings(args: list[str], what: str) -> dict[str, float]:
     """
     Return what a configuration that knows the blind truth's sensors (and tyres) declares.
 
@@ -100,7 +100,7 @@ def environment() -> dict[str, str]:
     return env
 
 
-def declare(config: Path, settings: dict[str, float]) -> Path:
+def config_with(config: Path, settings: dict[str, float]) -> Path:
     """Write ``config`` with estimator ``settings`` added to its parameters; its path."""
     import yaml
     data = yaml.safe_load(config.read_text(encoding='utf-8'))
@@ -121,7 +121,7 @@ def run_case(args: list[str], seed: int, work: Path,
                          env=env, capture_output=True, text=True, check=False)
     if gen.returncode != 0:
         return f'blind_truth failed: {gen.stderr.strip().splitlines()[-1:]}'
-    config = declare(out / 'config.yaml', settings) if settings else out / 'config.yaml'
+    config = config_with(out / 'config.yaml', settings) if settings else out / 'config.yaml'
     est = out / 'est.csv'
     ana = subprocess.run([sys.executable, '-m', 'tractor_pitch_ros.cli', 'analyze',
                           str(out / 'bag'), '--config', str(config), '--out',
@@ -253,16 +253,20 @@ def main() -> int:
         for seed in range(args.seeds):
             work = base / f'case{ci:02d}'
             jobs.append((name, cargs, seed, work))
+
+    def case_settings(cargs: list[str]) -> dict[str, float]:
+        if not args.declare:
+            return settings
+        return dict(documented_settings(cargs, args.declare), **settings)
+
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
         results = list(pool.map(lambda j: (j[0], j[2], run_case(
-            j[1], j[2], j[3],
-            dict(declared(j[1], args.declare), **settings) if args.declare else settings)),
-            jobs))
+            j[1], j[2], j[3], case_settings(j[1]))), jobs))
     print(f'{args.seeds} seeds per case; steady-phase p95 |error|, median / 90th percentile '
           'over seeds; cov = 2-sigma coverage (median over seeds)\n')
     if args.declare:
         print(f'declared beside the truth\'s configuration: its documented {args.declare} '
-              '(bench/report_blind.py, declared())'
+              '(bench/report_blind.py, documented_settings())'
               f'{f", and {settings}" if settings else ""}\n')
     elif settings:
         print(f'declared beside the truth\'s configuration: {settings}\n')
