@@ -74,6 +74,13 @@ def test_settings_from_mapping_ignore_vehicle_parameters_and_coerce_numbers():
         EstimatorSettings.from_mapping({'mass_kg': 1.0}, strict=True)
 
 
+@pytest.mark.parametrize('value', [0.5, math.nan, math.inf])
+def test_an_integer_setting_given_a_fraction_is_refused_not_truncated(value):
+    # tyre_dynamics: 0.5 in a YAML was read as 0 (the tyre model silently off).
+    with pytest.raises(ParameterError, match=r'tyre_dynamics must be an integer'):
+        EstimatorSettings.from_mapping({'tyre_dynamics': value})
+
+
 def test_one_estimate_per_imu_sample_with_the_shared_columns():
     samples = synthetic(duration_s=0.5)
     estimates = run(PitchEstimator(PARAMS), samples)

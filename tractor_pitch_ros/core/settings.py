@@ -8,6 +8,7 @@ each field as a ROS parameter and ``analyze`` reads them from the ``--config`` Y
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -239,8 +240,12 @@ class EstimatorSettings:
                 value = values[spec.name]
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ParameterError(f'{spec.name} must be a number, got {value!r}')
-                known[spec.name] = (int(value) if spec.type in ('int', int)
-                                    else float(value))
+                if spec.type not in ('int', int):
+                    known[spec.name] = float(value)
+                elif math.isfinite(value) and value == int(value):
+                    known[spec.name] = int(value)
+                else:
+                    raise ParameterError(f'{spec.name} must be an integer, got {value!r}')
         unknown = sorted(set(values) - set(known))
         if strict and unknown:
             raise ParameterError(f'unknown estimator setting(s): {", ".join(unknown)}')
