@@ -127,7 +127,7 @@ class WheelTorqueModel(InputModel):
             # The hub torques (if any) are used; the wheel speeds need a rolling wheel.
             return None if facts.hub_torque_recent else 'below_minimum_speed'
         interval = self._speed_interval.advance(sample.stamp_s)
-        speed_per_sample = s.model_error_time_s / interval
+        speed_per_sample = self._speed_interval.correlation_s / interval
         # A mean over the sample's span stands for the span's middle (first order).
         age_s += 0.5 * s.wheel_speed_window * interval
         for axle, front in ((0, True), (1, False)):
