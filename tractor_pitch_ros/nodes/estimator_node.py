@@ -608,7 +608,7 @@ class EstimatorNode(Node):
             values['regime'] = str(estimate.regime)
         values.update(dict(outputs.flatten('health', health)))
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        unobservable = getattr(health, 'unobservable', ())
+        unobservable = health.unobservable
         if imu.level == DiagnosticStatus.ERROR:
             status.level = DiagnosticStatus.ERROR
             status.message = f'no IMU tick, no estimates (imu: {imu.message.split(":")[0]})'
@@ -623,9 +623,8 @@ class EstimatorNode(Node):
                               + ', '.join(sorted(unobservable)))
         else:
             # A weakly observable share is estimated, its std says how well: OK, and named.
-            weak = getattr(health, 'weakly_observable', ())
             status.level = DiagnosticStatus.OK
-            status.message = '; '.join(('estimating', *weak))
+            status.message = '; '.join(('estimating', *health.weakly_observable))
         return status
 
 
