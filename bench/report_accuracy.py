@@ -361,7 +361,7 @@ def main() -> int:
                         help='the operating envelope of issue 13 instead')
     parser.add_argument('--seeds', type=int, default=6, help='seeds per envelope cell')
     parser.add_argument('--only', nargs='*', default=None, help='envelope cells to run')
-    parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
+    parser.add_argument('--set', nargs='*', action='extend', default=[], metavar='NAME=VALUE',
                         help='estimator settings other than the defaults (envelope)')
     parser.add_argument('--per-seed', action='store_true',
                         help='also print each seed\'s share error beside the run\'s '

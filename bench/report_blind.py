@@ -80,7 +80,8 @@ def documented_settings(args: list[str], what: str) -> dict[str, float]:
     From its documentation (docs/validation.md), not from its code. ``sensors``: the
     encoders' pulses are counted over each sample interval; on field soil the radar's scale
     error is 1.5 % and its noise 0.06 m/s. ``tyres`` adds the nominal front/rear slip
-    stiffness ratio, 1.5 unless the case sets it, as known to 10 %.
+    stiffness ratio, 1.5 unless the case sets it, as known to 10 %, and the growth of the
+    slip stiffness with the load, as F_z^0.8 front and F_z^0.65 rear.
     """
     out = {'wheel_speed_window': 1.0}
     if '--soil' in args and args[args.index('--soil') + 1] == 'field':
@@ -88,7 +89,8 @@ def documented_settings(args: list[str], what: str) -> dict[str, float]:
     if what == 'tyres':
         ratio = float(args[args.index('--slip-stiffness-ratio') + 1]) \
             if '--slip-stiffness-ratio' in args else 1.5
-        out.update(slip_stiffness_ratio=ratio, slip_stiffness_ratio_sd=0.1)
+        out.update(slip_stiffness_ratio=ratio, slip_stiffness_ratio_sd=0.1,
+                   slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
     return out
 
 
@@ -228,7 +230,7 @@ def main() -> int:
     p.add_argument('--only', nargs='*', default=None, help='case names to run')
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--keep', type=Path, default=None, help='keep the runs in this folder')
-    p.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
+    p.add_argument('--set', nargs='*', action='extend', default=[], metavar='NAME=VALUE',
                    help='estimator settings the configuration declares beside the truth\'s')
     p.add_argument('--per-seed', action='store_true',
                    help='also print each seed\'s share error beside the truth\'s constant '
