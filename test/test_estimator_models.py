@@ -18,7 +18,8 @@ from tractor_pitch_ros.core.models.wheel_torque import WheelTorqueModel
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import (
     N_STATES, STATE, STATE_NAMES, X, prior_covariance, prior_mean)
-from tractor_pitch_ros.core.vehicle import VehicleModel
+from tractor_pitch_ros.core.models.wheel_slip import slip_model
+from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n, slip_load_factor
 
 SAMPLES = {
     'imu': ImuSample(1.0, -3.0, 0.01, 0.004),
@@ -130,6 +131,50 @@ def test_input_model_jacobian(model_class, driveline, brakes, age_s):
     tolerance = AGED_TOLERANCE.get(model.role, EXACT) if age_s else EXACT
     for x in grid_of_states(12, seed=len(model.role)):
         assert_jacobian_matches(add, x, tolerance)
+
+
+LOAD_SENSITIVE = dict(slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
+"""Tyres whose slip stiffness grows less than in proportion to the load (brush-like)."""
+
+
+def load_sensitive_vehicle(**changes) -> VehicleModel:
+    """Return the shipped tractor with :data:`LOAD_SENSITIVE` tyres."""
+    return dataclasses.replace(
+        VehicleModel.from_params(load_params().replace(**changes), 1.0 / 3.0), **LOAD_SENSITIVE)
+
+
+@pytest.mark.parametrize('role', ['wheel_slip', 'wheel_torque'])
+def test_slip_rows_of_load_sensitive_tyres_match_finite_differences(role):
+    model = next(m for m in ROW_MODELS if m.role == role)(load_sensitive_vehicle(),
+                                                          EstimatorSettings())
+
+    def add(prior: Prior, rows: Rows) -> None:
+        assert model.assimilate(SAMPLES[role], 0.0, prior, SensorFacts(), rows) is None
+
+    for x in grid_of_states(12, seed=11):
+        assert_jacobian_matches(add, x)
+
+
+def test_a_load_sensitive_slip_stiffness_scales_the_compliance_with_the_load():
+    # kappa_m = -c (F_z/F_z0)^(1-p) B / F_z + e - s + d F: at the static load (F = 0 cannot
+    # carry a force, so compare the slip per unit force across exponents) the factor is 1,
+    # under load transfer it is the power of the load ratio.
+    proportional = VehicleModel.from_params(load_params(), 1.0 / 3.0)
+    sensitive = load_sensitive_vehicle()
+    x = grid_of_states(1, seed=5)[0]
+    x[X.F], x[X.Bf] = -0.4 * WEIGHT_KN, -0.25 * WEIGHT_KN
+    load_f, load_r = axle_loads_n(proportional, x[X.F])
+    for front, load, static, exponent in (
+            (True, load_f, proportional.static_load_front_n, 0.8),
+            (False, load_r, proportional.static_load_rear_n, 0.65)):
+        base = slip_model(proportional, x, front)[0]
+        other = slip_model(sensitive, x, front)[0]
+        offset = (x[X.ef if front else X.er] - x[X.s]
+                  + (proportional.radius_shrink_front if front
+                     else proportional.radius_shrink_rear) * x[X.F])
+        np.testing.assert_allclose(other - offset, (base - offset)
+                                   * (load / static) ** (1.0 - exponent), rtol=1e-12)
+        assert slip_load_factor(sensitive, front, static) == pytest.approx(1.0)
 
 
 def test_every_input_has_a_sample_here_and_the_row_less_ones_add_no_row():

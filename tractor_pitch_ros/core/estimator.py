@@ -38,6 +38,7 @@ Rejection reasons are snake_case, as ``/diagnostics`` shows them beside the cont
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -163,8 +164,11 @@ class PitchEstimator:
         self.params = params
         self.settings = settings or EstimatorSettings()
         s = self.settings
-        self.model = VehicleModel.from_params(params, s.rolling_radius_deflection_share,
-                                              bool(s.tyre_dynamics), s.tyre_damping_n_s_m)
+        self.model = dataclasses.replace(
+            VehicleModel.from_params(params, s.rolling_radius_deflection_share,
+                                     bool(s.tyre_dynamics), s.tyre_damping_n_s_m),
+            slip_load_exponent_front=s.slip_load_exponent_front,
+            slip_load_exponent_rear=s.slip_load_exponent_rear)
         self._models = {m.sample_type: m(self.model, s) for m in inputs}
         self._roles = tuple(m.role for m in inputs)
         self._order = {role: i for i, role in enumerate(self._roles)}

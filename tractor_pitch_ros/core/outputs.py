@@ -26,7 +26,7 @@ from tractor_pitch_ros.core.pitch import cancelling_front_force_n, pitch_moment_
     pitch_stiffness_nm_per_rad, predicted_pitch_rad, tyre_pitch_rad
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import KN, MRAD, X
-from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n
+from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n, slip_load_factor
 
 JACOBIAN_TICKS = 10
 """The output Jacobian is re-evaluated every this many ticks (or when the regime changes)."""
@@ -265,9 +265,10 @@ class Outputs:
         Variance of B_f (kN^2) that the front/rear slip stiffness ratio adds: a consider term.
 
         Without hub torque transducers the 4x4 split rests on the slips under the rigid
-        coupling, c_f B_f / F_zf - c_r B_r / F_zr = D, i.e. on the ratio of the compliances
-        (docs/estimator.md, "Observability"). A relative change d of that ratio moves B_f by
-        -(a B_f + b B_r) / (2 (a + b)) d, with a = c_f / F_zf and b = c_r / F_zr. The filter
+        coupling, c_f g_f B_f / F_zf - c_r g_r B_r / F_zr = D, i.e. on the ratio of the
+        compliances (docs/estimator.md, "Observability"). A relative change d of that ratio
+        moves B_f by -(a B_f + b B_r) / (2 (a + b)) d, with a = c_f g_f / F_zf and
+        b = c_r g_r / F_zr (g the load factors, :func:`slip_load_factor`). The filter
         learns the ratio only within ``compliance_ratio_prior`` of the declared one: the
         slip level and the pitch that inform it carry model errors (the tyre curve, its
         load sensitivity, the pitch model's error absorbing the build-up) that mislead it
@@ -283,8 +284,8 @@ class Outputs:
         x = self._ekf.x
         total = x.item(_F)
         front_n, rear_n = axle_loads_n(self.model, total)
-        a = max(x.item(_CF), 0.0) / front_n
-        b = max(x.item(_CR), 0.0) / rear_n
+        a = max(x.item(_CF), 0.0) * slip_load_factor(self.model, True, front_n) / front_n
+        b = max(x.item(_CR), 0.0) * slip_load_factor(self.model, False, rear_n) / rear_n
         if a + b <= 0.0:
             return 0.0
         b_f = x.item(_BF)

@@ -163,6 +163,13 @@ class EstimatorSettings:
                                          'std carry it in full (0.4: an unknown pair of '
                                          'tyres; 0.1 for tyres whose ratio is known)',
                                          0.0, 10.0)
+    slip_load_exponent_front: float = num(1.0, '1', 'p_f: the front tyres\' slip stiffness '
+                                          'grows with their load as F_z^p_f (per unit load '
+                                          'as (F_z/F_z0)^(p_f - 1), F_z0 the static load, at '
+                                          'which slip_stiffness_ratio is declared); 1: in '
+                                          'proportion to the load', 0.0, 2.0)
+    slip_load_exponent_rear: float = num(1.0, '1', 'p_r: the rear tyres\' slip stiffness '
+                                         'grows with their load as F_z^p_r', 0.0, 2.0)
     pitch_stiffness_sd: float = num(0.1, '1', 'uncertainty (1 sigma, relative) of the pitch '
                                     'stiffnesses of the suspension (k_f l^2, Eq. 25) and the '
                                     'tyres (Eq. 39): the pitch outputs\' std carry it in full '

@@ -82,6 +82,10 @@ class VehicleModel:
     rear_tyre_damping_n_s_m: float
     tyre_dynamics: bool
     """The tyres' radial springs in the pitch dynamics (:meth:`pitch_block`); else rigid."""
+    slip_load_exponent_front: float = 1.0
+    """p_f: the front slip stiffness grows as F_zf^p_f (:func:`slip_load_factor`)."""
+    slip_load_exponent_rear: float = 1.0
+    """p_r: the rear slip stiffness grows as F_zr^p_r."""
 
     @classmethod
     def from_params(cls, params: TractorParams, radius_deflection_share: float = 0.0,
@@ -347,13 +351,15 @@ class VehicleModel:
         """
         Return the extra spin accelerations (dw_f', dw_r') of a slip build-up, rad/s^2.
 
-        dw' = v kappa' / R with the linear slip-force relation kappa = -c B / F_z and B' from
+        dw' = v kappa' / R with the linear slip-force relation kappa = -c g B / F_z (g the load
+        factor, :func:`slip_load_factor`, held at the current load) and B' from
         F' = ``x[Fd]``: in 4x4 the geared wheels share one slip change, kappa' = -F' /
         (F_zf / c_f + F_zr / c_r), and dw_f' = c dw_r' (c the kinematic coupling); in 4x2
         each axle takes its share of F' (the nominal split s_0): kappa_f' = -c_f s_0 F' / F_zf.
         """
         load_f, load_r = axle_loads_n(self, x[X.F])
-        c_f, c_r = max(x[X.cf], 0.0), max(x[X.cr], 0.0)
+        c_f = max(x[X.cf], 0.0) * slip_load_factor(self, True, load_f)
+        c_r = max(x[X.cr], 0.0) * slip_load_factor(self, False, load_r)
         rate = x[X.Fd] * KN
         speed = max(x[X.v], 0.0)
         if self.four_by_four:
@@ -414,6 +420,22 @@ class VehicleModel:
         # Strapdown pitch: th' = gyro - b_g (the gyro enters as the input, see gyro_input).
         a[X.th, X.bg] = -1.0
         return a
+
+
+def slip_load_factor(model: VehicleModel, front: bool, load_n: float) -> float:
+    """
+    Factor g = (F_z / F_z0)^(1 - p) of an axle's slip compliance at the load ``load_n``.
+
+    The slip stiffness C = F_z0 (F_z / F_z0)^p / c grows with the load as F_z^p (p = 1: in
+    proportion; brush and Magic Formula tyres about 0.6-0.9, Pacejka 2002, Sections 3.2 and
+    4.3.2), F_z0 the static axle load, c the compliance state at it: the slip is
+    kappa = -c g B / F_z. d(g / F_z)/dF_z = -p g / F_z^2.
+    """
+    if front:
+        exponent, static = model.slip_load_exponent_front, model.static_load_front_n
+    else:
+        exponent, static = model.slip_load_exponent_rear, model.static_load_rear_n
+    return 1.0 if exponent == 1.0 else (load_n / static) ** (1.0 - exponent)
 
 
 def axle_loads_n(model: VehicleModel, total_kn: float) -> tuple[float, float]:

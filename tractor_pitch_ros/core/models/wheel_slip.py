@@ -1,10 +1,11 @@
 """
 Wheel slip per axle: the linear slip-force relation with the load transfer (ISO 8855 sign).
 
-kappa_m = -c B / F_z + e - s + d F: the slip compliance c = 1/C of the axle (C the slip
-stiffness per unit load), the axle load F_z with the longitudinal transfer, the rolling radius
-error e, the radar scale error s (the slip is computed from the radar speed) and the
-rolling radius shrink d of the loaded tyre.
+kappa_m = -c g B / F_z + e - s + d F: the slip compliance c = 1/C of the axle (C the slip
+stiffness per unit load at the static load), its load factor g
+(:func:`~tractor_pitch_ros.core.vehicle.slip_load_factor`), the axle load F_z with the
+longitudinal transfer, the rolling radius error e, the radar scale error s (the slip is
+computed from the radar speed) and the rolling radius shrink d of the loaded tyre.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from tractor_pitch_ros.core.models.base import (
     InputModel, Prior, SampleInterval, SensorFacts, any_above, any_inf, both_nan, four, mean2)
 from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.state import KN, X
-from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n
+from tractor_pitch_ros.core.vehicle import VehicleModel, axle_loads_n, slip_load_factor
 
 SLIP_FRONT_IDX = (X.F, X.Bf, X.cf, X.ef, X.s)
 SLIP_REAR_IDX = (X.F, X.Bf, X.cr, X.er, X.s)
@@ -30,10 +31,11 @@ _F, _BF, _CF, _CR, _EF, _ER, _SR = X.F, X.Bf, X.cf, X.cr, X.ef, X.er, X.s
 def slip_model(model: VehicleModel, x: Sequence[float], front: bool
                ) -> tuple[float, tuple[int, ...], list[float]]:
     """
-    Mean measured slip of one axle: kappa_m = -c B / F_z + e - s.
+    Mean measured slip of one axle: kappa_m = -c g B / F_z + e - s + d F.
 
-    Slip-force relation B = C F_z (-kappa) with the compliance c = 1/C, the load F_z with the
-    longitudinal transfer F h/l; a rolling radius error e adds e, a radar scale error s
+    Slip-force relation B = C F_z (-kappa) / g with the compliance c = 1/C at the static load
+    and the load factor g = (F_z/F_z0)^(1-p), the load F_z with the longitudinal transfer
+    F h/l; a rolling radius error e adds e, a radar scale error s
     subtracts s (kappa_m = omega R_cfg / v_m - 1). Returns (h(x), indices, Jacobian
     entries) as plain Python numbers.
     """
@@ -41,18 +43,21 @@ def slip_model(model: VehicleModel, x: Sequence[float], front: bool
     if front:
         force, comp, load, sign = x[_BF], x[_CF], load_f, 1.0
         idx = SLIP_FRONT_IDX
-        d_force = (0.0, -comp * KN / load)
     else:
         force, comp, load, sign = x[_F] - x[_BF], x[_CR], load_r, -1.0
         idx = SLIP_REAR_IDX
-        d_force = (-comp * KN / load, comp * KN / load)
+    factor = slip_load_factor(model, front, load)
+    per_force = comp * factor * KN / load
+    d_force = (0.0, -per_force) if front else (-per_force, per_force)
     # The loaded tyre rolls on a smaller effective radius (a share of its extra deflection,
     # Pacejka 2002, Section 8.2): the load transfer slows the front wheels, speeds the rear.
     shrink = model.radius_shrink_front if front else model.radius_shrink_rear
-    value = (-comp * force * KN / load + x[_EF if front else _ER] - x[_SR] + shrink * x[_F])
-    # d/dF through the load: -c B (-1/F_z^2) dF_z/dF, dF_z/dF = +-h/l * KN.
-    d_load = comp * force * KN / load ** 2 * sign * model.load_transfer * KN
-    jac = [d_force[0] + d_load + shrink, d_force[1], -force * KN / load, 1.0, -1.0]
+    value = (-per_force * force + x[_EF if front else _ER] - x[_SR] + shrink * x[_F])
+    # d/dF through the load: -c B d(g/F_z)/dF_z dF_z/dF, d(g/F_z)/dF_z = -p g/F_z^2,
+    # dF_z/dF = +-h/l * KN.
+    exponent = model.slip_load_exponent_front if front else model.slip_load_exponent_rear
+    d_load = exponent * per_force * force / load * sign * model.load_transfer * KN
+    jac = [d_force[0] + d_load + shrink, d_force[1], -force * factor * KN / load, 1.0, -1.0]
     return value, idx, jac
 
 
@@ -62,9 +67,10 @@ def slip_model_variance(model: VehicleModel, settings: EstimatorSettings, x: Seq
     s = settings
     load_f, load_r = axle_loads_n(model, x[_F])
     if front:
-        kappa = x[_CF] * x[_BF] * KN / load_f
+        kappa = x[_CF] * slip_load_factor(model, True, load_f) * x[_BF] * KN / load_f
     else:
-        kappa = x[_CR] * (x[_F] - x[_BF]) * KN / load_r
+        kappa = (x[_CR] * slip_load_factor(model, False, load_r) * (x[_F] - x[_BF]) * KN
+                 / load_r)
     return (s.slip_model_error_rel * abs(kappa) + s.slip_model_error) ** 2
 
 
