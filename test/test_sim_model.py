@@ -219,6 +219,29 @@ def test_the_front_slip_at_a_given_force_scales_with_the_inverse_stiffness_ratio
     assert rates(changed, slip)[0] == pytest.approx(ratio * front, rel=1e-4)
 
 
+def test_each_axle_s_tyres_take_their_own_load_sensitivity():
+    # p_k per axle: the front tyres' force follows the front p_k at a front load off the
+    # static one (here the rigid-tyre model's static loads times 1.4 and 0.6), the rear's
+    # the rear p_k; empty keeps the preset's on both.
+    params = load_params()
+    model = TractorModel(params, SimParams(slip_stiffness_load_sensitivity=(-0.2, -0.35)))
+    assert model.tyre_f.slip_stiffness_load_sensitivity == -0.2
+    assert model.tyre_r.slip_stiffness_load_sensitivity == -0.35
+    assert TractorModel(params).tyre_r == ASPHALT
+    for tyre, p_k, ratio in ((model.tyre_f, -0.2, 1.4), (model.tyre_r, -0.35, 0.6)):
+        small = longitudinal_force_n(tyre, -1e-5, ratio * 1e4, 1e4)
+        assert small == pytest.approx(-1e-5 * ASPHALT.slip_stiffness_per_load
+                                      * (1.0 + p_k * (ratio - 1.0)) * ratio * 1e4, rel=1e-4)
+
+
+@pytest.mark.parametrize('value, message', [
+    ((-0.2,), 'front and the rear p_k'),
+    ((-0.2, -1.5), 'slip_stiffness_load_sensitivity')])
+def test_a_bad_per_axle_load_sensitivity_is_refused(value, message):
+    with pytest.raises(ParameterError, match=message):
+        TractorModel(load_params(), SimParams(slip_stiffness_load_sensitivity=value))
+
+
 def test_a_softer_front_tyre_takes_a_smaller_share_of_the_braking():
     # The rigid 4x4 coupling imposes (nearly) the front slip of the rear: softer front tyres
     # (ratio 0.6) carry less of the force at the same slip, stiffer ones (1.6) more.

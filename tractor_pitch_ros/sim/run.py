@@ -367,12 +367,14 @@ class Scenario:
 def build_model(params: TractorParams, profile: str = 'standard',
                 errors: RunErrors | None = None, rigid_tyres: bool = False,
                 phases: tuple[float, float, float] = (0.0, 2.1, 4.2),
-                slip_stiffness_ratio: float = 1.0) -> TractorModel:
+                slip_stiffness_ratio: float = 1.0,
+                slip_load_sensitivity: tuple[float, ...] = ()) -> TractorModel:
     """
     Build the truth model of a run profile: its surface and the true rolling radii.
 
     ``slip_stiffness_ratio``: the front tyres' slip stiffness per unit load over the rear
-    tyres' (:attr:`SimParams.front_rear_slip_stiffness_ratio`).
+    tyres' (:attr:`SimParams.front_rear_slip_stiffness_ratio`); ``slip_load_sensitivity``:
+    the front and rear p_k (:attr:`SimParams.slip_stiffness_load_sensitivity`).
     """
     if profile not in PROFILES:
         raise ParameterError(f'unknown profile {profile!r}: choose {", ".join(PROFILES)}')
@@ -381,7 +383,8 @@ def build_model(params: TractorParams, profile: str = 'standard',
                     slip_stiffness_variation=(FIELD_SOIL_STIFFNESS_VARIATION
                                               if profile == 'field-soil' else 0.0),
                     rigid_tyres=rigid_tyres, variation_phases_rad=phases,
-                    front_rear_slip_stiffness_ratio=slip_stiffness_ratio)
+                    front_rear_slip_stiffness_ratio=slip_stiffness_ratio,
+                    slip_stiffness_load_sensitivity=tuple(slip_load_sensitivity))
     return TractorModel(params, sim, TYRE_PRESETS[SURFACES[profile]])
 
 
@@ -390,14 +393,16 @@ def prepare_scenario(params: TractorParams,
                      accel_g: float | None = None, *, profile: str = 'standard',
                      sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                      step_s: float = DEFAULT_STEP_S,
-                     slip_stiffness_ratio: float = 1.0) -> Scenario:
+                     slip_stiffness_ratio: float = 1.0,
+                     slip_load_sensitivity: tuple[float, ...] = ()) -> Scenario:
     """
     Set one run up: draw the errors and the surface, build the model, choose the manoeuvre.
 
     ``manoeuvre`` is ``'brake'`` (the paper's run, ``accel_g`` default -0.5), ``'traction'``
     (``accel_g`` default 0.2), ``'day'`` (the default :class:`WorkingDay`), a
     :class:`WorkingDay` or a :class:`Manoeuvre`. ``slip_stiffness_ratio``: the front tyres'
-    slip stiffness per unit load over the rear tyres' (1: the surface preset on both axles).
+    slip stiffness per unit load over the rear tyres' (1: the surface preset on both axles);
+    ``slip_load_sensitivity``: their front and rear p_k (empty: the preset's).
     """
     if sensor_set not in SENSOR_SETS:
         raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
@@ -409,7 +414,8 @@ def prepare_scenario(params: TractorParams,
     errors = draw_errors(sensor_profile, rng)
     phases = tuple(float(p) for p in rng.uniform(0.0, 2.0 * math.pi, 3))
     model = build_model(params, profile, errors, rigid_tyres,
-                        phases, slip_stiffness_ratio)  # type: ignore[arg-type]
+                        phases, slip_stiffness_ratio,  # type: ignore[arg-type]
+                        slip_load_sensitivity)
     if manoeuvre == 'brake':
         chosen = paper_braking(params, model.effective_mass_kg,
                                -0.5 if accel_g is None else accel_g)
@@ -430,7 +436,8 @@ def prepare_scenario(params: TractorParams,
 def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay = 'brake',
                  accel_g: float | None = None, *, profile: str = 'standard',
                  sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
-                 step_s: float = DEFAULT_STEP_S, slip_stiffness_ratio: float = 1.0) -> RunResult:
+                 step_s: float = DEFAULT_STEP_S, slip_stiffness_ratio: float = 1.0,
+                 slip_load_sensitivity: tuple[float, ...] = ()) -> RunResult:
     """
     Simulate one run end to end and hold it whole: :func:`prepare_scenario`, every slice.
 
@@ -439,7 +446,8 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
     """
     scenario = prepare_scenario(params, manoeuvre, accel_g, profile=profile,
                                 sensor_set=sensor_set, seed=seed, rigid_tyres=rigid_tyres,
-                                step_s=step_s, slip_stiffness_ratio=slip_stiffness_ratio)
+                                step_s=step_s, slip_stiffness_ratio=slip_stiffness_ratio,
+                                slip_load_sensitivity=slip_load_sensitivity)
     parts = list(scenario.slices())
     truth = {key: np.concatenate([p.truth[key] for p in parts]) for key in TRUTH_COLUMNS}
     return RunResult(params, scenario.manoeuvre, join_trajectories([p.trajectory for p in parts]),

@@ -69,7 +69,9 @@ R_e, braking force relaxing to -2 F_x(k, F_z / 2) with time constant sigma/|v|, 
 rest (:mod:`tractor_pitch_ros.sim.tyres`: the states B_f, B_r are the relaxing forces; the
 forces on the road add the low-speed damping, ``B_f_n``, ``B_r_n`` of :data:`AUX_NAMES`).
 The front tyres' slip stiffness per unit load is the rear ones' times
-``SimParams.front_rear_slip_stiffness_ratio`` (1: one tyre model on both axles).
+``SimParams.front_rear_slip_stiffness_ratio`` (1: one tyre model on both axles), and each
+axle's may change with the load at its own rate, its p_k
+(``SimParams.slip_stiffness_load_sensitivity``; default the surface preset's on both).
 Brakes are dry friction with static friction (:func:`_brake_share`): the tractor stops and
 stays at rest with its brakes on, and pulls away when they are released under drive torque.
 """
@@ -77,7 +79,7 @@ stays at rest with its brakes on, and pulls away when they are released under dr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 from tractor_pitch_ros.core.errors import ParameterError
@@ -128,6 +130,10 @@ class SimParams:
     slip_stiffness_wavelength_m: float = num(8.0, 'm', 'longest wavelength of the slip '
                                              'stiffness variation along the path', 0.0, 1.0e4,
                                              low_open=True)
+    slip_stiffness_load_sensitivity: tuple[float, ...] = field(default=(), metadata={
+        'unit': '1', 'doc': 'front and rear p_k, the relative change of K_x/F_z per unit '
+        'relative load change (:class:`~tractor_pitch_ros.sim.tyres.TyreParams`); empty: '
+        'the surface preset\'s on both axles'})
     rigid_tyres: bool = field(default=False, metadata={
         'unit': '', 'doc': 'rigid tyres (the paper\'s Section 2 hypothesis) instead of '
         'radially compliant ones'})
@@ -140,6 +146,9 @@ class SimParams:
         validate(self, qualify=True)
         if len(self.variation_phases_rad) != 3:
             raise ParameterError('SimParams.variation_phases_rad must hold 3 phases')
+        if len(self.slip_stiffness_load_sensitivity) not in (0, 2):
+            raise ParameterError('SimParams.slip_stiffness_load_sensitivity must hold the '
+                                 'front and the rear p_k, or nothing (the preset\'s)')
 
 
 class TractorModel:
@@ -160,6 +169,9 @@ class TractorModel:
                                      f'integrates the wheel spin and needs it > 0')
         body = params.body()
         self.params, self.sim, self.tyre = params, sim, tyre
+        sensitivity = sim.slip_stiffness_load_sensitivity
+        self.tyre_f, self.tyre_r = ((replace(tyre, slip_stiffness_load_sensitivity=p)
+                                     for p in sensitivity) if sensitivity else (tyre, tyre))
         self.m, self.j, self.h = body.mass_kg, body.pitch_inertia_kg_m2, body.cg_height_m
         self.l_f, self.l_r = body.cg_to_front_axle_m, body.cg_to_rear_axle_m
         self.wheelbase = params.wheelbase_m
@@ -288,9 +300,10 @@ class TractorModel:
         scale = self.stiffness_scale(x) if self.variation else 1.0
         accel_x = -(b_f + b_r) / m
         deriv = [v, accel_x, wd_f, wd_r, w_f, w_r,
-                 axle_braking_force_rate_n_s(tyre, bs_f, slip_velocity_f, v, fz_f, fz_f0,
+                 axle_braking_force_rate_n_s(self.tyre_f, bs_f, slip_velocity_f, v, fz_f, fz_f0,
                                              scale * self.front_stiffness_ratio),
-                 axle_braking_force_rate_n_s(tyre, bs_r, slip_velocity_r, v, fz_r, fz_r0, scale),
+                 axle_braking_force_rate_n_s(self.tyre_r, bs_r, slip_velocity_r, v, fz_r, fz_r0,
+                                             scale),
                  dphi, phidd, dd_r, drdd, dd_f]
         speed = abs(v)
         slip_f, slip_r = ((slip_velocity_f / speed, slip_velocity_r / speed)
