@@ -50,6 +50,7 @@ from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.sim import run as sim_run
 from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
+from tractor_pitch_ros.sim.tyres import TyreParams
 
 # Input rates of the envelope as profiles of their own (this script's process only).
 for _name, _rates in (('bus', dict(imu_rate_hz=100.0, brake_rate_hz=50.0, wheel_rate_hz=50.0,
@@ -135,6 +136,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
              driveline: str = '4x4', *, profile: str = 'standard', brakes: Optional[str] = None,
              mass_scale: float = 1.0, implement_kg: float = 0.0,
              corner: Optional[str] = None, slip_stiffness_ratio: float = 1.0,
+             slip_load_sensitivity: tuple[float, ...] = (),
              settings: Optional[EstimatorSettings] = None) -> RunResult:
     """One seeded run through a real bag; errors against the truth over the steady phase."""
     params = load_params().replace(driveline=driveline)
@@ -148,7 +150,8 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
         sim_run.draw_errors = _cornered(corner)
     try:
         result = run_scenario(params, manoeuvre, accel_g, sensor_set=sensors, seed=seed,
-                              profile=profile, slip_stiffness_ratio=slip_stiffness_ratio)
+                              profile=profile, slip_stiffness_ratio=slip_stiffness_ratio,
+                              slip_load_sensitivity=slip_load_sensitivity)
     finally:
         sim_run.draw_errors = draw_errors
     with tempfile.TemporaryDirectory() as tmp:
@@ -251,6 +254,15 @@ ENVELOPE: dict[str, dict[str, Any]] = {
         if declared else {})
        for accel in (-0.5, -0.3) for rates, profile in (('', 'standard'), (' bus', 'bus'))
        for declared in ('', ' declared')},
+    # Tyres like the blind truth's: ratio 1.5 at the static loads, the slip stiffness growing
+    # as F_z^0.8 front and F_z^0.65 rear (p_k -0.2, -0.35), undeclared, the ratio declared,
+    # or the ratio and the load exponents declared (a datasheet's values: known to 20 %).
+    **{f'{accel:.1f}g load-sensitive tyres{declared}': dict(
+        accel_g=accel, slip_stiffness_ratio=1.5, slip_load_sensitivity=(-0.2, -0.35),
+        declared=dict(slip_stiffness_ratio=1.5, slip_stiffness_ratio_sd=0.2, **(
+            dict(slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
+            if declared == ' declared' else {})) if declared else {})
+       for accel in (-0.5, -0.3) for declared in ('', ' ratio declared', ' declared')},
     **{f'-0.5g {corner}': dict(accel_g=-0.5, corner=corner) for corner in CORNERS},
     '+0.3g traction': dict(accel_g=0.3, manoeuvre='traction'),
 }
@@ -314,14 +326,34 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
     return ' | '.join(cells)
 
 
+def declared_tyres(cell: dict[str, Any]) -> dict[str, float]:
+    """
+    Return the settings that declare a cell's simulated tyres as a datasheet would.
+
+    The front/rear slip stiffness ratio at the static loads, known to 20 %, and the load
+    exponents of the slip stiffness, 1 + p_k at the static load (K_x = k_x F_z (1 + p_k
+    df_z) grows there as F_z^(1 + p_k); the presets' p_k is -0.1 on both axles).
+    """
+    preset = TyreParams().slip_stiffness_load_sensitivity
+    front, rear = cell.get('slip_load_sensitivity') or (preset, preset)
+    return dict(slip_stiffness_ratio=cell.get('slip_stiffness_ratio', 1.0),
+                slip_stiffness_ratio_sd=0.2, slip_load_exponent_front=1.0 + front,
+                slip_load_exponent_rear=1.0 + rear)
+
+
 def envelope(seeds: int, only: Optional[list[str]],
              settings: Optional[EstimatorSettings] = None,
-             tyre_ratio: Optional[float] = None, per_seed: bool = False) -> int:
+             tyre_ratio: Optional[float] = None, per_seed: bool = False, *,
+             tyre_load_sensitivity: Optional[tuple[float, float]] = None,
+             declare_tyres: bool = False) -> int:
     """
     Print the envelope table on this simulator (estimator ``settings``: the defaults).
 
     ``tyre_ratio``: the simulator's front/rear slip stiffness ratio in every cell that does
-    not set its own (the blind truth's tyres have 1.5).
+    not set its own (the blind truth's tyres have 1.5); ``tyre_load_sensitivity``: its
+    front and rear p_k there (the blind truth's tyres grow as F_z^0.8 and F_z^0.65: -0.2,
+    -0.35). ``declare_tyres``: every cell's configuration declares its simulated tyres
+    (:func:`declared_tyres`) beside what the cell declares itself.
     """
     print(f'{seeds} seeds per cell; steady-phase p95 |error|, median / 90th percentile over '
           'seeds; cov = 2-sigma coverage over all steady rows; NEES of the share (mean over '
@@ -329,6 +361,12 @@ def envelope(seeds: int, only: Optional[list[str]],
     if tyre_ratio is not None:
         print(f'simulated tyres: front/rear slip stiffness ratio {tyre_ratio} where a cell sets '
               'none\n')
+    if tyre_load_sensitivity is not None:
+        print(f'simulated tyres: front/rear p_k {tyre_load_sensitivity} where a cell sets '
+              'none\n')
+    if declare_tyres:
+        print('every configuration declares its simulated tyres: ratio to 20 %, load '
+              'exponents 1 + p_k\n')
     if settings is not None:
         changed = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)
                    if getattr(settings, f.name) != f.default}
@@ -342,6 +380,11 @@ def envelope(seeds: int, only: Optional[list[str]],
             continue
         if tyre_ratio is not None:
             cell = dict(cell, slip_stiffness_ratio=cell.get('slip_stiffness_ratio', tyre_ratio))
+        if tyre_load_sensitivity is not None:
+            cell = dict(cell, slip_load_sensitivity=cell.get('slip_load_sensitivity',
+                                                             tyre_load_sensitivity))
+        if declare_tyres:
+            cell = dict(cell, declared={**declared_tyres(cell), **cell.get('declared', {})})
         print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name)} |')
         sys.stdout.flush()
     if per_seed:
@@ -369,6 +412,13 @@ def main() -> int:
     parser.add_argument('--tyre-ratio', type=float, default=None, metavar='R',
                         help='front/rear slip stiffness ratio of the simulated tyres in the '
                         'cells that set none (envelope; the blind truth\'s: 1.5)')
+    parser.add_argument('--tyre-load-sensitivity', type=float, nargs=2, default=None,
+                        metavar=('P_F', 'P_R'), help='front and rear p_k of the simulated '
+                        'tyres in the cells that set none (envelope; like the blind '
+                        'truth\'s: -0.2 -0.35)')
+    parser.add_argument('--declare-tyres', action='store_true',
+                        help='every configuration declares its simulated tyres (ratio to '
+                        '20 %%, load exponents; envelope)')
     args = parser.parse_args()
     if args.envelope:
         unknown = sorted(set(args.only or ()) - set(ENVELOPE))
@@ -380,7 +430,10 @@ def main() -> int:
                         if changes else None)
         except (ValueError, ParameterError) as err:
             parser.error(f'--set: {err}')
-        return envelope(args.seeds, args.only, settings, args.tyre_ratio, args.per_seed)
+        return envelope(args.seeds, args.only, settings, args.tyre_ratio, args.per_seed,
+                        tyre_load_sensitivity=(tuple(args.tyre_load_sensitivity)
+                                               if args.tyre_load_sensitivity else None),
+                        declare_tyres=args.declare_tyres)
     seeds = 50 if args.runs is None else args.runs
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]

@@ -165,6 +165,25 @@ def test_a_declared_slip_stiffness_ratio_makes_the_share_accurate_again():
     assert share_nees(declared) <= 1.5
 
 
+@pytest.mark.slow
+def test_declared_load_exponents_take_the_load_transfer_out_of_the_declared_ratio():
+    # Tyres whose slip stiffness grows less than the load (p_k -0.2 front, -0.35 rear, as
+    # F_z^0.8 and F_z^0.65): under braking the front/rear ratio per unit load falls from its
+    # static 1.5. Declaring the ratio alone leaves that in the split; declaring the
+    # exponents too takes it out (noise-free sensors, -0.5 g: mean error +0.027 -> +0.011).
+    runs = {}
+    for name, exponents in (('ratio', {}), ('exponents', dict(
+            slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65))):
+        settings = EstimatorSettings(slip_stiffness_ratio=1.5, slip_stiffness_ratio_sd=0.2,
+                                     **exponents)
+        runs[name] = report.run_case('production', 'brake', -0.5, 0, profile='noise-free',
+                                     slip_stiffness_ratio=1.5,
+                                     slip_load_sensitivity=(-0.2, -0.35), settings=settings)
+    bias = {name: float(np.nanmean(run.errors['bf_share'])) for name, run in runs.items()}
+    assert abs(bias['exponents']) < 0.5 * abs(bias['ratio'])
+    assert e95(runs['exponents'], 'bf_share') < 0.8 * e95(runs['ratio'], 'bf_share')
+
+
 @functools.lru_cache(maxsize=None)
 def day_run(driveline, brakes):
     """Run the short stop-and-go day of test_stop_and_go (seed 4) through a bag, with truth."""
