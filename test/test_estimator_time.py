@@ -152,3 +152,12 @@ def test_a_loose_front_share_is_reported_weakly_observable_with_its_cause():
     assert len(said) == 1 and said[0].startswith('front share weakly observable (std ')
     assert said[0].endswith('unknown')
     assert loose.health().ok == estimator.health().ok
+
+
+def test_a_declared_tyre_ratio_is_named_with_its_uncertainty_when_the_share_is_loose():
+    settings = EstimatorSettings(weak_share_std=0.0, slip_stiffness_ratio=1.5,
+                                 slip_stiffness_ratio_sd=0.2)
+    loose, _ = run(braking_run(500.0, 50.0), settings)
+    said = loose.health().weakly_observable
+    assert len(said) == 1
+    assert said[0].endswith('front/rear slip stiffness ratio declared to only 20 %')

@@ -57,7 +57,8 @@ from tractor_pitch_ros.core.models.suspension_force import SuspensionForceModel,
 from tractor_pitch_ros.core.outputs import (  # noqa: F401 - the estimator's public names
     CSV_COLUMNS, EXTRA_COLUMNS, JACOBIAN_TICKS, Estimate, Outputs)
 from tractor_pitch_ros.core.params import TractorParams
-from tractor_pitch_ros.core.settings import EstimatorSettings, SETTING_NAMES  # noqa: F401
+from tractor_pitch_ros.core.settings import (  # noqa: F401
+    SETTING_NAMES, UNKNOWN_TYRES_RATIO_SD, EstimatorSettings)
 from tractor_pitch_ros.core.state import (
     KN, MRAD, STATE_NAMES, X, prior_covariance, prior_mean, prior_variance,
     process_psd)
@@ -384,14 +385,20 @@ class PitchEstimator:
 
         Without hub torque transducers the split rests on the slips: their common level on
         the radar scale, their difference on the front/rear slip stiffness ratio. The cause
-        named is the radar scale while its std is above half its prior, else the ratio.
+        named is the radar scale while its std is above half its prior, else the ratio:
+        unknown at the default uncertainty, else declared to ``slip_stiffness_ratio_sd``.
         """
         last = self._last_estimate
         s = self.settings
         if last is None or not last.bf_share_std > s.weak_share_std:
             return ()
-        cause = ('radar scale unknown' if std[X.s] > 0.5 * s.radar_scale_prior
-                 else 'front/rear slip stiffness ratio unknown')
+        if std[X.s] > 0.5 * s.radar_scale_prior:
+            cause = 'radar scale unknown'
+        elif s.slip_stiffness_ratio_sd >= UNKNOWN_TYRES_RATIO_SD:
+            cause = 'front/rear slip stiffness ratio unknown'
+        else:
+            cause = (f'front/rear slip stiffness ratio declared to only '
+                     f'{100.0 * s.slip_stiffness_ratio_sd:.0f} %')
         return (f'front share weakly observable (std {last.bf_share_std:.3f}): {cause}',)
 
     # ----------------------------------------------------------------- prediction

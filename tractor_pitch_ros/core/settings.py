@@ -16,6 +16,11 @@ from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.fields import num, validate
 
 
+UNKNOWN_TYRES_RATIO_SD = 0.4
+"""Relative sd of the front/rear slip stiffness ratio of an unknown pair of tyres (the
+default of ``slip_stiffness_ratio_sd``)."""
+
+
 @dataclass(frozen=True)
 class EstimatorSettings:
     """
@@ -157,12 +162,12 @@ class EstimatorSettings:
                                       'C_f/C_r (per unit load) as declared for the tyres '
                                       'fitted: the prior compliances are in the inverse '
                                       'ratio', 0.05, 20.0)
-    slip_stiffness_ratio_sd: float = num(0.4, '1', 'uncertainty (1 sigma, relative) of the '
-                                         'declared slip stiffness ratio, which the 4x4 split '
-                                         'without hub transducers rests on; the outputs\' '
-                                         'std carry it in full (0.4: an unknown pair of '
-                                         'tyres; 0.1 for tyres whose ratio is known)',
-                                         0.0, 10.0)
+    slip_stiffness_ratio_sd: float = num(UNKNOWN_TYRES_RATIO_SD, '1', 'uncertainty (1 sigma, '
+                                         'relative) of the declared slip stiffness ratio, '
+                                         'which the 4x4 split without hub transducers rests '
+                                         'on; the outputs\' std carry it in full (0.4: an '
+                                         'unknown pair of tyres; 0.2 from a datasheet; 0.1 '
+                                         'measured on the tractor)', 0.0, 10.0)
     slip_load_exponent_front: float = num(1.0, '1', 'p_f: the front tyres\' slip stiffness '
                                           'grows with their load as F_z^p_f (per unit load '
                                           'as (F_z/F_z0)^(p_f - 1), F_z0 the static load, at '
