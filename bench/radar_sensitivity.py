@@ -1,0 +1,119 @@
+"""
+The share's response to the radar scale, measured by scaling one bag's ground speeds.
+
+For each run, the ground speed samples are multiplied by 1 - d and 1 + d (d = 0.5 %) and
+the same estimator reads the bag twice; the printed figure is the change of the mean
+steady-phase front share per unit radar scale, (share(+d) - share(-d)) / 2d.
+
+Own simulator runs (-0.5 g, production sensors, tyres like the blind truth's: ratio 1.5,
+p_k -0.2 / -0.35, declared with their load exponents) by seed; blind truth runs from the
+folders ``bench/report_blind.py --keep DIR`` leaves (``DIR/case00/seed0`` ...), read with
+their ``config_declared.yaml`` and the same tyre declaration::
+
+    python bench/radar_sensitivity.py --seeds 6
+    python bench/radar_sensitivity.py --seeds 6 --blind /tmp/blind_runs/case00
+"""
+
+from __future__ import annotations
+
+import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from tractor_pitch_ros.bag.writer import write_bag
+from tractor_pitch_ros.cli.analyze import bag_samples
+from tractor_pitch_ros.config import load_params, load_ros_parameters
+from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
+from tractor_pitch_ros.core.measurements import GroundSpeedSample
+from tractor_pitch_ros.core.params import TractorParams
+from tractor_pitch_ros.sim.run import run_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report_accuracy import steady_window  # noqa: E402 - the envelope's steady phase
+
+TYRES = dict(slip_stiffness_ratio=1.5, slip_stiffness_ratio_sd=0.2,
+             slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
+"""The blind truth's tyres as its documentation gives them (bench/report_blind.py)."""
+STEP = 0.005
+"""Half the radar scale change, 1."""
+BLIND_T0_S = 0.123456789
+"""The blind truth's bags start at this fraction of a second (its errors.json is relative)."""
+
+
+def mean_share(params: TractorParams, settings: EstimatorSettings, samples: Sequence,
+               window: tuple[float, float], scale: float) -> float:
+    """Mean front share over ``window`` with every ground speed sample times ``scale``."""
+    estimator = PitchEstimator(params, settings)
+    shares = []
+    for sample in samples:
+        if isinstance(sample, GroundSpeedSample):
+            sample = dataclasses.replace(sample, speed_m_s=sample.speed_m_s * scale)
+        estimate = estimator.process(sample)
+        if estimate is not None and window[0] <= estimate.stamp_s <= window[1]:
+            shares.append(estimate.bf_share)
+    return float(np.nanmean(shares))
+
+
+def sensitivity(params: TractorParams, settings: EstimatorSettings, samples: Sequence,
+                window: tuple[float, float]) -> float:
+    """d(mean share) / d(radar scale) by central difference."""
+    return (mean_share(params, settings, samples, window, 1.0 + STEP)
+            - mean_share(params, settings, samples, window, 1.0 - STEP)) / (2.0 * STEP)
+
+
+def own_run(seed: int) -> float:
+    """Sensitivity on one own simulator run."""
+    params = load_params()
+    result = run_scenario(params, 'brake', -0.5, seed=seed, slip_stiffness_ratio=1.5,
+                          slip_load_sensitivity=(-0.2, -0.35))
+    with tempfile.TemporaryDirectory() as tmp:
+        write_bag(Path(tmp) / 'bag', result.sensors)
+        samples = list(bag_samples(Path(tmp) / 'bag'))
+    return sensitivity(params, EstimatorSettings(**TYRES), samples,
+                       steady_window(result.truth, 'brake'))
+
+
+def blind_run(folder: Path) -> float:
+    """Sensitivity on one kept blind truth run (its bag, configuration and steady phase)."""
+    config = folder / 'config_declared.yaml'
+    values = {**load_ros_parameters(config), **TYRES}
+    steady = json.loads((folder / 'errors.json').read_text())['steady_s']
+    return sensitivity(load_params(config), EstimatorSettings.from_mapping(values),
+                       list(bag_samples(folder / 'bag')),
+                       (steady[0] + BLIND_T0_S, steady[1] + BLIND_T0_S))
+
+
+def main() -> int:
+    """Print the sensitivity per seed on the own simulator and, if given, the blind truth."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=6, help='seeds 0..N-1')
+    parser.add_argument('--blind', type=Path, default=None, metavar='CASE_DIR',
+                        help='a case folder of report_blind.py --keep (its seedN folders)')
+    args = parser.parse_args()
+    print('d(mean steady front share) / d(radar scale), -0.5 g, tyres declared')
+    columns = {'own': [own_run(seed) for seed in range(args.seeds)]}
+    if args.blind is not None:
+        try:
+            columns['blind'] = [blind_run(args.blind / f'seed{seed}')
+                                for seed in range(args.seeds)]
+        except (OSError, KeyError, ValueError) as err:
+            print(f'radar_sensitivity: {args.blind}: {err}', file=sys.stderr)
+            return 1
+    for seed in range(args.seeds):
+        print(f'seed {seed}: ' + ', '.join(f'{name} {values[seed]:+.2f}'
+                                           for name, values in columns.items()))
+    for name, values in columns.items():
+        print(f'{name}: median {np.median(values):+.2f}, range {min(values):+.2f} .. '
+              f'{max(values):+.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
