@@ -10,7 +10,7 @@ p_k -0.2 / -0.35, declared with their load exponents) by seed; blind truth runs 
 folders ``bench/report_blind.py --keep DIR`` leaves (``DIR/case00/seed0`` ...), read with
 their ``config_declared.yaml`` and the same tyre declaration::
 
-    python bench/radar_sensitivity.py --seeds 6
+    python bench/radar_sensitivity.py --seeds 6 [--constant-radii]
     python bench/radar_sensitivity.py --seeds 6 --blind /tmp/blind_runs/case00
 """
 
@@ -23,7 +23,7 @@ import json
 import sys
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -68,11 +68,11 @@ def sensitivity(params: TractorParams, settings: EstimatorSettings, samples: Seq
             - mean_share(params, settings, samples, window, 1.0 - STEP)) / (2.0 * STEP)
 
 
-def own_run(seed: int) -> float:
-    """Sensitivity on one own simulator run."""
+def own_run(seed: int, sim_options: dict[str, Any]) -> float:
+    """Sensitivity on one own simulator run (``sim_options``: SimParams fields)."""
     params = load_params()
     result = run_scenario(params, 'brake', -0.5, seed=seed, slip_stiffness_ratio=1.5,
-                          slip_load_sensitivity=(-0.2, -0.35))
+                          sim_options=sim_options)
     with tempfile.TemporaryDirectory() as tmp:
         write_bag(Path(tmp) / 'bag', result.sensors)
         samples = list(bag_samples(Path(tmp) / 'bag'))
@@ -96,9 +96,15 @@ def main() -> int:
     parser.add_argument('--seeds', type=int, default=6, help='seeds 0..N-1')
     parser.add_argument('--blind', type=Path, default=None, metavar='CASE_DIR',
                         help='a case folder of report_blind.py --keep (its seedN folders)')
+    parser.add_argument('--constant-radii', action='store_true',
+                        help='the own simulator\'s tyres roll on constant radii, as the '
+                        'blind truth\'s')
     args = parser.parse_args()
     print('d(mean steady front share) / d(radar scale), -0.5 g, tyres declared')
-    columns = {'own': [own_run(seed) for seed in range(args.seeds)]}
+    sim_options: dict[str, Any] = {'slip_stiffness_load_sensitivity': (-0.2, -0.35)}
+    if args.constant_radii:
+        sim_options['rolling_radius_deflection_share'] = 0.0
+    columns = {'own': [own_run(seed, sim_options) for seed in range(args.seeds)]}
     if args.blind is not None:
         try:
             columns['blind'] = [blind_run(args.blind / f'seed{seed}')

@@ -136,7 +136,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
              driveline: str = '4x4', *, profile: str = 'standard', brakes: Optional[str] = None,
              mass_scale: float = 1.0, implement_kg: float = 0.0,
              corner: Optional[str] = None, slip_stiffness_ratio: float = 1.0,
-             slip_load_sensitivity: tuple[float, ...] = (),
+             sim_options: Optional[dict[str, Any]] = None,
              settings: Optional[EstimatorSettings] = None) -> RunResult:
     """One seeded run through a real bag; errors against the truth over the steady phase."""
     params = load_params().replace(driveline=driveline)
@@ -151,7 +151,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
     try:
         result = run_scenario(params, manoeuvre, accel_g, sensor_set=sensors, seed=seed,
                               profile=profile, slip_stiffness_ratio=slip_stiffness_ratio,
-                              slip_load_sensitivity=slip_load_sensitivity)
+                              sim_options=sim_options)
     finally:
         sim_run.draw_errors = draw_errors
     with tempfile.TemporaryDirectory() as tmp:
@@ -258,7 +258,8 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     # as F_z^0.8 front and F_z^0.65 rear (p_k -0.2, -0.35), undeclared, the ratio declared,
     # or the ratio and the load exponents declared (a datasheet's values: known to 20 %).
     **{f'{accel:.1f}g load-sensitive tyres{declared}': dict(
-        accel_g=accel, slip_stiffness_ratio=1.5, slip_load_sensitivity=(-0.2, -0.35),
+        accel_g=accel, slip_stiffness_ratio=1.5,
+        sim_options=dict(slip_stiffness_load_sensitivity=(-0.2, -0.35)),
         declared=dict(slip_stiffness_ratio=1.5, slip_stiffness_ratio_sd=0.2, **(
             dict(slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
             if declared == ' declared' else {})) if declared else {})
@@ -335,7 +336,8 @@ def declared_tyres(cell: dict[str, Any]) -> dict[str, float]:
     df_z) grows there as F_z^(1 + p_k); the presets' p_k is -0.1 on both axles).
     """
     preset = TyreParams().slip_stiffness_load_sensitivity
-    front, rear = cell.get('slip_load_sensitivity') or (preset, preset)
+    sim = cell.get('sim_options') or {}
+    front, rear = sim.get('slip_stiffness_load_sensitivity') or (preset, preset)
     return dict(slip_stiffness_ratio=cell.get('slip_stiffness_ratio', 1.0),
                 slip_stiffness_ratio_sd=0.2, slip_load_exponent_front=1.0 + front,
                 slip_load_exponent_rear=1.0 + rear)
@@ -344,15 +346,16 @@ def declared_tyres(cell: dict[str, Any]) -> dict[str, float]:
 def envelope(seeds: int, only: Optional[list[str]],
              settings: Optional[EstimatorSettings] = None,
              tyre_ratio: Optional[float] = None, per_seed: bool = False, *,
-             tyre_load_sensitivity: Optional[tuple[float, float]] = None,
-             declare_tyres: bool = False) -> int:
+             sim_options: Optional[dict[str, Any]] = None, declare_tyres: bool = False) -> int:
     """
     Print the envelope table on this simulator (estimator ``settings``: the defaults).
 
     ``tyre_ratio``: the simulator's front/rear slip stiffness ratio in every cell that does
-    not set its own (the blind truth's tyres have 1.5); ``tyre_load_sensitivity``: its
-    front and rear p_k there (the blind truth's tyres grow as F_z^0.8 and F_z^0.65: -0.2,
-    -0.35). ``declare_tyres``: every cell's configuration declares its simulated tyres
+    not set its own (the blind truth's tyres have 1.5); ``sim_options``: simulator
+    parameters of every cell beside its own (``slip_stiffness_load_sensitivity``: the blind
+    truth's tyres grow as F_z^0.8 and F_z^0.65, p_k -0.2 and -0.35;
+    ``rolling_radius_deflection_share``: its rolling radii are constant, 0).
+    ``declare_tyres``: every cell's configuration declares its simulated tyres
     (:func:`declared_tyres`) beside what the cell declares itself.
     """
     print(f'{seeds} seeds per cell; steady-phase p95 |error|, median / 90th percentile over '
@@ -361,9 +364,8 @@ def envelope(seeds: int, only: Optional[list[str]],
     if tyre_ratio is not None:
         print(f'simulated tyres: front/rear slip stiffness ratio {tyre_ratio} where a cell sets '
               'none\n')
-    if tyre_load_sensitivity is not None:
-        print(f'simulated tyres: front/rear p_k {tyre_load_sensitivity} where a cell sets '
-              'none\n')
+    if sim_options:
+        print(f'simulator parameters where a cell sets none: {sim_options}\n')
     if declare_tyres:
         print('every configuration declares its simulated tyres: ratio to 20 %, load '
               'exponents 1 + p_k\n')
@@ -380,9 +382,8 @@ def envelope(seeds: int, only: Optional[list[str]],
             continue
         if tyre_ratio is not None:
             cell = dict(cell, slip_stiffness_ratio=cell.get('slip_stiffness_ratio', tyre_ratio))
-        if tyre_load_sensitivity is not None:
-            cell = dict(cell, slip_load_sensitivity=cell.get('slip_load_sensitivity',
-                                                             tyre_load_sensitivity))
+        if sim_options:
+            cell = dict(cell, sim_options={**sim_options, **cell.get('sim_options', {})})
         if declare_tyres:
             cell = dict(cell, declared={**declared_tyres(cell), **cell.get('declared', {})})
         print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name)} |')
@@ -416,6 +417,9 @@ def main() -> int:
                         metavar=('P_F', 'P_R'), help='front and rear p_k of the simulated '
                         'tyres in the cells that set none (envelope; like the blind '
                         'truth\'s: -0.2 -0.35)')
+    parser.add_argument('--constant-radii', action='store_true',
+                        help='the simulated tyres roll on constant radii, as the blind '
+                        'truth\'s (envelope)')
     parser.add_argument('--declare-tyres', action='store_true',
                         help='every configuration declares its simulated tyres (ratio to '
                         '20 %%, load exponents; envelope)')
@@ -430,10 +434,13 @@ def main() -> int:
                         if changes else None)
         except (ValueError, ParameterError) as err:
             parser.error(f'--set: {err}')
+        sim_options: dict[str, Any] = {}
+        if args.tyre_load_sensitivity:
+            sim_options['slip_stiffness_load_sensitivity'] = tuple(args.tyre_load_sensitivity)
+        if args.constant_radii:
+            sim_options['rolling_radius_deflection_share'] = 0.0
         return envelope(args.seeds, args.only, settings, args.tyre_ratio, args.per_seed,
-                        tyre_load_sensitivity=(tuple(args.tyre_load_sensitivity)
-                                               if args.tyre_load_sensitivity else None),
-                        declare_tyres=args.declare_tyres)
+                        sim_options=sim_options, declare_tyres=args.declare_tyres)
     seeds = 50 if args.runs is None else args.runs
     for sensors, manoeuvre, accel, driveline in CASES:
         runs = [run_case(sensors, manoeuvre, accel, seed, driveline) for seed in range(seeds)]

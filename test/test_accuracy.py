@@ -178,7 +178,9 @@ def test_declared_load_exponents_take_the_load_transfer_out_of_the_declared_rati
                                      **exponents)
         runs[name] = report.run_case('production', 'brake', -0.5, 0, profile='noise-free',
                                      slip_stiffness_ratio=1.5,
-                                     slip_load_sensitivity=(-0.2, -0.35), settings=settings)
+                                     sim_options=dict(
+                                         slip_stiffness_load_sensitivity=(-0.2, -0.35)),
+                                     settings=settings)
     bias = {name: float(np.nanmean(run.errors['bf_share'])) for name, run in runs.items()}
     assert abs(bias['exponents']) < 0.5 * abs(bias['ratio'])
     assert e95(runs['exponents'], 'bf_share') < 0.8 * e95(runs['ratio'], 'bf_share')

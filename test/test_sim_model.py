@@ -13,7 +13,7 @@ from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.sim.manoeuvres import (
     Manoeuvre, manoeuvre_from_mapping, paper_braking, traction)
 from tractor_pitch_ros.sim.run import build_model, simulate, truth_table
-from tractor_pitch_ros.sim.tractor import SimParams, TractorModel
+from tractor_pitch_ros.sim.tractor import AUX_NAMES, SimParams, TractorModel
 from tractor_pitch_ros.sim.sensors import _EncoderTrack, _encoder_speed
 from tractor_pitch_ros.sim.tyres import ASPHALT, FIELD_SOIL, TyreParams, longitudinal_force_n
 
@@ -232,6 +232,18 @@ def test_each_axle_s_tyres_take_their_own_load_sensitivity():
         small = longitudinal_force_n(tyre, -1e-5, ratio * 1e4, 1e4)
         assert small == pytest.approx(-1e-5 * ASPHALT.slip_stiffness_per_load
                                       * (1.0 + p_k * (ratio - 1.0)) * ratio * 1e4, rel=1e-4)
+
+
+@pytest.mark.parametrize('share', [0.0, 1.0 / 3.0])
+def test_the_loaded_tyre_rolls_on_the_radius_its_deflection_share_leaves(share):
+    # A front tyre compressed 10 mm beyond static rolls on R_e = R - share * 10 mm: the slip
+    # the model reports is w R_e / v - 1 (0: constant rolling radii, the blind truth's).
+    model = TractorModel(load_params(), SimParams(rolling_radius_deflection_share=share))
+    speed, spin = 10.0, 10.0 / model.r_f
+    y = [0.0, speed, spin, speed / model.r_r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01]
+    _, aux = model.derivatives(y, 0.0, 0.0, 0.0, 0.0)
+    slip = aux[AUX_NAMES.index('slip_front')]
+    assert slip == pytest.approx(spin * (model.r_f - share * 0.01) / speed - 1.0, rel=1e-9)
 
 
 @pytest.mark.parametrize('value, message', [

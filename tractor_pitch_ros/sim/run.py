@@ -22,7 +22,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass, fields
-from typing import Iterator, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import fsolve
@@ -368,13 +368,14 @@ def build_model(params: TractorParams, profile: str = 'standard',
                 errors: RunErrors | None = None, rigid_tyres: bool = False,
                 phases: tuple[float, float, float] = (0.0, 2.1, 4.2),
                 slip_stiffness_ratio: float = 1.0,
-                slip_load_sensitivity: tuple[float, ...] = ()) -> TractorModel:
+                sim_options: Mapping[str, Any] | None = None) -> TractorModel:
     """
     Build the truth model of a run profile: its surface and the true rolling radii.
 
     ``slip_stiffness_ratio``: the front tyres' slip stiffness per unit load over the rear
-    tyres' (:attr:`SimParams.front_rear_slip_stiffness_ratio`); ``slip_load_sensitivity``:
-    the front and rear p_k (:attr:`SimParams.slip_stiffness_load_sensitivity`).
+    tyres' (:attr:`SimParams.front_rear_slip_stiffness_ratio`); ``sim_options``: other
+    :class:`SimParams` fields by name (``slip_stiffness_load_sensitivity``,
+    ``rolling_radius_deflection_share``).
     """
     if profile not in PROFILES:
         raise ParameterError(f'unknown profile {profile!r}: choose {", ".join(PROFILES)}')
@@ -384,7 +385,7 @@ def build_model(params: TractorParams, profile: str = 'standard',
                                               if profile == 'field-soil' else 0.0),
                     rigid_tyres=rigid_tyres, variation_phases_rad=phases,
                     front_rear_slip_stiffness_ratio=slip_stiffness_ratio,
-                    slip_stiffness_load_sensitivity=tuple(slip_load_sensitivity))
+                    **dict(sim_options or {}))
     return TractorModel(params, sim, TYRE_PRESETS[SURFACES[profile]])
 
 
@@ -394,7 +395,7 @@ def prepare_scenario(params: TractorParams,
                      sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                      step_s: float = DEFAULT_STEP_S,
                      slip_stiffness_ratio: float = 1.0,
-                     slip_load_sensitivity: tuple[float, ...] = ()) -> Scenario:
+                     sim_options: Mapping[str, Any] | None = None) -> Scenario:
     """
     Set one run up: draw the errors and the surface, build the model, choose the manoeuvre.
 
@@ -402,7 +403,7 @@ def prepare_scenario(params: TractorParams,
     (``accel_g`` default 0.2), ``'day'`` (the default :class:`WorkingDay`), a
     :class:`WorkingDay` or a :class:`Manoeuvre`. ``slip_stiffness_ratio``: the front tyres'
     slip stiffness per unit load over the rear tyres' (1: the surface preset on both axles);
-    ``slip_load_sensitivity``: their front and rear p_k (empty: the preset's).
+    ``sim_options``: other :class:`SimParams` fields (:func:`build_model`).
     """
     if sensor_set not in SENSOR_SETS:
         raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
@@ -415,7 +416,7 @@ def prepare_scenario(params: TractorParams,
     phases = tuple(float(p) for p in rng.uniform(0.0, 2.0 * math.pi, 3))
     model = build_model(params, profile, errors, rigid_tyres,
                         phases, slip_stiffness_ratio,  # type: ignore[arg-type]
-                        slip_load_sensitivity)
+                        sim_options)
     if manoeuvre == 'brake':
         chosen = paper_braking(params, model.effective_mass_kg,
                                -0.5 if accel_g is None else accel_g)
@@ -437,7 +438,7 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
                  accel_g: float | None = None, *, profile: str = 'standard',
                  sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                  step_s: float = DEFAULT_STEP_S, slip_stiffness_ratio: float = 1.0,
-                 slip_load_sensitivity: tuple[float, ...] = ()) -> RunResult:
+                 sim_options: Mapping[str, Any] | None = None) -> RunResult:
     """
     Simulate one run end to end and hold it whole: :func:`prepare_scenario`, every slice.
 
@@ -447,7 +448,7 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
     scenario = prepare_scenario(params, manoeuvre, accel_g, profile=profile,
                                 sensor_set=sensor_set, seed=seed, rigid_tyres=rigid_tyres,
                                 step_s=step_s, slip_stiffness_ratio=slip_stiffness_ratio,
-                                slip_load_sensitivity=slip_load_sensitivity)
+                                sim_options=sim_options)
     parts = list(scenario.slices())
     truth = {key: np.concatenate([p.truth[key] for p in parts]) for key in TRUTH_COLUMNS}
     return RunResult(params, scenario.manoeuvre, join_trajectories([p.trajectory for p in parts]),

@@ -86,8 +86,8 @@ from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.fields import num, validate
 from tractor_pitch_ros.sim.tyres import (
-    ASPHALT, TyreParams, axle_braking_force_rate_n_s, effective_rolling_radius_m,
-    low_speed_damping_n_s_m)
+    ASPHALT, ROLLING_RADIUS_DEFLECTION_SHARE, TyreParams, axle_braking_force_rate_n_s,
+    effective_rolling_radius_m, low_speed_damping_n_s_m)
 
 STATE_NAMES = ('x', 'v', 'w_f', 'w_r', 'th_f', 'th_r', 'B_f', 'B_r', 'phi', 'phi_rate',
                'd_r', 'd_r_rate', 'd_f')
@@ -134,6 +134,10 @@ class SimParams:
         'unit': '1', 'doc': 'front and rear p_k, the relative change of K_x/F_z per unit '
         'relative load change (:class:`~tractor_pitch_ros.sim.tyres.TyreParams`); empty: '
         'the surface preset\'s on both axles'})
+    rolling_radius_deflection_share: float = num(
+        ROLLING_RADIUS_DEFLECTION_SHARE, '1', 'share of a tyre\'s extra radial deflection '
+        'by which its effective rolling radius shrinks (Pacejka 2002, Section 8.2; 0: '
+        'constant rolling radii, as the blind truth has them)', 0.0, 1.0)
     rigid_tyres: bool = field(default=False, metadata={
         'unit': '', 'doc': 'rigid tyres (the paper\'s Section 2 hypothesis) instead of '
         'radially compliant ones'})
@@ -201,6 +205,7 @@ class TractorModel:
         self.wavenumbers = (2 * math.pi / lam, 2 * math.pi * 1.7 / lam, 2 * math.pi * 2.9 / lam)
         self.phases = sim.variation_phases_rad
         self.front_stiffness_ratio = sim.front_rear_slip_stiffness_ratio
+        self.radius_share = sim.rolling_radius_deflection_share
         self.brake_location = params.brake_location
         self._const = self._constants()
 
@@ -250,8 +255,9 @@ class TractorModel:
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
          c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r) = self._const
         tyre = self.tyre
-        slip_velocity_f = w_f * effective_rolling_radius_m(re_f, d_f) - v
-        slip_velocity_r = w_r * effective_rolling_radius_m(re_r, d_r) - v
+        share = self.radius_share
+        slip_velocity_f = w_f * effective_rolling_radius_m(re_f, d_f, share) - v
+        slip_velocity_r = w_r * effective_rolling_radius_m(re_r, d_r, share) - v
         # The braking forces on the road: the relaxing states plus the low-speed damping.
         b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slip_velocity_f
         b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slip_velocity_r

@@ -97,9 +97,14 @@ ROLLING_RADIUS_DEFLECTION_SHARE = 1.0 / 3.0
 (Pacejka 2002, Section 8.2): load transfer makes the loaded wheels effectively slower."""
 
 
-def effective_rolling_radius_m(unloaded_radius_m: float, extra_deflection_m: float) -> float:
-    """Effective rolling radius R_e of a tyre compressed ``extra_deflection_m`` beyond static."""
-    return unloaded_radius_m - ROLLING_RADIUS_DEFLECTION_SHARE * extra_deflection_m
+def effective_rolling_radius_m(unloaded_radius_m: float, extra_deflection_m: float,
+                               share: float = ROLLING_RADIUS_DEFLECTION_SHARE) -> float:
+    """
+    Effective rolling radius R_e of a tyre compressed ``extra_deflection_m`` beyond static.
+
+    ``share`` of the extra deflection comes off the radius (0: a constant rolling radius).
+    """
+    return unloaded_radius_m - share * extra_deflection_m
 
 
 def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_load_n: float,
