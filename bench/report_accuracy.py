@@ -50,6 +50,7 @@ from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.sim import run as sim_run
 from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
+from tractor_pitch_ros.sim.tractor import SimParams
 from tractor_pitch_ros.sim.tyres import TyreParams
 
 # Input rates of the envelope as profiles of their own (this script's process only).
@@ -439,6 +440,10 @@ def main() -> int:
             sim_options['slip_stiffness_load_sensitivity'] = tuple(args.tyre_load_sensitivity)
         if args.constant_radii:
             sim_options['rolling_radius_deflection_share'] = 0.0
+        try:
+            SimParams(**sim_options)
+        except ParameterError as err:
+            parser.error(f'--tyre-load-sensitivity: {err}')
         return envelope(args.seeds, args.only, settings, args.tyre_ratio, args.per_seed,
                         sim_options=sim_options, declare_tyres=args.declare_tyres)
     seeds = 50 if args.runs is None else args.runs

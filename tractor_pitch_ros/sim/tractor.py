@@ -153,6 +153,12 @@ class SimParams:
         if len(self.slip_stiffness_load_sensitivity) not in (0, 2):
             raise ParameterError('SimParams.slip_stiffness_load_sensitivity must hold the '
                                  'front and the rear p_k, or nothing (the preset\'s)')
+        for p_k in self.slip_stiffness_load_sensitivity:
+            try:
+                replace(ASPHALT, slip_stiffness_load_sensitivity=p_k)
+            except ParameterError as err:
+                raise ParameterError(f'SimParams.slip_stiffness_load_sensitivity: {err}') \
+                    from err
 
 
 class TractorModel:
