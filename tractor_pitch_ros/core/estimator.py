@@ -453,7 +453,7 @@ class PitchEstimator:
         ekf.add_noise(X.th, (s.gyro_noise_rad_s / MRAD) ** 2 * dt * self._tick_period)
         if self._suspension_live:
             ekf.add_noise(_DPHI, self._suspension.rate_psd(  # type: ignore[union-attr]
-                self.model, self.facts.suspension_force_n) * dt)
+                self.facts.suspension_force_n) * dt)
         # The pitch model's error drifts slowly, fast only while the forces change.
         ekf.add_noise(X.pe, ((s.pitch_model_drift_rad_s / MRAD) ** 2
                              + (s.transient_pitch_s * fd / MRAD) ** 2

@@ -28,6 +28,7 @@ from typing import Optional
 
 from tractor_pitch_ros.core.ekf import Rows
 from tractor_pitch_ros.core.models.base import InputModel, Prior, SensorFacts
+from tractor_pitch_ros.core.settings import EstimatorSettings
 from tractor_pitch_ros.core.vehicle import VehicleModel
 
 
@@ -71,7 +72,13 @@ class SuspensionForceModel(InputModel):
     """
     absolute_error_n = 50.0
     """Its absolute part, N."""
-    _accel_per_n: Optional[float] = None
+
+    def __init__(self, vehicle: VehicleModel, settings: EstimatorSettings) -> None:
+        """Bind the pitch acceleration per newton of force and the force's relative error."""
+        super().__init__(vehicle, settings)
+        self._accel_per_n = abs(float(vehicle.pitch_block()[2][1]))
+        self._relative = self.relative_error + (0.0 if vehicle.tyre_dynamics
+                                                else self.rigid_tyre_error)
 
     def check(self, sample: SuspensionForceSample) -> Optional[str]:
         """Return why a sample is refused (non-finite, out of range), or None."""
@@ -90,7 +97,7 @@ class SuspensionForceModel(InputModel):
             facts.suspension_force_measured_n = sample.force_n
         return reason
 
-    def rate_psd(self, vehicle: VehicleModel, force_n: float) -> float:
+    def rate_psd(self, force_n: float) -> float:
         """
         PSD of the white noise the force's error adds to phi', (mrad/s)^2 / s.
 
@@ -98,9 +105,5 @@ class SuspensionForceModel(InputModel):
         the pitch block's b_a with the tyres (``VehicleModel.pitch_block``); correlated over
         ``model_error_time_s`` T it random-walks phi' with the PSD (b e)^2 T.
         """
-        relative = self.relative_error + (0.0 if vehicle.tyre_dynamics
-                                          else self.rigid_tyre_error)
-        error = relative * abs(force_n) + self.absolute_error_n
-        if self._accel_per_n is None:
-            self._accel_per_n = abs(float(vehicle.pitch_block()[2][1]))
+        error = self._relative * abs(force_n) + self.absolute_error_n
         return (self._accel_per_n * error) ** 2 * self.settings.model_error_time_s
