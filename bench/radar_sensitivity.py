@@ -7,8 +7,9 @@ steady-phase front share per unit radar scale, (share(+d) - share(-d)) / 2d.
 
 Own simulator runs (-0.5 g, production sensors, tyres like the blind truth's: ratio 1.5,
 p_k -0.2 / -0.35, declared with their load exponents) by seed; blind truth runs from the
-folders ``bench/report_blind.py --keep DIR`` leaves (``DIR/case00/seed0`` ...), read with
-their ``config_declared.yaml`` and the same tyre declaration::
+folders ``bench/report_blind.py --declare sensors --keep DIR`` leaves (``DIR/case00/seed0``
+...), read with their ``config_declared.yaml`` and the same tyre declaration; their steady
+phase is the truth's (``truth.csv``, absolute stamps)::
 
     python bench/radar_sensitivity.py --seeds 6 [--constant-radii]
     python bench/radar_sensitivity.py --seeds 6 --blind /tmp/blind_runs/case00
@@ -18,8 +19,8 @@ from __future__ import annotations
 
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
 import argparse
+import csv
 import dataclasses
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -28,23 +29,22 @@ from typing import Any, Sequence
 import numpy as np
 
 from tractor_pitch_ros.bag.writer import write_bag
-from tractor_pitch_ros.cli.analyze import bag_samples
+from tractor_pitch_ros.cli.analyze import Origin, bag_samples, filter_origin_ns
 from tractor_pitch_ros.config import load_params, load_ros_parameters
+from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.core.measurements import GroundSpeedSample
 from tractor_pitch_ros.core.params import TractorParams
 from tractor_pitch_ros.sim.run import run_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_accuracy import steady_window  # noqa: E402 - the envelope's steady phase
+from report_accuracy import declared_tyres, steady_window  # noqa: E402 - as the envelope
+from report_blind import documented_settings  # noqa: E402 - as the blind report declares
 
-TYRES = dict(slip_stiffness_ratio=1.5, slip_stiffness_ratio_sd=0.2,
-             slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
-"""The blind truth's tyres as its documentation gives them (bench/report_blind.py)."""
+BLIND_CASE = ['--accel-g', '-0.5']
+"""The blind truth's -0.5 g case (bench/report_blind.py), whose tyres are declared."""
 STEP = 0.005
 """Half the radar scale change, 1."""
-BLIND_T0_S = 0.123456789
-"""The blind truth's bags start at this fraction of a second (its errors.json is relative)."""
 
 
 def mean_share(params: TractorParams, settings: EstimatorSettings, samples: Sequence,
@@ -76,18 +76,31 @@ def own_run(seed: int, sim_options: dict[str, Any]) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         write_bag(Path(tmp) / 'bag', result.sensors)
         samples = list(bag_samples(Path(tmp) / 'bag'))
-    return sensitivity(params, EstimatorSettings(**TYRES), samples,
+    settings = EstimatorSettings(**declared_tyres(dict(slip_stiffness_ratio=1.5,
+                                                       sim_options=sim_options)))
+    return sensitivity(params, settings, samples,
                        steady_window(result.truth, 'brake'))
 
 
 def blind_run(folder: Path) -> float:
     """Sensitivity on one kept blind truth run (its bag, configuration and steady phase)."""
     config = folder / 'config_declared.yaml'
-    values = {**load_ros_parameters(config), **TYRES}
-    steady = json.loads((folder / 'errors.json').read_text())['steady_s']
-    return sensitivity(load_params(config), EstimatorSettings.from_mapping(values),
-                       list(bag_samples(folder / 'bag')),
-                       (steady[0] + BLIND_T0_S, steady[1] + BLIND_T0_S))
+    if not config.is_file():
+        raise ValueError(f'no {config.name}: keep the runs with report_blind.py --declare')
+    values = {**load_ros_parameters(config), **documented_settings(BLIND_CASE, 'tyres')}
+    origin = Origin()
+    samples = list(bag_samples(folder / 'bag', origin=origin))
+    if origin.ns is None:
+        raise ValueError('the bag has no input message')
+    base_ns = filter_origin_ns(origin.ns)
+    with open(folder / 'truth.csv', encoding='utf-8') as stream:
+        steady = [int(row['stamp_ns']) for row in csv.DictReader(stream)
+                  if row['phase'] == 'steady']
+    if not steady:
+        raise ValueError('truth.csv has no steady phase')
+    window = ((steady[0] - base_ns) * 1e-9, (steady[-1] - base_ns) * 1e-9)
+    return sensitivity(load_params(config), EstimatorSettings.from_mapping(values), samples,
+                       window)
 
 
 def main() -> int:
@@ -109,7 +122,7 @@ def main() -> int:
         try:
             columns['blind'] = [blind_run(args.blind / f'seed{seed}')
                                 for seed in range(args.seeds)]
-        except (OSError, KeyError, ValueError) as err:
+        except (OSError, KeyError, ValueError, ParameterError) as err:
             print(f'radar_sensitivity: {args.blind}: {err}', file=sys.stderr)
             return 1
     for seed in range(args.seeds):

@@ -82,7 +82,7 @@ def documented_settings(args: list[str], what: str) -> dict[str, float]:
     error is 1.5 % and its noise 0.06 m/s. ``tyres`` adds the nominal front/rear slip
     stiffness ratio, 1.5 unless the case sets it, and the growth of the slip stiffness with
     the load, as F_z^0.8 front and F_z^0.65 rear: a datasheet's values, known to 20 % (the
-    README's advice; at 10 % the share's NEES reached 2.2 in six cells).
+    README's advice; at 10 % the share's NEES reached 2.2-2.3 in three cells).
     """
     out = {'wheel_speed_window': 1.0}
     if '--soil' in args and args[args.index('--soil') + 1] == 'field':
