@@ -8,6 +8,7 @@ import pytest
 
 from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.ekf import GatedEKF, Rows
+from tractor_pitch_ros.core.estimator import PitchEstimator
 from tractor_pitch_ros.core.measurements import (
     BrakeTorqueSample, GroundSpeedSample, ImuSample, WheelSlipSample, WheelTorqueSample)
 from tractor_pitch_ros.core.models import INPUT_MODELS, ROLE_ORDER
@@ -217,6 +218,28 @@ def test_the_compliance_prior_follows_the_declared_slip_stiffness_ratio(ratio):
     relative[X.cf], relative[X.cr] = 1.0 / mean[X.cf], -1.0 / mean[X.cr]
     assert math.sqrt(relative @ cov @ relative) == pytest.approx(0.2)
     assert np.all(np.linalg.eigvalsh(cov) > 0.0)
+
+
+@pytest.mark.parametrize('ratio', [0.6, 1.0, 1.5])
+def test_the_compliance_ratio_drifts_only_at_its_own_rate_whatever_ratio_is_declared(ratio):
+    # Both compliances drift by the same relative amount (one tyre family, one surface); their
+    # ratio only at compliance_difference_psd. (An equal absolute drift of both, the old
+    # noise, let the ratio of a declared 1.5 drift 18 times faster.)
+    settings = EstimatorSettings(slip_stiffness_ratio=ratio)
+    estimator = PitchEstimator(load_params(), settings)
+    mean = prior_mean(settings, estimator.model)
+    dt = 0.01
+    q = estimator._process_step(dt, 0.0, 0.0)[1]
+    difference, common = np.zeros(N_STATES), np.zeros(N_STATES)
+    difference[X.cf], difference[X.cr] = 1.0 / mean[X.cf], -1.0 / mean[X.cr]
+    common[X.cf], common[X.cr] = 1.0 / mean[X.cf], 1.0 / mean[X.cr]
+    scale = settings.compliance_mean ** 2
+    np.testing.assert_allclose(difference @ q @ difference * scale,
+                               settings.compliance_difference_psd * dt, rtol=1e-6)
+    np.testing.assert_allclose(q[X.cf, X.cf] / mean[X.cf] ** 2,
+                               q[X.cr, X.cr] / mean[X.cr] ** 2, rtol=1e-9)
+    np.testing.assert_allclose(common @ q @ common * scale, (4.0 * settings.compliance_psd
+                               - settings.compliance_difference_psd) * dt, rtol=1e-6)
 
 
 @pytest.mark.parametrize('window', [0.5, 1.0])

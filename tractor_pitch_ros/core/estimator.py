@@ -557,6 +557,9 @@ class PitchEstimator:
             q = base + jerk_psd * unit_fd
             if drive_psd:
                 q += drive_psd * unit_md
+            # Each compliance's drift scales with its prior (state.py), the covariance with
+            # the product of the two scales, which is 1: their ratio drifts only at
+            # compliance_difference_psd, whatever ratio is declared.
             common = max(s.compliance_psd - 0.5 * s.compliance_difference_psd, 0.0) * dt
             q[X.cf, X.cr] += common
             q[X.cr, X.cf] += common
