@@ -48,6 +48,7 @@ from tractor_pitch_ros.config import load_params
 from tractor_pitch_ros.core.errors import ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.sim import run as sim_run
+from tractor_pitch_ros.sim.manoeuvres import BUILD_UP_S
 from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
 from tractor_pitch_ros.sim.tractor import SimParams
@@ -138,7 +139,8 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
              mass_scale: float = 1.0, implement_kg: float = 0.0,
              corner: Optional[str] = None, slip_stiffness_ratio: float = 1.0,
              sim_options: Optional[dict[str, Any]] = None,
-             settings: Optional[EstimatorSettings] = None) -> RunResult:
+             settings: Optional[EstimatorSettings] = None,
+             build_up_s: float = BUILD_UP_S) -> RunResult:
     """One seeded run through a real bag; errors against the truth over the steady phase."""
     params = load_params().replace(driveline=driveline)
     if brakes:
@@ -152,7 +154,7 @@ def run_case(sensors: str, manoeuvre: str, accel_g: float, seed: int,
     try:
         result = run_scenario(params, manoeuvre, accel_g, sensor_set=sensors, seed=seed,
                               profile=profile, slip_stiffness_ratio=slip_stiffness_ratio,
-                              sim_options=sim_options)
+                              sim_options=sim_options, build_up_s=build_up_s)
     finally:
         sim_run.draw_errors = draw_errors
     with tempfile.TemporaryDirectory() as tmp:
@@ -265,6 +267,10 @@ ENVELOPE: dict[str, dict[str, Any]] = {
             dict(slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
             if declared == ' declared' else {})) if declared else {})
        for accel in (-0.5, -0.3) for declared in ('', ' ratio declared', ' declared')},
+    # A slower brake build-up (0.6 s against the paper's quick 0.3 s, as the blind truth's
+    # driver ramps its demand over 0.45 s).
+    **{f'{accel:.1f}g slow build-up': dict(accel_g=accel, build_up_s=0.6)
+       for accel in (-0.5, -0.3)},
     **{f'-0.5g {corner}': dict(accel_g=-0.5, corner=corner) for corner in CORNERS},
     '+0.3g traction': dict(accel_g=0.3, manoeuvre='traction'),
 }

@@ -170,7 +170,7 @@ def test_declared_load_exponents_take_the_load_transfer_out_of_the_declared_rati
     # Tyres whose slip stiffness grows less than the load (p_k -0.2 front, -0.35 rear, as
     # F_z^0.8 and F_z^0.65): under braking the front/rear ratio per unit load falls from its
     # static 1.5. Declaring the ratio alone leaves that in the split; declaring the
-    # exponents too takes it out (noise-free sensors, -0.5 g: mean error +0.027 -> +0.011).
+    # exponents too takes it out (noise-free sensors, -0.5 g: mean error +0.030 -> +0.011).
     runs = {}
     for name, exponents in (('ratio', {}), ('exponents', dict(
             slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65))):

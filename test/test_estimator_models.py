@@ -220,6 +220,41 @@ def test_the_compliance_prior_follows_the_declared_slip_stiffness_ratio(ratio):
     assert np.all(np.linalg.eigvalsh(cov) > 0.0)
 
 
+def front_force_variance_added(build_up_s: float, settings: EstimatorSettings,
+                               manoeuvre: bool = True) -> float:
+    """B_f's variance (kN^2) a build-up of F from 0 to 12 kN over ``build_up_s`` adds."""
+    runs = []
+    for sd in (settings.front_share_build_up_sd, 0.0):
+        # A quiet jerk model: the total force's own uncertainty would fill B_f's to its cap.
+        estimator = PitchEstimator(load_params(), dataclasses.replace(
+            settings, front_share_build_up_sd=sd, force_jerk_psd=1e-6))
+        period = settings.covariance_period_s
+        steps = round(build_up_s / period)
+        estimator._t = estimator._t_cov = 0.0
+        estimator._ekf.P[:] = 1e-6 * np.eye(N_STATES)    # well below every prior's cap
+        for i in range(1, steps + 1):
+            estimator._t = i * period
+            estimator._active_until = estimator._t if manoeuvre else -math.inf
+            estimator._ekf.x[X.F] = 12.0 * (i - 0.5) / steps     # the interval's middle
+            estimator._fd_sum = 12.0 / steps
+            estimator._predict_cov()
+        runs.append(estimator._ekf.P[X.Bf, X.Bf])
+    return runs[0] - runs[1]
+
+
+@pytest.mark.parametrize('build_up_s', [0.1, 0.3, 0.6, 1.2])
+def test_a_build_up_leaves_the_front_force_uncertain_by_a_share_of_it_however_long(build_up_s):
+    # The share of the force a manoeuvre builds up that goes to the front is uncertain by
+    # front_share_build_up_sd, held over the build-up: B_f's variance grows by (sd F)^2 from
+    # 0 to F whatever the duration. (Drawn afresh every covariance period, as outside a
+    # manoeuvre, a 0.6 s build-up left it half what a 0.15 s one did and pinned the split.)
+    settings = EstimatorSettings()
+    added = front_force_variance_added(build_up_s, settings)
+    np.testing.assert_allclose(added, (settings.front_share_build_up_sd * 12.0) ** 2,
+                               rtol=1e-9)
+    assert front_force_variance_added(build_up_s, settings, manoeuvre=False) == 0.0
+
+
 @pytest.mark.parametrize('ratio', [0.6, 1.0, 1.5])
 def test_the_compliance_ratio_drifts_only_at_its_own_rate_whatever_ratio_is_declared(ratio):
     # Both compliances drift by the same relative amount (one tyre family, one surface); their

@@ -444,7 +444,8 @@ class PitchEstimator:
         # Manoeuvre detection: the total force may change fast only while the brake torque
         # or the accelerometer says it does; at steady state a quiet force model lets the
         # gyro bias and the pitch be told apart from a tyre pitch rate.
-        jerk = s.force_jerk_psd if self._t <= self._active_until else s.force_jerk_quiet_psd
+        manoeuvre = self._t <= self._active_until
+        jerk = s.force_jerk_psd if manoeuvre else s.force_jerk_quiet_psd
         braking = self.facts.brake_front_nm + ekf.x.item(_MBR) * KN > s.brake_on_nm
         drive = s.drive_torque_braking_psd if braking else s.drive_torque_psd
         fd = self._fd_sum / dt
@@ -458,8 +459,16 @@ class PitchEstimator:
         ekf.add_noise(X.pe, ((s.pitch_model_drift_rad_s / MRAD) ** 2
                              + (s.transient_pitch_s * fd / MRAD) ** 2
                              / s.model_error_time_s) * dt)
-        # The split of a force change is uncertain: B_f' = (share_0 + e) F', e ~ N(0, sd^2).
-        ekf.add_noise(X.Bf, (s.front_share_change_sd * fd * dt) ** 2)
+        # The split of a force change is uncertain: B_f' = (share_0 + e) F'. Over a
+        # manoeuvre's build-up e holds (B_f's variance grows by d(sd^2 F^2) = 2 sd^2 |F F'|
+        # dt: sd F after a build-up from 0 to F, however long it takes; an e drawn afresh
+        # every period would leave sd F sqrt(period / duration), so a slow build-up would
+        # pin B_f to share_0); outside, e ~ N(0, sd^2) per covariance period.
+        if manoeuvre:
+            ekf.add_noise(X.Bf, 2.0 * s.front_share_build_up_sd ** 2
+                          * abs(ekf.x.item(X.F) * fd) * dt)
+        else:
+            ekf.add_noise(X.Bf, (s.front_share_change_sd * fd * dt) ** 2)
         ekf.cap()
         self._t_cov = self._t
 

@@ -127,8 +127,15 @@ class EstimatorSettings:
     front_force_psd: float = num(0.2, 'kN^2/s', 'random walk of B_f beside the nominal '
                                  'split', 1e-9, 1e9)
     front_share_change_sd: float = num(0.15, '1', 'uncertainty of the share of a change of '
-                                       'the total force that goes to the front axle',
+                                       'the total force that goes to the front axle, '
+                                       'outside a manoeuvre (per covariance period)',
                                        0.0, 2.0)
+    front_share_build_up_sd: float = num(0.05, '1', 'uncertainty of the front share of the '
+                                         'force a manoeuvre builds up: while the manoeuvre '
+                                         'detection holds, B_f\'s variance grows by 2 sd^2 '
+                                         '|F F\'| dt, so a build-up from 0 to F leaves it '
+                                         'uncertain by sd F however long it takes',
+                                         0.0, 2.0)
     brake_torque_psd: float = num(2.0, '(kN m)^2/s', 'random walk of the true brake '
                                   'torques', 1e-9, 1e9)
     accel_bias_psd: float = num(1e-6, '(m/s^2)^2/s', 'accelerometer bias drift', 0.0, 1.0)

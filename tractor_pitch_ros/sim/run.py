@@ -32,7 +32,7 @@ from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2, TractorParams
 from tractor_pitch_ros.core.pitch import steady_pitch_rad, tyre_pitch_rad
 from tractor_pitch_ros.sim.manoeuvres import (
-    Manoeuvre, WorkingDay, paper_braking, traction, working_day)
+    BUILD_UP_S, Manoeuvre, WorkingDay, paper_braking, traction, working_day)
 from tractor_pitch_ros.sim.sensors import (
     PROFILES, SENSOR_SETS, RunErrors, SensorData, SensorProfile, SensorSlicer,
     concatenate_sensors, draw_errors)
@@ -395,7 +395,8 @@ def prepare_scenario(params: TractorParams,
                      sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                      step_s: float = DEFAULT_STEP_S,
                      slip_stiffness_ratio: float = 1.0,
-                     sim_options: Mapping[str, Any] | None = None) -> Scenario:
+                     sim_options: Mapping[str, Any] | None = None,
+                     build_up_s: float = BUILD_UP_S) -> Scenario:
     """
     Set one run up: draw the errors and the surface, build the model, choose the manoeuvre.
 
@@ -403,7 +404,8 @@ def prepare_scenario(params: TractorParams,
     (``accel_g`` default 0.2), ``'day'`` (the default :class:`WorkingDay`), a
     :class:`WorkingDay` or a :class:`Manoeuvre`. ``slip_stiffness_ratio``: the front tyres'
     slip stiffness per unit load over the rear tyres' (1: the surface preset on both axles);
-    ``sim_options``: other :class:`SimParams` fields (:func:`build_model`).
+    ``sim_options``: other :class:`SimParams` fields (:func:`build_model`); ``build_up_s``:
+    the brake (drive) torque's build-up time of ``'brake'`` (``'traction'``), s.
     """
     if sensor_set not in SENSOR_SETS:
         raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
@@ -419,9 +421,10 @@ def prepare_scenario(params: TractorParams,
                         sim_options)
     if manoeuvre == 'brake':
         chosen = paper_braking(params, model.effective_mass_kg,
-                               -0.5 if accel_g is None else accel_g)
+                               -0.5 if accel_g is None else accel_g, build_up_s=build_up_s)
     elif manoeuvre == 'traction':
-        chosen = traction(params, model.effective_mass_kg, 0.2 if accel_g is None else accel_g)
+        chosen = traction(params, model.effective_mass_kg, 0.2 if accel_g is None else accel_g,
+                          build_up_s=build_up_s)
     elif manoeuvre == 'day' or isinstance(manoeuvre, WorkingDay):
         day = manoeuvre if isinstance(manoeuvre, WorkingDay) else WorkingDay()
         chosen = working_day(params, model.effective_mass_kg, day)
@@ -438,7 +441,8 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
                  accel_g: float | None = None, *, profile: str = 'standard',
                  sensor_set: str = 'production', seed: int = 0, rigid_tyres: bool = False,
                  step_s: float = DEFAULT_STEP_S, slip_stiffness_ratio: float = 1.0,
-                 sim_options: Mapping[str, Any] | None = None) -> RunResult:
+                 sim_options: Mapping[str, Any] | None = None,
+                 build_up_s: float = BUILD_UP_S) -> RunResult:
     """
     Simulate one run end to end and hold it whole: :func:`prepare_scenario`, every slice.
 
@@ -448,7 +452,7 @@ def run_scenario(params: TractorParams, manoeuvre: str | Manoeuvre | WorkingDay 
     scenario = prepare_scenario(params, manoeuvre, accel_g, profile=profile,
                                 sensor_set=sensor_set, seed=seed, rigid_tyres=rigid_tyres,
                                 step_s=step_s, slip_stiffness_ratio=slip_stiffness_ratio,
-                                sim_options=sim_options)
+                                sim_options=sim_options, build_up_s=build_up_s)
     parts = list(scenario.slices())
     truth = {key: np.concatenate([p.truth[key] for p in parts]) for key in TRUTH_COLUMNS}
     return RunResult(params, scenario.manoeuvre, join_trajectories([p.trajectory for p in parts]),
