@@ -170,7 +170,7 @@ def test_declared_load_exponents_take_the_load_transfer_out_of_the_declared_rati
     # Tyres whose slip stiffness grows less than the load (p_k -0.2 front, -0.35 rear, as
     # F_z^0.8 and F_z^0.65): under braking the front/rear ratio per unit load falls from its
     # static 1.5. Declaring the ratio alone leaves that in the split; declaring the
-    # exponents too takes it out (noise-free sensors, -0.5 g: mean error +0.030 -> +0.011).
+    # exponents too takes it out (noise-free sensors, -0.5 g: mean error +0.042 -> +0.020).
     runs = {}
     for name, exponents in (('ratio', {}), ('exponents', dict(
             slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65))):
@@ -267,11 +267,13 @@ def pitch_nees(run) -> float:
 def test_the_pitch_std_carries_the_pitch_stiffnesses_uncertainty():
     # The filter's body pitch leans on the pitch model (Eqs. 25, 39), and with the IMU's
     # orientation so does the orientation bias it learns: over 8 seeds the pitch NEES is
-    # 1.58 without the stiffnesses' uncertainty carried (seeds 3, 5, 6: 5.2, 3.1, 2.8) and
-    # 0.54 with it (the slip stiffness ratio's term left out, as where the ratio is known).
-    nees = {}
+    # 1.49 without the stiffnesses' uncertainty carried (seeds 3, 5, 6: 4.9, 2.9, 2.5) and
+    # 0.50 with it (the slip stiffness ratio's term left out, as where the ratio is known).
+    nees, worst = {}, {}
     for sd in (0.1, 0.0):
         settings = EstimatorSettings(pitch_stiffness_sd=sd, slip_stiffness_ratio_sd=0.0)
         runs = [case('ahrs', 'brake', -0.5, seed, settings=settings) for seed in range(8)]
         nees[sd] = np.mean([pitch_nees(run) for run in runs])
-    assert nees[0.1] <= 1.5 < nees[0.0]
+        worst[sd] = max(pitch_nees(run) for run in runs)
+    assert nees[0.1] <= 1.5 and worst[0.1] <= 2.0
+    assert nees[0.0] > 2.5 * nees[0.1] and worst[0.0] > 4.0

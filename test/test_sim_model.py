@@ -12,7 +12,7 @@ from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.sim.manoeuvres import (
     Manoeuvre, manoeuvre_from_mapping, paper_braking, traction)
-from tractor_pitch_ros.sim.run import build_model, simulate, truth_table
+from tractor_pitch_ros.sim.run import build_model, prepare_scenario, simulate, truth_table
 from tractor_pitch_ros.sim.tractor import AUX_NAMES, SimParams, TractorModel
 from tractor_pitch_ros.sim.sensors import _EncoderTrack, _encoder_speed
 from tractor_pitch_ros.sim.tyres import ASPHALT, FIELD_SOIL, TyreParams, longitudinal_force_n
@@ -140,6 +140,25 @@ def test_a_bad_manoeuvre_is_refused_naming_the_field(change, message):
     doc = {**GOOD, **change}
     with pytest.raises(ManoeuvreError, match=message):
         manoeuvre_from_mapping(doc, 'test.yaml')
+
+
+@pytest.mark.parametrize('manoeuvre', ['brake', 'traction'])
+@pytest.mark.parametrize('build_up_s', [0.3, 0.6])
+def test_the_torque_builds_up_over_the_build_up_time(manoeuvre, build_up_s):
+    chosen = prepare_scenario(load_params(), manoeuvre, build_up_s=build_up_s).manoeuvre
+    torque = np.array(chosen.rear_brake_nm if manoeuvre == 'brake' else chosen.drive_nm)
+    times = np.array(chosen.time_s)
+    rising = times[(torque > 0.0) & (torque < torque.max())]
+    start = times[np.flatnonzero(torque > 0.0)[0] - 1]
+    full = times[np.flatnonzero(torque == torque.max())[0]]
+    assert full - start == pytest.approx(build_up_s)
+    assert rising.size > 3
+
+
+@pytest.mark.parametrize('build_up_s', [0.0, -0.3, float('nan')])
+def test_a_build_up_time_that_is_not_positive_is_refused(build_up_s):
+    with pytest.raises(ManoeuvreError, match='build_up_s = .*positive duration'):
+        prepare_scenario(load_params(), 'brake', build_up_s=build_up_s)
 
 
 def test_a_user_profile_brakes_as_its_torques_say():

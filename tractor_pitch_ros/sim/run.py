@@ -410,6 +410,9 @@ def prepare_scenario(params: TractorParams,
     if sensor_set not in SENSOR_SETS:
         raise ParameterError(f'unknown sensor set {sensor_set!r}: choose '
                              f'{", ".join(SENSOR_SETS)}')
+    if not (math.isfinite(build_up_s) and build_up_s > 0.0):
+        raise ManoeuvreError(f'build_up_s = {build_up_s}: the build-up needs a positive '
+                             f'duration, e.g. 0.3 s')
     rng = np.random.default_rng(seed)
     sensor_profile = PROFILES.get(profile)
     if sensor_profile is None:
