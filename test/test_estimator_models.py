@@ -247,7 +247,7 @@ def test_a_build_up_leaves_the_front_force_uncertain_by_a_share_of_it_however_lo
     # The share of the force a manoeuvre builds up that goes to the front is uncertain by
     # front_share_build_up_sd, held over the build-up: B_f's variance grows by (sd F)^2 from
     # 0 to F whatever the duration. (Drawn afresh every covariance period, as outside a
-    # manoeuvre, a 0.6 s build-up left it half what a 0.15 s one did and pinned the split.)
+    # manoeuvre, a 0.6 s build-up left its std half what a 0.15 s one did: the split pinned.)
     settings = EstimatorSettings()
     added = front_force_variance_added(build_up_s, settings)
     np.testing.assert_allclose(added, (settings.front_share_build_up_sd * 12.0) ** 2,
