@@ -33,6 +33,7 @@ from __future__ import annotations
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
 import argparse
 import dataclasses
+import math
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -53,6 +54,9 @@ from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
 from tractor_pitch_ros.sim.tractor import SimParams
 from tractor_pitch_ros.sim.tyres import TyreParams
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from paired import rate_pairs  # noqa: E402 - the bench folder's own module
 
 # Input rates of the envelope as profiles of their own (this script's process only).
 for _name, _rates in (('bus', dict(imu_rate_hz=100.0, brake_rate_hz=50.0, wheel_rate_hz=50.0,
@@ -226,10 +230,10 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     '-0.5g bus': dict(accel_g=-0.5, profile='bus'),
     '-0.3g bus': dict(accel_g=-0.3, profile='bus'),
     '-0.5g iso': dict(accel_g=-0.5, profile='iso'),
-    **{f'-0.5g {rates} counted{declared}': dict(
-        accel_g=-0.5, profile=f'{rates}-window',
+    **{f'{accel:.1f}g {rates} counted{declared}': dict(
+        accel_g=accel, profile=f'{rates}-window',
         declared=dict(wheel_speed_window=1.0) if declared else {})
-       for rates in ('bus', 'iso') for declared in ('', ' declared')},
+       for accel in (-0.5, -0.3) for rates in ('bus', 'iso') for declared in ('', ' declared')},
     '-0.15g standard': dict(accel_g=-0.15),
     '-0.6g standard': dict(accel_g=-0.6),
     '-0.5g instrumented': dict(accel_g=-0.5, sensors='instrumented'),
@@ -293,11 +297,13 @@ def per_seed_rows(name: str, runs: list[RunResult]) -> list[str]:
 
 def envelope_cell(cell: dict[str, Any], seeds: int,
                   settings: Optional[EstimatorSettings] = None,
-                  per_seed: Optional[list[str]] = None, name: str = '') -> str:
+                  per_seed: Optional[list[str]] = None, name: str = '', *,
+                  shares: Optional[dict[str, list[float]]] = None) -> str:
     """
     One markdown row: median / 90th pct of e95 over seeds, 2-sigma coverage, share NEES.
 
-    ``per_seed``, a list, gets the cell's :func:`per_seed_rows`.
+    ``per_seed``, a list, gets the cell's :func:`per_seed_rows`; ``shares``, a dict, the
+    share's e95 of each seed under ``name`` (for :func:`paired.rate_pairs`).
     """
     cell = dict(cell)
     declared = cell.pop('declared', {})
@@ -312,6 +318,9 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
             for seed in range(seeds)]
     if per_seed is not None:
         per_seed += per_seed_rows(name, runs)
+    if shares is not None:
+        shares[name] = [float(np.nanpercentile(np.abs(r.errors['bf_share']), 95))
+                        if np.isfinite(r.errors['bf_share']).any() else math.nan for r in runs]
     cells = []
     for name, scale in (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1e3),
                         ('pitch_deg', 1.0)):
@@ -381,6 +390,7 @@ def envelope(seeds: int, only: Optional[list[str]],
                    if getattr(settings, f.name) != f.default}
         print(f'estimator settings changed: {changed}\n')
     rows: Optional[list[str]] = [] if per_seed else None
+    shares: dict[str, list[float]] = {}
     print('| cell | bf_share | alpha | hsf_100 mm | pitch deg | cov share | cov pitch | '
           'NEES share | std share | NEES pitch | std pitch deg |')
     print('|---|---|---|---|---|---|---|---|---|---|---|')
@@ -393,8 +403,9 @@ def envelope(seeds: int, only: Optional[list[str]],
             cell = dict(cell, sim_options={**sim_options, **cell.get('sim_options', {})})
         if declare_tyres:
             cell = dict(cell, declared={**declared_tyres(cell), **cell.get('declared', {})})
-        print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name)} |')
+        print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name, shares=shares)} |')
         sys.stdout.flush()
+    print('\n'.join(rate_pairs(shares)))
     if per_seed:
         print('\n| cell | seed | share p95 | share mean error | radar scale % | radius front / '
               'rear % | accel bias m/s^2 | brake gain front / rear % |')

@@ -38,6 +38,9 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from paired import rate_pairs  # noqa: E402 - the bench folder's own module
+
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1000.0), ('pitch_deg', 1.0))
 CORE = {
@@ -300,6 +303,10 @@ def main() -> int:
             vals = vals[np.isfinite(vals)]
             cells.append(fmt(float(np.mean(vals)), 2) if vals.size else '-')
         print(f'| {name} | ' + ' | '.join(cells) + ' |')
+    shares: dict[str, list[float]] = {}
+    for name, _seed, r in sorted(results, key=lambda j: (j[0], j[1])):
+        shares.setdefault(name, []).append(r['bf_share'] if isinstance(r, dict) else math.nan)
+    print('\n'.join(rate_pairs(shares)))
     if args.per_seed:
         print_per_seed(cases, results)
     print('\nanalyze on the first seed of each case:')
