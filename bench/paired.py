@@ -10,10 +10,23 @@ evenly, but not when they split into two groups (half the -0.3 g seeds err by 0.
 other half, those the radar scale drives, by 0.07-0.10): then one seed crossing from one group
 to the other moves a median by the width of the gap. :func:`rate_pairs` gives both, with the
 ratio of the 90th percentiles and how many seeds are within ``limit``.
+
+As a script it reads the per-seed tables that ``report_accuracy.py --envelope --per-seed``
+and ``report_blind.py --per-seed`` print, and gives per cell the two truths' medians, their
+ratio with a bootstrap interval (the seeds of the two truths draw different errors: they do
+not pair), and per truth how much of each seed's mean share error the drawn constant errors
+explain (least squares on the radar scale, the front-rear rolling radius difference and the
+accelerometer bias; the 1 sigma they imply at the standard profile's priors)::
+
+    python bench/paired.py OWN_REPORT.txt BLIND_REPORT.txt
 """
 
 from __future__ import annotations
 
+import argparse
+import re
+import sys
+from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
@@ -86,3 +99,107 @@ def rate_pairs(errors: Mapping[str, Sequence[float]], *, limit: float = 1.3) -> 
                     '| cell | against | median of the seeds\' ratios | ratio of the medians | '
                     'ratio of the 90th percentiles | within |', '|---|---|---|---|---|---|']
     return rows
+
+
+PER_SEED_ROW = re.compile(
+    r'^\| (?P<cell>[^|]+?) \| (?P<seed>\d+) \| (?P<p95>[\d.]+) \| (?P<mean>[-+\d.]+) \| '
+    r'(?P<radar>[-+\d.]+) \| (?P<front>[-+\d.]+) / (?P<rear>[-+\d.]+) \| (?P<bias>[-+\d.]+) \|')
+"""A row of the per-seed table both reports print (radar scale and radii in %)."""
+
+PRIOR_SD = {'radar scale': 0.5, 'radius difference': 0.3 * 2 ** 0.5, 'accel bias': 0.05}
+"""1 sigma of each constant error at the standard profile (DESIGN-NOTES section 7): %, %,
+m/s^2 (the radius difference of two independent 0.3 % radii)."""
+
+
+def read_per_seed(path: Path) -> dict[str, np.ndarray]:
+    """
+    Per cell, the rows of a report's per-seed table, seed order.
+
+    Columns: share p95, share mean error, radar scale %, radius front - rear %, accel bias.
+    """
+    rows: dict[str, list[tuple[int, list[float]]]] = {}
+    for line in path.read_text(encoding='utf-8').splitlines():
+        m = PER_SEED_ROW.match(line)
+        if m:
+            rows.setdefault(m['cell'], []).append((int(m['seed']), [
+                float(m['p95']), float(m['mean']), float(m['radar']),
+                float(m['front']) - float(m['rear']), float(m['bias'])]))
+    return {cell: np.array([v for _s, v in sorted(r)]) for cell, r in rows.items()}
+
+
+def ratio_interval(own: Sequence[float], other: Sequence[float], *, draws: int = 4000,
+                   level: float = 0.9, seed: int = 0) -> tuple[float, float, float]:
+    """
+    Ratio of the medians of two unpaired samples and its bootstrap interval (``level``).
+
+    Each draw resamples both samples with replacement; the interval is the central
+    ``level`` of the ratios of the resampled medians.
+    """
+    a, b = np.asarray(own, dtype=float), np.asarray(other, dtype=float)
+    rng = np.random.default_rng(seed)
+    ra = np.median(rng.choice(a, (draws, a.size)), axis=1)
+    rb = np.median(rng.choice(b, (draws, b.size)), axis=1)
+    low, high = np.percentile(rb / ra, [50 * (1 - level), 50 * (1 + level)])
+    return float(np.median(b) / np.median(a)), float(low), float(high)
+
+
+def explained(table: np.ndarray) -> dict[str, float]:
+    """
+    Least squares of the seeds' mean share error on the drawn constant errors.
+
+    Returns the intercept, the slope of each error (share per % or per m/s^2), the 1 sigma
+    each implies at :data:`PRIOR_SD`, and the residual's standard deviation.
+    """
+    y = table[:, 1]
+    x = np.column_stack([np.ones(y.size), table[:, 2], table[:, 3], table[:, 4]])
+    if y.size <= x.shape[1]:
+        raise ValueError(f'{y.size} seeds cannot fit {x.shape[1]} terms')
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    out = {'intercept': float(coef[0])}
+    for name, c in zip(PRIOR_SD, coef[1:]):
+        out[name] = float(c)
+        out[f'{name} sd'] = float(abs(c) * PRIOR_SD[name])
+    out['residual sd'] = float(np.std(y - x @ coef, ddof=x.shape[1]))
+    return out
+
+
+def main() -> int:
+    """Print both truths' cells side by side, then what explains each seed's error."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('own', type=Path, help='report_accuracy.py --envelope --per-seed output')
+    parser.add_argument('blind', type=Path, help='report_blind.py --per-seed output')
+    args = parser.parse_args()
+    for path in (args.own, args.blind):
+        if not path.is_file():
+            parser.error(f'{path}: no such file')
+    own, blind = read_per_seed(args.own), read_per_seed(args.blind)
+    if not own or not blind:
+        parser.error(f'{args.own if not own else args.blind}: no per-seed table (run the '
+                     'report with --per-seed)')
+    both = [cell for cell in own if cell in blind]
+    print('| cell | own median | blind median | blind / own | 90 % interval |')
+    print('|---|---|---|---|---|')
+    for cell in both:
+        ratio, low, high = ratio_interval(own[cell][:, 0], blind[cell][:, 0])
+        print(f'| {cell} | {np.median(own[cell][:, 0]):.3f} | '
+              f'{np.median(blind[cell][:, 0]):.3f} | {ratio:.2f} | {low:.2f}-{high:.2f} |')
+    print('\nThe seeds\' mean share error against the drawn constant errors (slope, and the 1 '
+          'sigma it implies at the standard profile):\n')
+    print('| truth | cell | intercept | radar scale, per % | radius front - rear, per % | '
+          'accel bias, per m/s^2 | residual sd | error sd |')
+    print('|---|---|---|---|---|---|---|---|')
+    for truth, tables in (('own', own), ('blind', blind)):
+        for cell, table in tables.items():
+            try:
+                e = explained(table)
+            except ValueError as err:
+                print(f'| {truth} | {cell} | {err} | | | | | |')
+                continue
+            print(f'| {truth} | {cell} | {e["intercept"]:+.3f} | ' + ' | '.join(
+                f'{e[name]:+.4f} ({e[name + " sd"]:.3f})' for name in PRIOR_SD)
+                + f' | {e["residual sd"]:.3f} | {np.std(table[:, 1], ddof=1):.3f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -70,3 +70,43 @@ def test_the_rows_pair_only_cells_whose_standard_cell_ran():
     table = [row for row in rows if row.startswith('| -0.')]
     assert table == ['| -0.5g bus | -0.5g standard | 1.25 | 1.17 | 1.03 | 1 of 2 |']
     assert paired.rate_pairs({'-0.3g bus': [0.05]}) == []
+
+
+def test_the_constant_errors_that_drive_the_seeds_are_recovered():
+    # Mean share error = 0.01 + 0.03 per % radar + 0.08 per % radius difference + 0.1 per
+    # m/s^2 of bias, plus a little noise: the fit finds each slope and its 1 sigma.
+    rng = np.random.default_rng(7)
+    radar, diff, bias = rng.normal(0, 0.5, 40), rng.normal(0, 0.42, 40), rng.normal(0, 0.05, 40)
+    mean = 0.01 + 0.03 * radar + 0.08 * diff + 0.1 * bias + 0.002 * rng.standard_normal(40)
+    table = np.column_stack([np.abs(mean), mean, radar, diff, bias])
+    e = paired.explained(table)
+    np.testing.assert_allclose([e['intercept'], e['radar scale'], e['radius difference'],
+                                e['accel bias']], [0.01, 0.03, 0.08, 0.1], atol=0.01)
+    np.testing.assert_allclose(e['radius difference sd'], 0.08 * 0.3 * math.sqrt(2), rtol=0.1)
+    assert e['residual sd'] < 0.003
+    with pytest.raises(ValueError, match='4 seeds cannot fit 4 terms'):
+        paired.explained(table[:4])
+
+
+def test_the_bootstrap_interval_of_a_ratio_of_medians_holds_the_true_ratio():
+    rng = np.random.default_rng(11)
+    own, blind = rng.lognormal(-3.4, 0.4, 12), 1.3 * rng.lognormal(-3.4, 0.4, 12)
+    ratio, low, high = paired.ratio_interval(own, blind)
+    assert low < ratio < high
+    assert low < 1.3 < high
+    wide = paired.ratio_interval(own[:4], blind[:4])
+    assert wide[2] - wide[1] > high - low
+
+
+def test_the_per_seed_tables_of_both_reports_are_read(tmp_path):
+    report = tmp_path / 'report.txt'
+    report.write_text(
+        '| cell | seed | share p95 | share mean error | radar scale % | radius front / rear % '
+        '| accel bias m/s^2 | brake gain front / rear % |\n|---|---|---|---|---|---|---|---|\n'
+        '| -0.5g bus | 1 | 0.051 | +0.036 | +0.45 | +0.13 / -0.16 | +0.017 | +1.0 / -3.9 |\n'
+        '| -0.5g bus | 0 | 0.035 | -0.025 | -0.27 | +0.11 / +0.39 | +0.006 | +1.9 / +0.3 |\n'
+        '| -0.5g bus | 0.035 | 0.05 | 1.00 | 1.00 | 0.36 | 0.99 |\n', encoding='utf-8')
+    tables = paired.read_per_seed(report)
+    assert list(tables) == ['-0.5g bus']
+    np.testing.assert_allclose(tables['-0.5g bus'], [[0.035, -0.025, -0.27, -0.28, 0.006],
+                                                     [0.051, 0.036, 0.45, 0.29, 0.017]])
