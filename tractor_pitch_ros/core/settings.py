@@ -94,7 +94,7 @@ class EstimatorSettings:
     pitch_model_error_rad: float = num(1.2e-3, 'rad', 'prior of the error of the pitch '
                                        'model (Eqs. 25, 39) against the body pitch',
                                        1e-7, 1.0)
-    pitch_model_drift_rad_s: float = num(1e-3, 'rad/sqrt(s)', 'random walk of that error '
+    pitch_model_drift_rad_s: float = num(3e-5, 'rad/sqrt(s)', 'random walk of that error '
                                          'at steady state', 0.0, 1.0)
     pitch_noise_rad: float = num(5e-5, 'rad', 'white noise of the pitch relation per tick',
                                  1e-8, 1.0)
