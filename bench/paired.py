@@ -111,6 +111,16 @@ PRIOR_SD = {'radar scale': 0.5, 'radius difference': 0.3 * 2 ** 0.5, 'accel bias
 m/s^2 (the radius difference of two independent 0.3 % radii)."""
 
 
+def same_cell(name: str) -> str:
+    """
+    Return the name both reports give a cell.
+
+    The blind report's ``-0.5g slip ratio 0.6`` and ``-0.5g imu orientation`` are the
+    envelope's ``-0.5g slip stiffness ratio 0.6`` and ``-0.5g IMU orientation``.
+    """
+    return name.lower().replace('slip stiffness ratio', 'slip ratio')
+
+
 def read_per_seed(path: Path) -> dict[str, np.ndarray]:
     """
     Per cell, the rows of a report's per-seed table, seed order.
@@ -176,13 +186,16 @@ def main() -> int:
     if not own or not blind:
         parser.error(f'{args.own if not own else args.blind}: no per-seed table (run the '
                      'report with --per-seed)')
-    both = [cell for cell in own if cell in blind]
+    blind_named = {same_cell(cell): cell for cell in blind}
     print('| cell | own median | blind median | blind / own | 90 % interval |')
     print('|---|---|---|---|---|')
-    for cell in both:
-        ratio, low, high = ratio_interval(own[cell][:, 0], blind[cell][:, 0])
+    for cell in own:
+        other = blind_named.get(same_cell(cell))
+        if other is None:
+            continue
+        ratio, low, high = ratio_interval(own[cell][:, 0], blind[other][:, 0])
         print(f'| {cell} | {np.median(own[cell][:, 0]):.3f} | '
-              f'{np.median(blind[cell][:, 0]):.3f} | {ratio:.2f} | {low:.2f}-{high:.2f} |')
+              f'{np.median(blind[other][:, 0]):.3f} | {ratio:.2f} | {low:.2f}-{high:.2f} |')
     print('\nThe seeds\' mean share error against the drawn constant errors (slope, and the 1 '
           'sigma it implies at the standard profile):\n')
     print('| truth | cell | intercept | radar scale, per % | radius front - rear, per % | '

@@ -110,3 +110,13 @@ def test_the_per_seed_tables_of_both_reports_are_read(tmp_path):
     assert list(tables) == ['-0.5g bus']
     np.testing.assert_allclose(tables['-0.5g bus'], [[0.035, -0.025, -0.27, -0.28, 0.006],
                                                      [0.051, 0.036, 0.45, 0.29, 0.017]])
+
+
+@pytest.mark.parametrize('own, blind', [
+    ('-0.5g slip stiffness ratio 0.6', '-0.5g slip ratio 0.6'),
+    ('-0.5g IMU orientation', '-0.5g imu orientation'),
+    ('-0.5g radar_scale_plus', '-0.5g radar_scale_plus'),
+])
+def test_the_two_reports_names_of_a_cell_are_one(own, blind):
+    assert paired.same_cell(own) == paired.same_cell(blind)
+    assert paired.same_cell('-0.5g standard') != paired.same_cell('-0.3g standard')
