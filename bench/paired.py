@@ -1,15 +1,16 @@
 """
-Bus (and ISO) rates against standard rates, seed by seed (issue #13's "bus <= 1.3x standard").
+Seed by seed: the rates against standard rates, and the blind truth against the own (#13).
 
-A cell "<x> bus" and its "<x> standard" run the same seeds, and a seed draws the same constant
-sensor errors at every rate profile (radar scale, radii, biases, gains: the per-seed tables of
-``report_blind.py --per-seed`` and ``report_accuracy.py --per-seed`` show it). So the two
-cells' errors pair seed by seed, and the ratio of each seed's errors measures what the rates
-do. The ratio of the two medians over seeds measures that too when the seeds' errors spread
-evenly, but not when they split into two groups (half the -0.3 g seeds err by 0.01-0.03, the
-other half, those the radar scale drives, by 0.07-0.10): then one seed crossing from one group
-to the other moves a median by the width of the gap. :func:`rate_pairs` gives both, with the
-ratio of the 90th percentiles and how many seeds are within ``limit``.
+Rates (issue 13's "bus <= 1.3x standard"): a cell "<x> bus" and its "<x> standard" run the
+same seeds, and a seed draws the same constant sensor errors at every rate profile (radar
+scale, radii, biases, gains: the per-seed tables of ``report_blind.py --per-seed`` and
+``report_accuracy.py --per-seed`` show it). So the two cells' errors pair seed by seed, and
+the ratio of each seed's errors measures what the rates do. The ratio of the two medians over
+seeds measures that too when the seeds' errors spread evenly, but not when they split into two
+groups (half the -0.3 g seeds err by 0.01-0.03, the other half, those the radar scale drives,
+by 0.07-0.10): then one seed crossing from one group to the other moves a median by the width
+of the gap. :func:`rate_pairs` gives both, with the ratio of the 90th percentiles and how many
+seeds are within ``limit``.
 
 As a script it reads the per-seed tables that ``report_accuracy.py --envelope --per-seed``
 and ``report_blind.py --per-seed`` print, and gives per cell the two truths' medians, their
@@ -32,7 +33,8 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 RATE_PROFILES = ('bus', 'iso')
-"""Cell name suffixes paired with the cell of the same prefix and the suffix ``standard``."""
+"""The rate profiles a cell names as its second word (``-0.5g bus``); see
+:func:`standard_cell`."""
 
 
 def paired_ratio(standard: Sequence[float], other: Sequence[float], *,
