@@ -33,7 +33,6 @@ from __future__ import annotations
 import tractor_pitch_ros.one_blas_thread  # noqa: F401 - as the CLI runs; before numpy
 import argparse
 import dataclasses
-import math
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -318,16 +317,16 @@ def envelope_cell(cell: dict[str, Any], seeds: int,
             for seed in range(seeds)]
     if per_seed is not None:
         per_seed += per_seed_rows(name, runs)
-    if shares is not None:
-        shares[name] = [float(np.nanpercentile(np.abs(r.errors['bf_share']), 95))
-                        if np.isfinite(r.errors['bf_share']).any() else math.nan for r in runs]
     cells = []
-    for name, scale in (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1e3),
-                        ('pitch_deg', 1.0)):
-        e95 = np.array([np.nanpercentile(np.abs(r.errors[name]), 95)
-                        if np.isfinite(r.errors[name]).any() else np.nan for r in runs]) * scale
+    for quantity, scale in (('bf_share', 1.0), ('alpha', 1.0), ('hsf_100_m', 1e3),
+                            ('pitch_deg', 1.0)):
+        e95 = np.array([np.nanpercentile(np.abs(r.errors[quantity]), 95)
+                        if np.isfinite(r.errors[quantity]).any() else np.nan
+                        for r in runs]) * scale
+        if quantity == 'bf_share' and shares is not None:
+            shares[name] = e95.tolist()     # per seed, nan where a seed has none
         e95 = e95[np.isfinite(e95)]
-        digits = 1 if name == 'hsf_100_m' else 3
+        digits = 1 if quantity == 'hsf_100_m' else 3
         cells.append(f'{np.median(e95):.{digits}f} / {np.percentile(e95, 90):.{digits}f}'
                      if e95.size else '-')
     for name in ('bf_share', 'pitch_deg'):
@@ -405,7 +404,9 @@ def envelope(seeds: int, only: Optional[list[str]],
             cell = dict(cell, declared={**declared_tyres(cell), **cell.get('declared', {})})
         print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name, shares=shares)} |')
         sys.stdout.flush()
-    print('\n'.join(rate_pairs(shares)))
+    pairs = rate_pairs(shares)
+    if pairs:
+        print('\n'.join(pairs))
     if per_seed:
         print('\n| cell | seed | share p95 | share mean error | radar scale % | radius front / '
               'rear % | accel bias m/s^2 | brake gain front / rear % |')

@@ -306,7 +306,9 @@ def main() -> int:
     shares: dict[str, list[float]] = {}
     for name, _seed, r in sorted(results, key=lambda j: (j[0], j[1])):
         shares.setdefault(name, []).append(r['bf_share'] if isinstance(r, dict) else math.nan)
-    print('\n'.join(rate_pairs(shares)))
+    pairs = rate_pairs(shares)
+    if pairs:
+        print('\n'.join(pairs))
     if args.per_seed:
         print_per_seed(cases, results)
     print('\nanalyze on the first seed of each case:')
