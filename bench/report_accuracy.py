@@ -68,6 +68,9 @@ for _name, _rates in (('bus', dict(imu_rate_hz=100.0, brake_rate_hz=50.0, wheel_
     PROFILES.setdefault(f'{_name}-window',
                         dataclasses.replace(PROFILES[_name], encoder_window=1.0))
     sim_run.SURFACES.setdefault(f'{_name}-window', sim_run.SURFACES['standard'])
+# The standard rates on brush-model tyres (sim/tyres.py BRUSH).
+PROFILES.setdefault('brush', PROFILES['standard'])
+sim_run.SURFACES.setdefault('brush', 'asphalt-brush')
 
 QUANTITIES = (('bf_share', 'bf_share'), ('alpha', 'alpha'), ('hsf_100_m', 'hsf_100_m'),
               ('pitch_deg', 'pitch_deg'), ('pitch_pred_deg', 'pitch_deg'))
@@ -274,6 +277,14 @@ ENVELOPE: dict[str, dict[str, Any]] = {
     # driver ramps its demand over 0.45 s).
     **{f'{accel:.1f}g slow build-up': dict(accel_g=accel, build_up_s=0.6)
        for accel in (-0.5, -0.3)},
+    # Physics the shipped simulator lacks (the blind truth has both, docs/validation.md):
+    # brush-model tyres (sim/tyres.py), at the quick and the slow build-up, and a compliant
+    # driveline between the axles (the blind truth's 4e5 N m/rad, 1.5e3 N m s/rad).
+    **{f'{accel:.1f}g brush tyres{slow}': dict(
+        accel_g=accel, profile='brush', build_up_s=0.6 if slow else BUILD_UP_S)
+       for accel in (-0.5, -0.3) for slow in ('', ' slow build-up')},
+    '-0.5g compliant driveline': dict(accel_g=-0.5, sim_options=dict(
+        driveline_torsional_stiffness_n_m_rad=4.0e5)),
     **{f'-0.5g {corner}': dict(accel_g=-0.5, corner=corner) for corner in CORNERS},
     '+0.3g traction': dict(accel_g=0.3, manoeuvre='traction'),
 }

@@ -15,7 +15,8 @@ from tractor_pitch_ros.sim.manoeuvres import (
 from tractor_pitch_ros.sim.run import build_model, prepare_scenario, simulate, truth_table
 from tractor_pitch_ros.sim.tractor import AUX_NAMES, SimParams, TractorModel
 from tractor_pitch_ros.sim.sensors import _EncoderTrack, _encoder_speed
-from tractor_pitch_ros.sim.tyres import ASPHALT, FIELD_SOIL, TyreParams, longitudinal_force_n
+from tractor_pitch_ros.sim.tyres import (
+    ASPHALT, BRUSH, FIELD_SOIL, TyreParams, longitudinal_force_n)
 
 
 def coasting(duration_s: float = 6.0) -> Manoeuvre:
@@ -88,9 +89,29 @@ def test_the_magic_formula_is_odd_with_its_slip_stiffness_and_peak():
     assert longitudinal_force_n(ASPHALT, 0.1, 0.0, load) == 0.0
 
 
+def test_the_brush_model_has_its_slip_stiffness_softens_towards_its_limit_and_slides():
+    load = 6000.0
+    stiffness, peak = BRUSH.slip_stiffness_per_load * load, BRUSH.friction * load
+    for slip in (1e-5, -1e-5):
+        assert longitudinal_force_n(BRUSH, slip, load, load) / slip == pytest.approx(
+            stiffness, rel=1e-3)
+    braking = np.array([-longitudinal_force_n(BRUSH, s, load, load)
+                        for s in np.linspace(0.0, -0.99, 400)])
+    assert np.all(np.diff(braking) >= 0.0) and braking[-1] == pytest.approx(peak)
+    assert longitudinal_force_n(BRUSH, -1.0, load, load) == -peak       # locked: sliding
+    assert longitudinal_force_n(BRUSH, 0.5, load, load) == pytest.approx(peak)
+    # The secant stiffness (over the theoretical slip) at 58 % of the limit, as documented:
+    # 0.77 K_x against the Magic Formula's 0.89.
+    psi = 1.0 - 0.42 ** (1.0 / 3.0)
+    sigma = -3.0 * peak * psi / stiffness
+    force = -longitudinal_force_n(BRUSH, sigma / (1.0 - sigma), load, load)
+    assert force == pytest.approx(0.58 * peak, rel=1e-9)
+    assert force / (stiffness * -sigma) == pytest.approx(0.77, abs=0.005)
+
+
 @pytest.mark.parametrize('changes, field', [
     ({'friction': 0.0}, 'friction'), ({'shape_factor': 2.5}, 'shape_factor'),
-    ({'relaxation_length_m': float('nan')}, 'relaxation_length_m')])
+    ({'relaxation_length_m': float('nan')}, 'relaxation_length_m'), ({'model': 'bruhs'}, 'model')])
 def test_bad_tyre_coefficients_are_refused_naming_the_field(changes, field):
     with pytest.raises(ParameterError, match=f'TyreParams.{field}'):
         dataclasses.replace(TyreParams(), **changes)
@@ -100,7 +121,8 @@ def test_bad_tyre_coefficients_are_refused_naming_the_field(changes, field):
     ({'rear_tyre_damping_n_s_m': -1.0}, 'rear_tyre_damping_n_s_m'),
     ({'slip_stiffness_variation': 0.9}, 'slip_stiffness_variation'),
     ({'rear_rolling_radius_scale': 2.0}, 'rear_rolling_radius_scale'),
-    ({'front_rear_slip_stiffness_ratio': 0.0}, 'front_rear_slip_stiffness_ratio')])
+    ({'front_rear_slip_stiffness_ratio': 0.0}, 'front_rear_slip_stiffness_ratio'),
+    ({'driveline_torsional_stiffness_n_m_rad': -1.0}, 'driveline_torsional_stiffness_n_m_rad')])
 def test_bad_simulator_parameters_are_refused_naming_the_field(changes, field):
     with pytest.raises(ParameterError, match=f'SimParams.{field}'):
         SimParams(**changes)
@@ -271,6 +293,38 @@ def test_the_loaded_tyre_rolls_on_the_radius_its_deflection_share_leaves(share):
 def test_a_bad_per_axle_load_sensitivity_is_refused(value, message):
     with pytest.raises(ParameterError, match=message):
         TractorModel(load_params(), SimParams(slip_stiffness_load_sensitivity=value))
+
+
+def test_a_compliant_driveline_twists_through_the_build_up_and_keeps_the_steady_split():
+    # Torsion between the axles (the blind truth's 4e5 N m/rad): the circulating torque of
+    # the lead sits in the spring from the start, and the steady split is the rigid
+    # coupling's (the twist is constant there).
+    params = load_params()
+    rigid = TractorModel(params)
+    compliant = TractorModel(params, SimParams(driveline_torsional_stiffness_n_m_rad=4.0e5))
+    runs = {}
+    for name, model in (('rigid', rigid), ('compliant', compliant)):
+        traj = simulate(model, paper_braking(params, model.effective_mass_kg, -0.5))
+        runs[name] = (traj, truth_table(params, traj))
+    (traj_r, rigid_truth), (traj_c, truth) = runs['rigid'], runs['compliant']
+    twist = traj_c.state('th_f') - compliant.coupling * traj_c.state('th_r')
+    assert twist[0] * 4.0e5 < -300.0 * params.front_wheel_radius_m     # the front pulls
+    np.testing.assert_allclose(traj_c.state('B_f')[0], traj_r.state('B_f')[0], rtol=1e-6)
+    steady = (truth['time_s'] > 3.0) & (truth['time_s'] < 4.0)
+    np.testing.assert_allclose(truth['bf_share'][steady], rigid_truth['bf_share'][steady],
+                               atol=2e-3)
+    # The spring carries the driveline torque M_f' = tau_f T_c (hub brakes) ...
+    spring = (4.0e5 * twist + compliant.c_twist
+              * (traj_c.state('w_f') - compliant.coupling * traj_c.state('w_r')))
+    np.testing.assert_allclose(params.front_hub_ratio * spring, traj_c.signal('mf_prime_nm'),
+                               rtol=1e-9, atol=1e-6)
+    assert np.ptp(twist) * 4.0e5 * params.front_hub_ratio > 0.5 * np.ptp(
+        traj_r.signal('mf_prime_nm'))
+    # ... and the tyres' slip damps the torsional mode: the torque follows the rigid
+    # coupling's within 2 % even through the build-up.
+    n = min(truth['time_s'].size, rigid_truth['time_s'].size)
+    np.testing.assert_allclose(truth['mf_prime_nm'][:n], rigid_truth['mf_prime_nm'][:n],
+                               atol=0.02 * np.max(np.abs(rigid_truth['mf_prime_nm'])))
 
 
 def test_a_softer_front_tyre_takes_a_smaller_share_of_the_braking():

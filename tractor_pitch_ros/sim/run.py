@@ -90,8 +90,10 @@ def initial_state(model: TractorModel, speed_m_s: float, u0: tuple[float, ...]) 
         unknown.insert(0, 'w_f')
     if not model.rigid:
         unknown += ['d_r', 'd_f']
+    if model.k_twist:
+        unknown.append('th_f')      # the driveline's twist carrying the circulating torque
     rates = {'w_f': 'w_f', 'w_r': 'w_r', 'B_f': 'B_f', 'B_r': 'B_r', 'phi': 'phi_rate',
-             'd_r': 'd_r_rate', 'd_f': 'd_f'}
+             'd_r': 'd_r_rate', 'd_f': 'd_f', 'th_f': 'w_f'}
     scale = np.array([1.0 if n in ('w_f', 'w_r', 'phi') else 1e3 if n[0] == 'B' else 1e-3
                       for n in unknown])
 

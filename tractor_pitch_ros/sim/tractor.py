@@ -30,7 +30,16 @@ front hub input follows from the front wheel's own balance (Eq. 20 with wheel in
     M_f' = tau_f (R_f B_f - M_hub / tau_f - I_f w_f')
 
 A lossless rigid coupling is well posed here because the tyre forces are states (relaxation),
-so no driveline compliance is needed. Front brakes sit on the hubs ahead of the planetary
+so no driveline compliance is needed. With
+``SimParams.driveline_torsional_stiffness_n_m_rad`` k_t > 0 the axles are coupled by a
+torsional spring-damper instead (k_t, d_t referred to the front wheels), each spin has its
+own equation, and the driveline torque is that of the spring::
+
+    T_c = k_t (th_f - c th_r) + d_t (w_f - c w_r),     M_f' = tau_f T_c (+ M_body)
+    I_f w_f' = R_f B_f - M_hub / tau_f - T_c,           I_r w_r' = R_r B_r + ... + c T_c
+
+(the rear gets c T_c: power balance); the steady twist carries the circulating torque of
+the lead, and in a steady manoeuvre the twist is constant, so the split is the rigid one. Front brakes sit on the hubs ahead of the planetary
 reduction (M_hub), on the body (M_body, part of the driveline torque M_f'), or are absent
 (rear: the front braking reaches the front wheels only through the driveline in 4x4).
 
@@ -138,6 +147,12 @@ class SimParams:
         ROLLING_RADIUS_DEFLECTION_SHARE, '1', 'share of a tyre\'s extra radial deflection '
         'by which its effective rolling radius shrinks (Pacejka 2002, Section 8.2; 0: '
         'constant rolling radii, as the blind truth has them)', 0.0, 1.0)
+    driveline_torsional_stiffness_n_m_rad: float = num(
+        0.0, 'N m/rad', 'torsional stiffness of the 4x4 driveline between the axles, referred '
+        'to the front wheels (0: the axles rigidly geared)', 0.0, 1.0e9)
+    driveline_torsional_damping_n_m_s_rad: float = num(
+        1500.0, 'N m s/rad', 'torsional damping of a compliant 4x4 driveline, referred to the '
+        'front wheels', 0.0, 1.0e7)
     rigid_tyres: bool = field(default=False, metadata={
         'unit': '', 'doc': 'rigid tyres (the paper\'s Section 2 hypothesis) instead of '
         'radially compliant ones'})
@@ -199,6 +214,8 @@ class TractorModel:
         self.i_f = 2.0 * params.front_wheel_inertia_kg_m2
         self.i_r = 2.0 * params.rear_wheel_inertia_kg_m2
         self.four_wd = params.driveline == '4x4'
+        self.k_twist = sim.driveline_torsional_stiffness_n_m_rad if self.four_wd else 0.0
+        self.c_twist = sim.driveline_torsional_damping_n_m_s_rad
         self.coupling = params.front_wheel_lead * self.r_r / self.r_f
         self.i_eq = self.i_r + self.coupling ** 2 * self.i_f
         self.independent = params.suspension_type == 'independent'
@@ -257,7 +274,7 @@ class TractorModel:
         lifting the body's front (it adds to the suspension force F_f, so the pitch moment
         about O becomes Q - l F_a).
         """
-        x, v, w_f, w_r, _, _, bs_f, bs_r, phi, dphi, d_r, dd_r, d_f = y
+        x, v, w_f, w_r, th_f, th_r, bs_f, bs_r, phi, dphi, d_r, dd_r, d_f = y
         (tau_f, tau_r, r_f, r_r, c, i_eq, i_f, i_r, wb, l_sf, h, h_sf, k_f, c_f, k_tf2, k_tr2,
          c_tf2, c_tr2, j, j_o, m, l_f, l_r, fz_f0, fz_r0, re_f, re_r) = self._const
         tyre = self.tyre
@@ -268,7 +285,16 @@ class TractorModel:
         b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slip_velocity_f
         b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slip_velocity_r
         drive = m_drive / tau_r
-        if self.four_wd:
+        if self.k_twist:
+            coupling_nm = (self.k_twist * (th_f - c * th_r) + self.c_twist * (w_f - c * w_r))
+            ext_f, ext_r = r_f * b_f - coupling_nm, r_r * b_r + drive + c * coupling_nm
+            held_f = _brake_share(w_f, ext_f, (m_hub + m_body) / tau_f)
+            held_r = _brake_share(w_r, ext_r, m_rear / tau_r)
+            wd_f = (ext_f - held_f[1]) / i_f - held_f[2]
+            wd_r = (ext_r - held_r[1]) / i_r - held_r[2]
+            hub, onbody = m_hub * held_f[0], m_body * held_f[0]
+            mf_prime = tau_f * coupling_nm + onbody
+        elif self.four_wd:
             ext = r_r * b_r + c * r_f * b_f + drive
             held = _brake_share(w_r, ext, m_rear / tau_r + c * (m_hub + m_body) / tau_f)
             wd_r = (ext - held[1]) / i_eq - held[2]

@@ -38,6 +38,18 @@ curve typical of tractive tyres on soil (a smaller shape factor, peak only at la
 cf. Wong, *Terramechanics and off-road vehicle engineering*, 2010, the paper's ref. [10],
 and Schreiber and Kutzbach, J. Terramechanics 44, 2007): friction 0.65, slip stiffness
 4 F_z, relaxation length 0.5 m.
+
+Brush model (``TyreParams.model = 'brush'``; Pacejka 2002, Section 3.2.2, parabolic
+pressure distribution), the other tyre model a validation may want beside the Magic
+Formula: with the theoretical slip sigma = k / (1 + k) and theta = K_x / (3 D),
+
+    F_x = D (3 psi - 3 psi^2 + psi^3) sign(sigma),   psi = theta |sigma| < 1,
+    F_x = D sign(sigma)                               (full sliding, psi >= 1)
+
+the same slip stiffness K_x and friction limit D as above; the force softens towards the
+limit far more than the Magic Formula's (at 58 % of the friction the secant stiffness is
+0.77 K_x, the Magic Formula's with C = 1.65 0.89 K_x), and it has no peak. ``BRUSH``
+takes a radial tyre on dry asphalt: friction 0.9, slip stiffness 10 F_z.
 """
 
 from __future__ import annotations
@@ -45,17 +57,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from tractor_pitch_ros.core.fields import num, validate
+from tractor_pitch_ros.core.fields import choice, num, validate
 
 
 @dataclass(frozen=True)
 class TyreParams:
     """
-    Coefficients of one tyre's longitudinal Magic Formula (the same for all four tyres).
+    Coefficients of one tyre's longitudinal force (the same for all four tyres).
 
     The nominal load F_z0 of ``df_z`` is each tyre's static load, set by the simulator.
     """
 
+    model: str = choice('magic-formula', 'longitudinal force model: the Magic Formula or the '
+                        'brush model (module docstring; shape and curvature factor unused)',
+                        ('magic-formula', 'brush'))
     friction: float = num(1.0, '1', 'peak friction coefficient mu_0 at the nominal load',
                           0.0, 3.0, low_open=True)
     friction_load_sensitivity: float = num(-0.1, '1', 'p_mu: relative change of mu per '
@@ -89,7 +104,10 @@ FIELD_SOIL = TyreParams(friction=0.65, slip_stiffness_per_load=4.0, shape_factor
                         curvature_factor=-0.5, relaxation_length_m=0.5)
 """Firm, pre-compacted field soil (the multibody model's off-road surface, Appendix 2)."""
 
-PRESETS = {'asphalt': ASPHALT, 'field-soil': FIELD_SOIL}
+BRUSH = TyreParams(model='brush', friction=0.9, slip_stiffness_per_load=10.0)
+"""A radial tyre on dry asphalt, brush model (module docstring)."""
+
+PRESETS = {'asphalt': ASPHALT, 'field-soil': FIELD_SOIL, 'asphalt-brush': BRUSH}
 """Surface presets by name."""
 
 ROLLING_RADIUS_DEFLECTION_SHARE = 1.0 / 3.0
@@ -121,11 +139,25 @@ def longitudinal_force_n(tyre: TyreParams, slip: float, load_n: float, nominal_l
     d = peak_force_n(tyre, load_n, nominal_load_n)
     k = (tyre.slip_stiffness_per_load * (1.0 + tyre.slip_stiffness_load_sensitivity * dfz)
          * load_n * stiffness_scale)
+    if tyre.model == 'brush':
+        return _brush_force_n(slip, k, d)
     c = tyre.shape_factor
     b = k / (c * d)
     bk = b * slip
     e = tyre.curvature_factor
     return d * math.sin(c * math.atan(bk - e * (bk - math.atan(bk))))
+
+
+def _brush_force_n(slip: float, stiffness_n: float, peak_n: float) -> float:
+    """Brush model F_x at slip ratio ``slip``, slip stiffness and friction limit in N."""
+    if peak_n <= 0.0:
+        return 0.0
+    if slip <= -1.0:    # a locked wheel slides
+        return -peak_n
+    sigma = slip / (1.0 + slip)
+    psi = stiffness_n * abs(sigma) / (3.0 * peak_n)
+    force = peak_n if psi >= 1.0 else peak_n * psi * (3.0 - psi * (3.0 - psi))
+    return math.copysign(force, sigma)
 
 
 def axle_braking_force_rate_n_s(tyre: TyreParams, force_n: float, slip_velocity_m_s: float,
