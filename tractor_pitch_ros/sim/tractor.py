@@ -39,9 +39,10 @@ own equation, and the driveline torque is that of the spring::
     I_f w_f' = R_f B_f - M_hub / tau_f - T_c,           I_r w_r' = R_r B_r + ... + c T_c
 
 (the rear gets c T_c: power balance); the steady twist carries the circulating torque of
-the lead, and in a steady manoeuvre the twist is constant, so the split is the rigid one. Front brakes sit on the hubs ahead of the planetary
-reduction (M_hub), on the body (M_body, part of the driveline torque M_f'), or are absent
-(rear: the front braking reaches the front wheels only through the driveline in 4x4).
+the lead, and in a steady manoeuvre the twist is constant, so the split is the rigid one.
+Front brakes sit on the hubs ahead of the planetary reduction (M_hub), on the body (M_body,
+part of the driveline torque M_f'), or are absent (rear: the front braking reaches the front
+wheels only through the driveline in 4x4).
 
 Body (Newton-Euler about the centre of gravity G, linear geometry, variations from the static
 equilibrium as in the paper). The massless front wheel and arm transmit to the body the
