@@ -52,7 +52,7 @@ from tractor_pitch_ros.sim.manoeuvres import BUILD_UP_S
 from tractor_pitch_ros.sim.run import run_scenario
 from tractor_pitch_ros.sim.sensors import PROFILES, draw_errors
 from tractor_pitch_ros.sim.tractor import SimParams
-from tractor_pitch_ros.sim.tyres import TyreParams
+from tractor_pitch_ros.sim.tyres import ROLLING_RADIUS_DEFLECTION_SHARE, TyreParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from paired import rate_pairs  # noqa: E402 - the bench folder's own module
@@ -359,14 +359,17 @@ def declared_tyres(cell: dict[str, Any]) -> dict[str, float]:
 
     The front/rear slip stiffness ratio at the static loads, known to 20 %, and the load
     exponents of the slip stiffness, 1 + p_k at the static load (K_x = k_x F_z (1 + p_k
-    df_z) grows there as F_z^(1 + p_k); the presets' p_k is -0.1 on both axles).
+    df_z) grows there as F_z^(1 + p_k); the presets' p_k is -0.1 on both axles), and the
+    share of a tyre's deflection its rolling radius loses (the estimator's default, 1/3,
+    unless the cell's tyres roll on constant radii: ``--constant-radii``).
     """
     preset = TyreParams().slip_stiffness_load_sensitivity
     sim = cell.get('sim_options') or {}
     front, rear = sim.get('slip_stiffness_load_sensitivity') or (preset, preset)
     return dict(slip_stiffness_ratio=cell.get('slip_stiffness_ratio', 1.0),
                 slip_stiffness_ratio_sd=0.2, slip_load_exponent_front=1.0 + front,
-                slip_load_exponent_rear=1.0 + rear)
+                slip_load_exponent_rear=1.0 + rear, rolling_radius_deflection_share=sim.get(
+                    'rolling_radius_deflection_share', ROLLING_RADIUS_DEFLECTION_SHARE))
 
 
 def envelope(seeds: int, only: Optional[list[str]],

@@ -85,7 +85,9 @@ def documented_settings(args: list[str], what: str) -> dict[str, float]:
     error is 1.5 % and its noise 0.06 m/s. ``tyres`` adds the nominal front/rear slip
     stiffness ratio, 1.5 unless the case sets it, and the growth of the slip stiffness with
     the load, as F_z^0.8 front and F_z^0.65 rear: a datasheet's values, known to 20 % (the
-    README's advice; at 10 % the share's NEES reached 2.2-2.3 in three cells).
+    README's advice; at 10 % the share's NEES reached 2.2-2.3 in three cells), and its
+    constant rolling radii (``rolling_radius_deflection_share`` 0; the default 1/3 is the
+    loaded-radius model of the own simulator's tyres).
     """
     out = {'wheel_speed_window': 1.0}
     if '--soil' in args and args[args.index('--soil') + 1] == 'field':
@@ -94,7 +96,8 @@ def documented_settings(args: list[str], what: str) -> dict[str, float]:
         ratio = float(args[args.index('--slip-stiffness-ratio') + 1]) \
             if '--slip-stiffness-ratio' in args else 1.5
         out.update(slip_stiffness_ratio=ratio, slip_stiffness_ratio_sd=0.2,
-                   slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65)
+                   slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65,
+                   rolling_radius_deflection_share=0.0)
     return out
 
 

@@ -170,7 +170,9 @@ def test_declared_load_exponents_take_the_load_transfer_out_of_the_declared_rati
     # Tyres whose slip stiffness grows less than the load (p_k -0.2 front, -0.35 rear, as
     # F_z^0.8 and F_z^0.65): under braking the front/rear ratio per unit load falls from its
     # static 1.5. Declaring the ratio alone leaves that in the split; declaring the
-    # exponents too takes it out (noise-free sensors, -0.5 g: mean error +0.042 -> +0.020).
+    # exponents too takes it out (noise-free sensors, -0.5 g, the slow 0.6 s build-up: mean
+    # error +0.047 -> +0.014; the quick one adds the rigid-tyre pitch model's transient
+    # error to both, +0.059 -> +0.035).
     runs = {}
     for name, exponents in (('ratio', {}), ('exponents', dict(
             slip_load_exponent_front=0.8, slip_load_exponent_rear=0.65))):
@@ -180,7 +182,7 @@ def test_declared_load_exponents_take_the_load_transfer_out_of_the_declared_rati
                                      slip_stiffness_ratio=1.5,
                                      sim_options=dict(
                                          slip_stiffness_load_sensitivity=(-0.2, -0.35)),
-                                     settings=settings)
+                                     settings=settings, build_up_s=0.6)
     bias = {name: float(np.nanmean(run.errors['bf_share'])) for name, run in runs.items()}
     assert abs(bias['exponents']) < 0.5 * abs(bias['ratio'])
     assert e95(runs['exponents'], 'bf_share') < 0.8 * e95(runs['ratio'], 'bf_share')

@@ -27,14 +27,19 @@ def in_process_loop(controller, rigid, *, force_input=True):
     return run.truth, run.estimates
 
 
-def share_p95(truth, estimates):
-    """p95 |front share error| from 3 s to 0.3 s before the stop (the closed loop's)."""
+def share_errors(truth, estimates):
+    """Front share errors from 3 s to 0.3 s before the stop (the closed loop's window)."""
     t_est = np.array([e.stamp_s for e in estimates])
     t = truth['time_s']
     steady = (t_est >= 3.0) & (t_est <= t[-1] - 0.3)
-    err = np.abs(np.array([e.bf_share for e in estimates])
-                 - np.interp(t_est, t, truth['bf_share']))[steady]
-    return np.percentile(err[np.isfinite(err)], 95)
+    err = (np.array([e.bf_share for e in estimates])
+           - np.interp(t_est, t, truth['bf_share']))[steady]
+    return err[np.isfinite(err)]
+
+
+def share_p95(truth, estimates):
+    """p95 |front share error| over the closed loop's window."""
+    return np.percentile(np.abs(share_errors(truth, estimates)), 95)
 
 
 @pytest.fixture(scope='module', params=[True, False], ids=['rigid', 'compliant'])
@@ -55,6 +60,9 @@ def test_the_share_error_with_the_actuator_acting_is_within_1_2_times_passive(ru
     passive, both = share_p95(*runs['passive']), share_p95(*runs['both'])
     assert both <= 1.2 * passive
     # Without the force input the pitch relation reads the actuator's work as a split
-    # change (the test can fail): seed 0, rigid tyres 0.043 against 0.028 passive,
-    # compliant 0.032 against 0.018.
-    assert share_p95(*runs['unread']) > 1.5 * passive
+    # change (the test can fail): seed 0, the steady mean error moves from the passive
+    # run's by -0.050 (rigid tyres) / +0.018 (compliant) unread, by +0.003 / +0.005 read.
+    passive_mean = np.mean(share_errors(*runs['passive']))
+    shift = {name: np.mean(share_errors(*runs[name])) - passive_mean
+             for name in ('both', 'unread')}
+    assert abs(shift['unread']) > max(0.015, 2.0 * abs(shift['both']))

@@ -242,6 +242,63 @@ def front_force_variance_added(build_up_s: float, settings: EstimatorSettings,
     return runs[0] - runs[1]
 
 
+def braking_state(cf: float, cr: float, total_kn: float, front_kn: float) -> list[float]:
+    """Return a state (internal units) with the compliances and the total and front force."""
+    x = [0.0] * N_STATES
+    x[X.v], x[X.cf], x[X.cr], x[X.F], x[X.Bf] = 10.0, cf, cr, total_kn, front_kn
+    return x
+
+
+@pytest.mark.parametrize('sensitive', [False, True], ids=['proportional', 'load_sensitive'])
+def test_the_front_share_of_a_change_keeps_the_geared_wheels_slip_difference(sensitive):
+    # In 4x4 the front takes the share of a change of F that keeps u_f B_f - u_r B_r (the
+    # slip difference, u = c g / F_z) as it is while the load transfers: integrated over a
+    # -0.5 g build-up from a circulating state, the difference holds.
+    model = load_sensitive_vehicle() if sensitive else VehicleModel.from_params(load_params())
+    cf, cr = 0.09, 0.13
+    x = braking_state(cf, cr, 0.0, 0.4)
+
+    def difference(x: list[float]) -> float:
+        load_f, load_r = axle_loads_n(model, x[X.F])
+        return (cf * slip_load_factor(model, True, load_f) / load_f * x[X.Bf]
+                - cr * slip_load_factor(model, False, load_r) / load_r * (x[X.F] - x[X.Bf]))
+
+    start, steps = difference(x), 2000
+    for _ in range(steps):
+        step = 0.5 * WEIGHT_KN / steps
+        half = list(x)
+        half[X.F] += 0.5 * step
+        half[X.Bf] += 0.5 * step * model.change_front_share(x)[0]
+        x[X.Bf] += step * model.change_front_share(half)[0]
+        x[X.F] += step
+    np.testing.assert_allclose(difference(x), start, atol=1e-9 * x[X.Bf])
+    share = x[X.Bf] / x[X.F]
+    assert 0.55 < share < 0.8
+    assert model.change_front_share(x)[0] > share     # the front takes more as it loads
+
+
+def test_the_share_of_a_change_moves_with_the_compliances_as_its_derivatives_say():
+    model = load_sensitive_vehicle()
+    for total, front in ((0.0, 0.3), (-5.0, -3.0), (9.0, 6.5), (12.0, 8.0)):
+        x = braking_state(0.09, 0.13, total, front)
+        _share, d_cf, d_cr = model.change_front_share(x)
+        for index, derivative in ((X.cf, d_cf), (X.cr, d_cr)):
+            step = 1e-6
+            up, down = list(x), list(x)
+            up[index] += step
+            down[index] -= step
+            numeric = (model.change_front_share(up)[0]
+                       - model.change_front_share(down)[0]) / (2.0 * step)
+            np.testing.assert_allclose(derivative, numeric, rtol=1e-6)
+        assert d_cf < 0.0 < d_cr    # a softer front takes less of the change
+
+
+def test_in_4x2_a_change_splits_at_the_brake_ratio_whatever_the_compliances():
+    model = VehicleModel.from_params(load_params().replace(driveline='4x2'))
+    assert model.change_front_share(braking_state(0.05, 0.2, 10.0, 4.0)) == (
+        model.nominal_front_share, 0.0, 0.0)
+
+
 @pytest.mark.parametrize('build_up_s', [0.1, 0.3, 0.6, 1.2])
 def test_a_build_up_leaves_the_front_force_uncertain_by_a_share_of_it_however_long(build_up_s):
     # The share of the force a manoeuvre builds up that goes to the front is uncertain by

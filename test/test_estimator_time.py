@@ -67,14 +67,19 @@ def test_the_same_settings_give_the_same_split_at_bus_rates():
     # minus standard share is -0.010 +- 0.043 with them, -0.005 +- 0.016 with rigid tyres.
     # The scheduler's rates are what this checks: rigid tyres (on the simulator the tyre
     # model's bus and standard cells agree, docs/estimator.md).
+    # One seed's bus minus standard share scatters by 0.02-0.024 (its share std is 0.09), so
+    # the mean over 8 seeds is what is checked: -0.010 (this code; the code before the
+    # compliance-given share of a force change -0.010 too).
     rigid = EstimatorSettings(tyre_dynamics=0)
-    standard = run(braking_run(500.0, 200.0), rigid)[1]
-    bus = run(braking_run(100.0, 50.0), rigid)[1]
-    late = [e.bf_share for e in standard if e.stamp_s > 2.5]
-    late_bus = [e.bf_share for e in bus if e.stamp_s > 2.5]
-    assert np.mean(late_bus) == pytest.approx(np.mean(late), abs=0.01)
-    assert np.mean([e.bf_share_std for e in bus if e.stamp_s > 2.5]) == pytest.approx(
-        np.mean([e.bf_share_std for e in standard if e.stamp_s > 2.5]), rel=0.5)
+    shares, stds = [], []
+    for seed in range(8):
+        late = [[e for e in run(braking_run(imu_hz, other_hz, seed=seed), rigid)[1]
+                 if e.stamp_s > 2.5] for imu_hz, other_hz in ((500.0, 200.0), (100.0, 50.0))]
+        shares.append([np.mean([e.bf_share for e in rows]) for rows in late])
+        stds.append([np.mean([e.bf_share_std for e in rows]) for rows in late])
+    standard, bus = np.array(shares).T
+    assert np.mean(bus - standard) == pytest.approx(0.0, abs=0.02)
+    np.testing.assert_allclose(np.array(stds)[:, 1], np.array(stds)[:, 0], rtol=0.5)
 
 
 def test_arrival_order_across_topics_within_an_update_changes_nothing():

@@ -229,6 +229,8 @@ class PitchEstimator:
         self._cov_updates = 0
         self._t_cov: Optional[float] = None
         self._fd_sum = 0.0
+        self._df_sum = 0.0
+        self._share_extra = 0.0
         self._tick_period = 0.002
         self._gyro_rate = 0.0
         self._suspension_live = False
@@ -416,7 +418,14 @@ class PitchEstimator:
         self._fd_sum += abs(ekf.x.item(_FD)) * dt
         spin = self.model.spin_reaction_rates(ekf.x.tolist()) if self.model.tyre_dynamics \
             else None
+        total = ekf.x.item(X.F)
         ekf.predict_mean(self._disc(dt)[0])
+        if self._share_extra:
+            # The process model splits a change of F at s_0; the front takes s(x) of it
+            # (s held from the last covariance update, :meth:`_with_change_share`).
+            change = ekf.x.item(X.F) - total
+            ekf.x[X.Bf] += self._share_extra * change
+            self._df_sum += change
         if spin is not None:
             # The wheels' reaction while the slip builds up (held over the interval).
             ekf.x += self._spin_reaction_response(dt) @ spin
@@ -450,7 +459,10 @@ class PitchEstimator:
         drive = s.drive_torque_braking_psd if braking else s.drive_torque_psd
         fd = self._fd_sum / dt
         self._fd_sum = 0.0
-        ekf.predict_covariance(*self._process_step(dt, jerk, drive))
+        step, q = self._process_step(dt, jerk, drive)
+        if self.model.four_by_four:
+            step, q = self._with_change_share(step, q)
+        ekf.predict_covariance(step, q)
         ekf.add_noise(X.th, (s.gyro_noise_rad_s / MRAD) ** 2 * dt * self._tick_period)
         if self._suspension_live:
             ekf.add_noise(_DPHI, self._suspension.rate_psd(  # type: ignore[union-attr]
@@ -471,6 +483,32 @@ class PitchEstimator:
             ekf.add_noise(X.Bf, (s.front_share_change_sd * fd * dt) ** 2)
         ekf.cap()
         self._t_cov = self._t
+
+    def _with_change_share(self, step: Transition, q: np.ndarray
+                           ) -> tuple[Transition, np.ndarray]:
+        """
+        Phi and Q_d with the front share s(x) of a change of F instead of s_0 (4x4).
+
+        B_f(t + dt) = B_f + s (F(t + dt) - F(t)) (:meth:`VehicleModel.change_front_share`):
+        Phi's B_f row gains (s - s_0) (Phi_F - e_F) and dF ds/dc at the compliances (dF the
+        mean's change since the last update, which took s - s_0 of it too), and the noise F
+        takes reaches B_f by s - s_0 more. The new s holds for the mean until the next update.
+        """
+        extra = self._share_extra
+        share, d_cf, d_cr = self.model.change_front_share(self._ekf.x.tolist())
+        self._share_extra = share - self.model.nominal_front_share
+        change, self._df_sum = self._df_sum, 0.0
+        if not extra and not change:
+            return step, q
+        phi = step.phi.copy()
+        phi[X.Bf] += extra * phi[X.F]
+        phi[X.Bf, X.F] -= extra
+        phi[X.Bf, X.cf] += change * d_cf
+        phi[X.Bf, X.cr] += change * d_cr
+        q = q.copy()
+        q[X.Bf] += extra * q[X.F]
+        q[:, X.Bf] += extra * q[:, X.F]
+        return Transition.of(phi, step.dyn_rows), q
 
     def _queue_suspension_force(self, sample: SuspensionForceSample, ns: int) -> None:
         """Check an actuator force sample and queue it for the mean prediction of the ticks."""

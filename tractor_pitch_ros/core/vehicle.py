@@ -371,6 +371,40 @@ class VehicleModel:
         return (-speed * c_f * share * rate / load_f / self.front_radius_m,
                 -speed * c_r * (1.0 - share) * rate / load_r / self.rear_radius_m)
 
+    def change_front_share(self, x: Sequence[float]) -> tuple[float, float, float]:
+        """
+        Return the front share s = dB_f/dF of a change of the total force, ds/dc_f, ds/dc_r.
+
+        4x2: the nominal (brake) split s_0, which the compliances do not move. 4x4: the
+        geared wheels keep their slip difference, d(u_f B_f) = d(u_r B_r), with u = c g / F_z
+        the slip per newton of an axle's force (kappa = -u B; g the load factor of
+        :func:`slip_load_factor`) and the load transfer T = dF_zf/dF = -dF_zr/dF, which
+        changes u by du/dF_z = -p u / F_z:
+
+            s = (u_r (1 + a_r) + u_f a_f) / (u_f + u_r),  a_f = p_f T B_f / F_zf,
+                                                          a_r = p_r T B_r / F_zr
+
+        ds/dc_f = u_r (a_f - 1 - a_r) / (u_f + u_r)^2 u_f / c_f, ds/dc_r = u_f (1 + a_r -
+        a_f) / (u_f + u_r)^2 u_r / c_r (the loads held). The paper tractor with tyres of
+        ratio 1.5 growing as F_z^0.8 / F_z^0.65: 0.55 at rest to 0.87 at -0.5 g, where the
+        total's share is 0.71; the constant s_0 of 4x4 is 0.576.
+        """
+        if not self.four_by_four:
+            return self.nominal_front_share, 0.0, 0.0
+        load_f, load_r = axle_loads_n(self, x[X.F])
+        c_f, c_r = max(x[X.cf], 1e-6), max(x[X.cr], 1e-6)
+        u_f = c_f * slip_load_factor(self, True, load_f) / load_f
+        u_r = c_r * slip_load_factor(self, False, load_r) / load_r
+        b_f = x[X.Bf] * KN
+        a_f = self.slip_load_exponent_front * self.load_transfer * b_f / load_f
+        a_r = self.slip_load_exponent_rear * self.load_transfer * (x[X.F] * KN - b_f) / load_r
+        total = u_f + u_r
+        share = (u_r * (1.0 + a_r) + u_f * a_f) / total
+        if not 0.0 <= share <= 1.0:
+            return min(max(share, 0.0), 1.0), 0.0, 0.0
+        return (share, u_r * (a_f - 1.0 - a_r) / total ** 2 * u_f / c_f,
+                u_f * (1.0 + a_r - a_f) / total ** 2 * u_r / c_r)
+
     def spin_reaction_response(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """
         Return the pitch block after ``dt_s`` from rest per rad/s^2 of held front, rear dw'.
