@@ -45,7 +45,7 @@ from scipy.stats import chi2
 from tractor_pitch_ros.bag.writer import write_bag
 from tractor_pitch_ros.cli.analyze import bag_samples
 from tractor_pitch_ros.config import load_params
-from tractor_pitch_ros.core.errors import ParameterError
+from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
 from tractor_pitch_ros.core.estimator import EstimatorSettings, PitchEstimator
 from tractor_pitch_ros.sim import run as sim_run
 from tractor_pitch_ros.sim.manoeuvres import BUILD_UP_S
@@ -416,7 +416,11 @@ def envelope(seeds: int, only: Optional[list[str]],
             cell = dict(cell, sim_options={**sim_options, **cell.get('sim_options', {})})
         if declare_tyres:
             cell = dict(cell, declared={**declared_tyres(cell), **cell.get('declared', {})})
-        print(f'| {name} | {envelope_cell(cell, seeds, settings, rows, name, shares=shares)} |')
+        try:
+            row = envelope_cell(cell, seeds, settings, rows, name, shares=shares)
+        except (ParameterError, ManoeuvreError) as err:   # the other cells still run
+            row = f'not run: {err}'
+        print(f'| {name} | {row} |')
         sys.stdout.flush()
     pairs = rate_pairs(shares)
     if pairs:

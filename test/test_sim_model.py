@@ -12,8 +12,9 @@ from tractor_pitch_ros.core.errors import ManoeuvreError, ParameterError
 from tractor_pitch_ros.core.params import GRAVITY_M_S2
 from tractor_pitch_ros.sim.manoeuvres import (
     Manoeuvre, manoeuvre_from_mapping, paper_braking, traction)
-from tractor_pitch_ros.sim.run import build_model, prepare_scenario, simulate, truth_table
-from tractor_pitch_ros.sim.tractor import AUX_NAMES, SimParams, TractorModel
+from tractor_pitch_ros.sim.run import (
+    build_model, initial_state, prepare_scenario, simulate, truth_table)
+from tractor_pitch_ros.sim.tractor import AUX_NAMES, STATE_NAMES, SimParams, TractorModel
 from tractor_pitch_ros.sim.sensors import _EncoderTrack, _encoder_speed
 from tractor_pitch_ros.sim.tyres import (
     ASPHALT, BRUSH, FIELD_SOIL, TyreParams, longitudinal_force_n)
@@ -325,6 +326,21 @@ def test_a_compliant_driveline_twists_through_the_build_up_and_keeps_the_steady_
     n = min(truth['time_s'].size, rigid_truth['time_s'].size)
     np.testing.assert_allclose(truth['mf_prime_nm'][:n], rigid_truth['mf_prime_nm'][:n],
                                atol=0.02 * np.max(np.abs(rigid_truth['mf_prime_nm'])))
+
+
+@pytest.mark.parametrize('seed', [0, 11])
+def test_a_compliant_driveline_starts_in_steady_rolling_whatever_the_drawn_radii(seed):
+    # Seed 11's rolling radii (with the blind-like tyres) defeated a cold start of the
+    # solver; from the rigid coupling's state it converges.
+    scenario = prepare_scenario(load_params(), 'brake', -0.5, seed=seed,
+                                slip_stiffness_ratio=1.5, sim_options=dict(
+                                    slip_stiffness_load_sensitivity=(-0.2, -0.35),
+                                    driveline_torsional_stiffness_n_m_rad=4.0e5))
+    model = scenario.model
+    y = initial_state(model, 15.0, (0.0, 0.0, 0.0, 0.0))
+    deriv, _ = model.derivatives(y, 0.0, 0.0, 0.0, 0.0)
+    for name in ('w_f', 'w_r', 'B_f', 'B_r', 'phi_rate'):
+        assert abs(deriv[STATE_NAMES.index(name)]) < 1e-6, name
 
 
 def test_a_softer_front_tyre_takes_a_smaller_share_of_the_braking():

@@ -113,6 +113,14 @@ def initial_state(model: TractorModel, speed_m_s: float, u0: tuple[float, ...]) 
     guess[unknown.index('w_r')] = speed_m_s / model.re_r
     if 'w_f' in unknown:
         guess[unknown.index('w_f')] = speed_m_s / model.re_f
+    if model.k_twist:
+        # From the rigid coupling's state, the spring twisted by its driveline torque.
+        rigid = copy.copy(model)
+        rigid.k_twist = 0.0
+        start = initial_state(rigid, speed_m_s, u0)
+        start[_IDX['th_f']] = (rigid.derivatives(start, *u0)[1][0]
+                               / (model.tau_f * model.k_twist))
+        guess = np.array([start[_IDX[n]] for n in unknown]) / scale
     solution, _, status, message = fsolve(residual, guess, full_output=True, xtol=1e-12)
     if status != 1:
         raise ParameterError(f'no steady rolling state at {speed_m_s} m/s: {message}')
