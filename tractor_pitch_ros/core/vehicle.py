@@ -438,7 +438,9 @@ class VehicleModel:
         Return A of x' = A x + w (w white noise of the filter's PSDs).
 
         v' = -F/m; F'' = white jerk; B_f' = share_0 F' + white (the front force follows the
-        total at the nominal brake split plus a random walk); pitch: the block of
+        total at the nominal brake split plus a random walk; in 4x4 the estimator adds the
+        rest of the share of :meth:`change_front_share` to the mean and to Phi); pitch: the
+        block of
         :meth:`pitch_block` (the tyres' springs with the suspension, or Eq. 25 with rigid
         tyres), driven by the forces (an actuator's F_a enters as a known input,
         :meth:`suspension_force_response`); biases, gains and compliances are random walks.
