@@ -118,7 +118,7 @@ def initial_state(model: TractorModel, speed_m_s: float, u0: tuple[float, ...]) 
         rigid = copy.copy(model)
         rigid.k_twist = 0.0
         start = initial_state(rigid, speed_m_s, u0)
-        start[_IDX['th_f']] = (rigid.derivatives(start, *u0)[1][0]
+        start[_IDX['th_f']] = (rigid.derivatives(start, *u0)[1][_AUX['mf_prime_nm']]
                                / (model.tau_f * model.k_twist))
         guess = np.array([start[_IDX[n]] for n in unknown]) / scale
     solution, _, status, message = fsolve(residual, guess, full_output=True, xtol=1e-12)

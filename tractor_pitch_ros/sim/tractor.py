@@ -286,16 +286,7 @@ class TractorModel:
         b_f = bs_f - low_speed_damping_n_s_m(tyre, v, fz_f0) * slip_velocity_f
         b_r = bs_r - low_speed_damping_n_s_m(tyre, v, fz_r0) * slip_velocity_r
         drive = m_drive / tau_r
-        if self.k_twist:
-            coupling_nm = (self.k_twist * (th_f - c * th_r) + self.c_twist * (w_f - c * w_r))
-            ext_f, ext_r = r_f * b_f - coupling_nm, r_r * b_r + drive + c * coupling_nm
-            held_f = _brake_share(w_f, ext_f, (m_hub + m_body) / tau_f)
-            held_r = _brake_share(w_r, ext_r, m_rear / tau_r)
-            wd_f = (ext_f - held_f[1]) / i_f - held_f[2]
-            wd_r = (ext_r - held_r[1]) / i_r - held_r[2]
-            hub, onbody = m_hub * held_f[0], m_body * held_f[0]
-            mf_prime = tau_f * coupling_nm + onbody
-        elif self.four_wd:
+        if self.four_wd and not self.k_twist:
             ext = r_r * b_r + c * r_f * b_f + drive
             held = _brake_share(w_r, ext, m_rear / tau_r + c * (m_hub + m_body) / tau_f)
             wd_r = (ext - held[1]) / i_eq - held[2]
@@ -303,13 +294,16 @@ class TractorModel:
             hub, onbody = m_hub * held[0], m_body * held[0]
             mf_prime = tau_f * (r_f * b_f - hub / tau_f - i_f * wd_f)
         else:
-            ext_f, ext_r = r_f * b_f, r_r * b_r + drive
+            # Two spins: 4x2, or 4x4 through the compliant driveline's coupling torque T_c.
+            coupling_nm = (self.k_twist * (th_f - c * th_r) + self.c_twist * (w_f - c * w_r)
+                           if self.k_twist else 0.0)
+            ext_f, ext_r = r_f * b_f - coupling_nm, r_r * b_r + drive + c * coupling_nm
             held_f = _brake_share(w_f, ext_f, (m_hub + m_body) / tau_f)
             held_r = _brake_share(w_r, ext_r, m_rear / tau_r)
             wd_f = (ext_f - held_f[1]) / i_f - held_f[2]
             wd_r = (ext_r - held_r[1]) / i_r - held_r[2]
             hub, onbody = m_hub * held_f[0], m_body * held_f[0]
-            mf_prime = onbody
+            mf_prime = tau_f * coupling_nm + onbody
         m_f = r_f * b_f - i_f * wd_f
         m_r = r_r * b_r - i_r * wd_r
         m_pitch = mf_prime if self.independent else 0.0
